@@ -1,0 +1,1 @@
+//! Neighbour search: cell list + Verlet list with a skin, O(N). SKELETON.

@@ -1,0 +1,1 @@
+//! Parquet storage of tables (pipeline owner). SKELETON.

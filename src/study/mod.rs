@@ -1,0 +1,1 @@
+//! Manifest, plan, simulate, runner (pipeline owner). SKELETON.
