@@ -11,3 +11,4 @@ pub mod cache;
 pub mod cli;
 pub mod store;
 pub mod study;
+pub mod bench;
