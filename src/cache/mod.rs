@@ -1,1 +1,503 @@
-//! Content-addressed cache (pipeline owner). SKELETON.
+//! Content-addressed cache of stage results.
+//!
+//! Key of the simulation stage = sha256(canonical sim part of the RunSpec ‖ SIM fingerprint);
+//! key of the profile stage = sha256(sim key ‖ canonical measure settings ‖ PROFILE fingerprint).
+//! The fingerprints are hashes of the sources that can change each stage's result (build.rs), so
+//! editing the report, the CLI or the docs recomputes nothing.
+//!
+//! Layout: `<root>/<stage>/<key[..2]>/<key>/` holding the stage's files and `meta.json` (spec, key,
+//! versions, host, wall time, threads, sha256 and size of every file). An entry is written into a
+//! temporary sibling `.tmp-<key>-<pid>-<n>`, `meta.json` last, then renamed into place: the rename is
+//! the commit, so a crashed run never leaves a directory that looks complete. `<key>.lock` beside it
+//! is locked (`File::lock`, an advisory `flock`) by whoever computes the entry; a second process
+//! waits, then reuses the result. Every read re-checks the checksums: a corrupt entry is reported,
+//! removed under the lock and recomputed, never used.
+//!
+//! For tests only: the environment variable `GRANSTUDY_FINGERPRINT_SALT` is appended to both
+//! fingerprints, simulating a code change without editing sources.
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::collections::{BTreeMap, HashSet};
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Cache errors (I/O with the path).
+#[derive(Debug, thiserror::Error)]
+pub enum CacheError {
+    #[error("cache {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("cache entry {path}: {msg}")]
+    Bad { path: String, msg: String },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CacheError + '_ {
+    move |source| CacheError::Io { path: path.display().to_string(), source }
+}
+
+/// Lowercase hex of bytes (sha2 0.11 digests do not format with `{:x}`).
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// sha256 of parts separated by a NUL byte, hex.
+pub fn sha256_parts(parts: &[&str]) -> String {
+    let mut h = Sha256::new();
+    for p in parts {
+        h.update(p.as_bytes());
+        h.update([0u8]);
+    }
+    hex(&h.finalize())
+}
+
+fn salt() -> String {
+    std::env::var("GRANSTUDY_FINGERPRINT_SALT").unwrap_or_default()
+}
+
+/// Fingerprint of the simulation stage's sources (plus the test salt).
+pub fn sim_fingerprint() -> String {
+    format!("{}{}", env!("GRANSTUDY_SIM_FINGERPRINT"), salt())
+}
+
+/// Fingerprint of the profile stage's sources (plus the test salt).
+pub fn profile_fingerprint() -> String {
+    format!("{}{}", env!("GRANSTUDY_PROFILE_FINGERPRINT"), salt())
+}
+
+/// Simulation-stage key of a spec.
+pub fn sim_key(spec: &crate::study::RunSpec) -> String {
+    sha256_parts(&[&spec.sim_json(), &sim_fingerprint()])
+}
+
+/// Profile-stage key of a spec whose simulation key is `sim_key`.
+pub fn profile_key(sim_key: &str, spec: &crate::study::RunSpec) -> String {
+    sha256_parts(&[sim_key, &spec.profile_json(), &profile_fingerprint()])
+}
+
+/// A cache stage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stage {
+    Sim,
+    Profile,
+}
+
+impl Stage {
+    pub fn dir(self) -> &'static str {
+        match self {
+            Stage::Sim => "sim",
+            Stage::Profile => "profile",
+        }
+    }
+    pub const ALL: [Stage; 2] = [Stage::Sim, Stage::Profile];
+}
+
+/// Checksum record of one file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FileSum {
+    pub sha256: String,
+    pub bytes: u64,
+}
+
+/// The completion record of an entry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Meta {
+    pub stage: Stage,
+    pub key: String,
+    /// The RunSpec (whole, for the record; the key uses the stage's part).
+    pub spec: serde_json::Value,
+    pub granstudy_version: String,
+    pub fingerprint: String,
+    pub host: String,
+    pub wall_s: f64,
+    pub threads: usize,
+    pub created_unix: u64,
+    pub files: BTreeMap<String, FileSum>,
+    /// Stage-specific facts (transient used, particle-steps…).
+    pub info: serde_json::Value,
+}
+
+/// State of an entry on disk.
+#[derive(Debug)]
+pub enum Lookup {
+    Missing,
+    Complete(Box<Meta>),
+    Corrupt(String),
+}
+
+fn sha256_file(path: &Path) -> Result<FileSum, CacheError> {
+    use std::io::Read;
+    let mut f = File::open(path).map_err(io(path))?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    let mut n_total = 0u64;
+    loop {
+        let n = f.read(&mut buf).map_err(io(path))?;
+        if n == 0 {
+            break;
+        }
+        n_total += n as u64;
+        h.update(&buf[..n]);
+    }
+    Ok(FileSum { sha256: hex(&h.finalize()), bytes: n_total })
+}
+
+/// Host name, for the record.
+pub fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_string())
+        .or_else(|_| std::env::var("HOSTNAME"))
+        .unwrap_or_else(|_| "unknown".into())
+}
+
+/// A held per-entry lock; released on drop.
+pub struct EntryLock {
+    _file: File,
+    pub stage: Stage,
+    pub key: String,
+}
+
+static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// An entry being written. Dropped without [`TempEntry::commit`], it is removed.
+pub struct TempEntry {
+    dir: PathBuf,
+    fin: PathBuf,
+    committed: bool,
+}
+
+impl TempEntry {
+    /// Directory to write the stage's files into.
+    pub fn path(&self) -> &Path {
+        &self.dir
+    }
+}
+
+impl Drop for TempEntry {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+}
+
+/// One entry as listed by `cache ls`.
+#[derive(Debug, Clone)]
+pub struct EntryInfo {
+    pub stage: Stage,
+    pub key: String,
+    pub path: PathBuf,
+    pub bytes: u64,
+    pub meta: Option<Meta>,
+}
+
+/// The cache rooted at a directory (default `./cache`).
+#[derive(Debug, Clone)]
+pub struct Cache {
+    pub root: PathBuf,
+}
+
+impl Cache {
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        Cache { root: root.into() }
+    }
+
+    fn shard(&self, stage: Stage, key: &str) -> PathBuf {
+        self.root.join(stage.dir()).join(&key[..2.min(key.len())])
+    }
+    /// Final directory of an entry.
+    pub fn entry_dir(&self, stage: Stage, key: &str) -> PathBuf {
+        self.shard(stage, key).join(key)
+    }
+    fn lock_path(&self, stage: Stage, key: &str) -> PathBuf {
+        self.shard(stage, key).join(format!("{key}.lock"))
+    }
+
+    /// Inspect an entry, verifying every file's checksum.
+    pub fn lookup(&self, stage: Stage, key: &str) -> Lookup {
+        let dir = self.entry_dir(stage, key);
+        if !dir.exists() {
+            return Lookup::Missing;
+        }
+        match Self::verify_dir(&dir, key) {
+            Ok(m) => Lookup::Complete(Box::new(m)),
+            Err(msg) => Lookup::Corrupt(msg),
+        }
+    }
+
+    /// Check `meta.json` and the files it lists.
+    fn verify_dir(dir: &Path, key: &str) -> Result<Meta, String> {
+        let text = std::fs::read_to_string(dir.join("meta.json")).map_err(|e| format!("meta.json: {e}"))?;
+        let meta: Meta = serde_json::from_str(&text).map_err(|e| format!("meta.json is not valid: {e}"))?;
+        if meta.key != key {
+            return Err(format!("meta.json names key {} but the entry is {key}", meta.key));
+        }
+        for (name, sum) in &meta.files {
+            let p = dir.join(name);
+            let got = sha256_file(&p).map_err(|e| e.to_string())?;
+            if got.bytes != sum.bytes {
+                return Err(format!("{name}: {} bytes, meta.json says {}", got.bytes, sum.bytes));
+            }
+            if got.sha256 != sum.sha256 {
+                return Err(format!("{name}: checksum mismatch (corrupt)"));
+            }
+        }
+        Ok(meta)
+    }
+
+    fn open_lock(&self, stage: Stage, key: &str) -> Result<File, CacheError> {
+        let shard = self.shard(stage, key);
+        std::fs::create_dir_all(&shard).map_err(io(&shard))?;
+        let p = self.lock_path(stage, key);
+        std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&p).map_err(io(&p))
+    }
+
+    /// Take the entry's lock if free; `None` when another process (or thread) holds it.
+    pub fn try_lock(&self, stage: Stage, key: &str) -> Result<Option<EntryLock>, CacheError> {
+        let f = self.open_lock(stage, key)?;
+        match f.try_lock() {
+            Ok(()) => Ok(Some(EntryLock { _file: f, stage, key: key.into() })),
+            Err(std::fs::TryLockError::WouldBlock) => Ok(None),
+            Err(std::fs::TryLockError::Error(e)) => Err(io(&self.lock_path(stage, key))(e)),
+        }
+    }
+
+    /// Wait for the entry's lock.
+    pub fn lock(&self, stage: Stage, key: &str) -> Result<EntryLock, CacheError> {
+        let f = self.open_lock(stage, key)?;
+        f.lock().map_err(io(&self.lock_path(stage, key)))?;
+        Ok(EntryLock { _file: f, stage, key: key.into() })
+    }
+
+    /// Is someone computing this entry now? (Does not create anything when no lock file exists.)
+    pub fn is_locked(&self, stage: Stage, key: &str) -> bool {
+        let p = self.lock_path(stage, key);
+        let Ok(f) = std::fs::OpenOptions::new().write(true).open(&p) else { return false };
+        matches!(f.try_lock(), Err(std::fs::TryLockError::WouldBlock))
+    }
+
+    /// Start writing an entry (the lock proves we are its only writer). Removes stale temporary
+    /// directories of this key left by crashed runs and a corrupt final directory.
+    pub fn begin(&self, lock: &EntryLock) -> Result<TempEntry, CacheError> {
+        let shard = self.shard(lock.stage, &lock.key);
+        std::fs::create_dir_all(&shard).map_err(io(&shard))?;
+        let prefix = format!(".tmp-{}-", lock.key);
+        if let Ok(rd) = std::fs::read_dir(&shard) {
+            for e in rd.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix) {
+                    let _ = std::fs::remove_dir_all(e.path());
+                }
+            }
+        }
+        let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+        let dir = shard.join(format!("{prefix}{}-{n}", std::process::id()));
+        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+        Ok(TempEntry { dir, fin: self.entry_dir(lock.stage, &lock.key), committed: false })
+    }
+
+    /// Finish an entry: checksum every file, write `meta.json` last, rename into place.
+    pub fn commit(&self, mut tmp: TempEntry, mut meta: Meta) -> Result<Meta, CacheError> {
+        let mut files = BTreeMap::new();
+        let mut names: Vec<_> = std::fs::read_dir(&tmp.dir)
+            .map_err(io(&tmp.dir))?
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().to_string())
+            .filter(|n| n != "meta.json")
+            .collect();
+        names.sort();
+        for n in names {
+            let p = tmp.dir.join(&n);
+            if let Ok(f) = File::open(&p) {
+                let _ = f.sync_all();
+            }
+            files.insert(n, sha256_file(&p)?);
+        }
+        meta.files = files;
+        let mp = tmp.dir.join("meta.json");
+        let text = serde_json::to_string_pretty(&meta).map_err(|e| CacheError::Bad { path: mp.display().to_string(), msg: e.to_string() })?;
+        {
+            use std::io::Write;
+            let mut f = File::create(&mp).map_err(io(&mp))?;
+            f.write_all(text.as_bytes()).map_err(io(&mp))?;
+            f.sync_all().map_err(io(&mp))?;
+        }
+        if tmp.fin.exists() {
+            // A corrupt entry (we hold the lock): move it aside, then delete.
+            let trash = tmp.fin.with_extension(format!("trash-{}", std::process::id()));
+            std::fs::rename(&tmp.fin, &trash).map_err(io(&tmp.fin))?;
+            let _ = std::fs::remove_dir_all(&trash);
+        }
+        std::fs::rename(&tmp.dir, &tmp.fin).map_err(io(&tmp.fin))?;
+        if let Some(parent) = tmp.fin.parent() {
+            if let Ok(d) = File::open(parent) {
+                let _ = d.sync_all();
+            }
+        }
+        tmp.committed = true;
+        Ok(meta)
+    }
+
+    /// Remove an entry (caller holds its lock).
+    pub fn remove(&self, lock: &EntryLock) -> Result<(), CacheError> {
+        let d = self.entry_dir(lock.stage, &lock.key);
+        if d.exists() {
+            let trash = d.with_extension(format!("trash-{}", std::process::id()));
+            std::fs::rename(&d, &trash).map_err(io(&d))?;
+            std::fs::remove_dir_all(&trash).map_err(io(&trash))?;
+        }
+        Ok(())
+    }
+
+    /// Every entry directory (complete or not), sorted by stage and key.
+    pub fn entries(&self) -> Vec<EntryInfo> {
+        let mut out = Vec::new();
+        for stage in Stage::ALL {
+            let sd = self.root.join(stage.dir());
+            let Ok(shards) = std::fs::read_dir(&sd) else { continue };
+            let mut shards: Vec<_> = shards.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect();
+            shards.sort();
+            for sh in shards {
+                let Ok(rd) = std::fs::read_dir(&sh) else { continue };
+                let mut dirs: Vec<_> = rd.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect();
+                dirs.sort();
+                for d in dirs {
+                    let key = d.file_name().unwrap_or_default().to_string_lossy().to_string();
+                    if key.starts_with('.') || key.contains('.') {
+                        continue;
+                    }
+                    let bytes = dir_size(&d);
+                    let meta = std::fs::read_to_string(d.join("meta.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+                    out.push(EntryInfo { stage, key, path: d, bytes, meta });
+                }
+            }
+        }
+        out
+    }
+
+    /// Verify every entry; returns (entry, problem) for the corrupt ones.
+    pub fn verify_all(&self) -> Vec<(EntryInfo, String)> {
+        self.entries()
+            .into_iter()
+            .filter_map(|e| Self::verify_dir(&e.path, &e.key).err().map(|m| (e, m)))
+            .collect()
+    }
+
+    /// Remove every entry whose (stage, key) is not in `keep`, plus stale temporary directories
+    /// and trash. Entries locked by a running process are skipped. Returns removed paths and bytes.
+    pub fn gc(&self, keep: &HashSet<(Stage, String)>) -> Result<(Vec<PathBuf>, u64), CacheError> {
+        let mut removed = Vec::new();
+        let mut bytes = 0;
+        for e in self.entries() {
+            if keep.contains(&(e.stage, e.key.clone())) {
+                continue;
+            }
+            if let Some(lock) = self.try_lock(e.stage, &e.key)? {
+                bytes += e.bytes;
+                self.remove(&lock)?;
+                drop(lock);
+                let _ = std::fs::remove_file(self.lock_path(e.stage, &e.key));
+                removed.push(e.path);
+            }
+        }
+        for stage in Stage::ALL {
+            let Ok(shards) = std::fs::read_dir(self.root.join(stage.dir())) else { continue };
+            for sh in shards.flatten() {
+                let Ok(rd) = std::fs::read_dir(sh.path()) else { continue };
+                for f in rd.flatten() {
+                    let name = f.file_name().to_string_lossy().to_string();
+                    let stale = if let Some(rest) = name.strip_prefix(".tmp-") {
+                        // Only when nobody holds that key's lock.
+                        let key = rest.split('-').next().unwrap_or("");
+                        !self.is_locked(stage, key)
+                    } else {
+                        name.contains(".trash-")
+                    };
+                    if stale {
+                        bytes += dir_size(&f.path());
+                        let _ = std::fs::remove_dir_all(f.path());
+                        removed.push(f.path());
+                    }
+                }
+            }
+        }
+        Ok((removed, bytes))
+    }
+}
+
+fn dir_size(d: &Path) -> u64 {
+    std::fs::read_dir(d)
+        .map(|rd| rd.flatten().filter_map(|e| e.metadata().ok()).map(|m| m.len()).sum())
+        .unwrap_or(0)
+}
+
+/// Seconds since the Unix epoch.
+pub fn now_unix() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn meta(key: &str) -> Meta {
+        Meta {
+            stage: Stage::Sim,
+            key: key.into(),
+            spec: serde_json::json!({}),
+            granstudy_version: "t".into(),
+            fingerprint: "f".into(),
+            host: host_name(),
+            wall_s: 0.0,
+            threads: 1,
+            created_unix: now_unix(),
+            files: BTreeMap::new(),
+            info: serde_json::Value::Null,
+        }
+    }
+
+    #[test]
+    fn commit_verify_corrupt_and_lock() {
+        let d = tempfile::tempdir().unwrap();
+        let c = Cache::new(d.path());
+        let key = sha256_parts(&["x"]);
+        assert!(matches!(c.lookup(Stage::Sim, &key), Lookup::Missing));
+        let lock = c.try_lock(Stage::Sim, &key).unwrap().expect("free");
+        // A second lock attempt (another open file description) must see it held.
+        assert!(c.try_lock(Stage::Sim, &key).unwrap().is_none());
+        assert!(c.is_locked(Stage::Sim, &key));
+        let tmp = c.begin(&lock).unwrap();
+        std::fs::write(tmp.path().join("a.bin"), b"hello").unwrap();
+        // Not complete before commit.
+        assert!(matches!(c.lookup(Stage::Sim, &key), Lookup::Missing));
+        c.commit(tmp, meta(&key)).unwrap();
+        drop(lock);
+        assert!(!c.is_locked(Stage::Sim, &key));
+        assert!(matches!(c.lookup(Stage::Sim, &key), Lookup::Complete(_)));
+        // Flip a byte: detected.
+        let f = c.entry_dir(Stage::Sim, &key).join("a.bin");
+        std::fs::write(&f, b"hellO").unwrap();
+        assert!(matches!(c.lookup(Stage::Sim, &key), Lookup::Corrupt(_)));
+        assert_eq!(c.verify_all().len(), 1);
+        // Truncate: detected.
+        std::fs::write(&f, b"hel").unwrap();
+        assert!(matches!(c.lookup(Stage::Sim, &key), Lookup::Corrupt(_)));
+        // gc with nothing kept removes it.
+        let (removed, _) = c.gc(&HashSet::new()).unwrap();
+        assert_eq!(removed.len(), 1);
+        assert!(c.entries().is_empty());
+    }
+
+    #[test]
+    fn dropped_temp_entry_leaves_nothing() {
+        let d = tempfile::tempdir().unwrap();
+        let c = Cache::new(d.path());
+        let key = sha256_parts(&["y"]);
+        let lock = c.lock(Stage::Profile, &key).unwrap();
+        {
+            let tmp = c.begin(&lock).unwrap();
+            std::fs::write(tmp.path().join("p"), b"1").unwrap();
+        }
+        assert!(matches!(c.lookup(Stage::Profile, &key), Lookup::Missing));
+        assert!(c.entries().is_empty());
+    }
+}

@@ -1,1 +1,4 @@
-//! Parquet storage of tables (pipeline owner). SKELETON.
+//! Storage of tables as Parquet files with metadata (spec JSON, cache key, version, units).
+pub mod parquet;
+
+pub use parquet::{read_table, write_table, StoreError};

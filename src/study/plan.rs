@@ -1,0 +1,395 @@
+//! The plan: every grid point resolved into a [`RunSpec`] that alone determines its run.
+//!
+//! A RunSpec has every default filled in and both damping forms stored (γ_n and the disk–disk
+//! restitution e_p it gives), so its canonical JSON (sorted keys, shortest round-trip floats, see
+//! [`canonical_json`]) is a faithful cache key input.
+use super::manifest::{Manifest, ManifestError, PointSections, Start, Transient};
+use crate::dem::{BaseKind, ContactLaw};
+use serde::{Deserialize, Serialize};
+
+/// Resolved contact model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelSpec {
+    pub kn: f64,
+    pub kt_over_kn: f64,
+    /// k_t = kt_over_kn · k_n.
+    pub kt: f64,
+    /// γ_n [τ⁻¹] (given, or from `restitution` with m_eff = m/2).
+    pub gamma_n: f64,
+    /// Disk–disk normal restitution e_p (given, or from γ_n).
+    pub restitution: f64,
+    pub gamma_t: f64,
+    pub mu: f64,
+    pub inertia_factor: f64,
+    pub polydispersity: f64,
+}
+
+/// Resolved scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneSpec {
+    pub theta_deg: f64,
+    #[serde(rename = "H")]
+    pub h: f64,
+    #[serde(rename = "L")]
+    pub l: f64,
+    pub bc: BaseKind,
+    pub seed: u64,
+    pub start: Start,
+    /// Bagnold coefficient A (0 for a random start) and the surface speed A·H^{3/2} it gives.
+    pub bagnold_amplitude: f64,
+    pub bagnold_surface_speed: f64,
+}
+
+/// Resolved run controls (see docs/manifest.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunControls {
+    pub dt: f64,
+    pub transient: Transient,
+    pub transient_max: f64,
+    pub steady_window: f64,
+    pub steady_check: f64,
+    pub average: f64,
+    pub sample_dt: f64,
+    pub series_dt: f64,
+    pub snapshot_dt: f64,
+    pub block: f64,
+    pub skin: f64,
+    pub min_steps_per_collision: f64,
+    pub max_overlap: f64,
+}
+
+/// Resolved measurement settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeasureSpec {
+    pub dy_fine: f64,
+    pub dy: f64,
+    pub bottom: f64,
+    pub bulk_from_base: f64,
+    pub bulk_from_surface: f64,
+    pub psi6_crystal: f64,
+}
+
+/// Everything that determines one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    pub model: ModelSpec,
+    pub scene: SceneSpec,
+    pub run: RunControls,
+    pub measure: MeasureSpec,
+}
+
+/// Serialize with sorted object keys and serde_json's shortest round-trip float formatting.
+pub fn canonical_json<T: Serialize>(v: &T) -> String {
+    fn sort(v: serde_json::Value) -> serde_json::Value {
+        match v {
+            serde_json::Value::Object(m) => {
+                let mut entries: Vec<_> = m.into_iter().collect();
+                entries.sort_by(|a, b| a.0.cmp(&b.0));
+                serde_json::Value::Object(entries.into_iter().map(|(k, v)| (k, sort(v))).collect())
+            }
+            serde_json::Value::Array(a) => serde_json::Value::Array(a.into_iter().map(sort).collect()),
+            other => other,
+        }
+    }
+    let v = serde_json::to_value(v).expect("specs serialize");
+    serde_json::to_string(&sort(v)).expect("json")
+}
+
+impl RunSpec {
+    /// Resolve validated manifest sections (ranges were checked by the manifest).
+    pub fn resolve(p: &PointSections) -> RunSpec {
+        let m = &p.model;
+        let m_eff = 0.5; // two unit-mass disks
+        let (gamma_n, restitution) = match (m.restitution, m.gamma_n) {
+            (_, Some(g)) => {
+                let law = ContactLaw { kn: m.kn, kt: 0.0, gamma_n: g, gamma_t: 0.0, mu: 0.0 };
+                (g, law.restitution(m_eff))
+            }
+            (e, None) => {
+                let e = e.unwrap_or(0.92);
+                (ContactLaw::gamma_n_for_restitution(e, m.kn, m_eff), e)
+            }
+        };
+        let s = &p.scene;
+        let amp = if s.start == Start::Bagnold { s.bagnold_amplitude } else { 0.0 };
+        let r = &p.run;
+        let ms = &p.measure;
+        RunSpec {
+            model: ModelSpec {
+                kn: m.kn,
+                kt_over_kn: m.kt_over_kn,
+                kt: m.kt_over_kn * m.kn,
+                gamma_n,
+                restitution,
+                gamma_t: m.gamma_t,
+                mu: m.mu,
+                inertia_factor: m.inertia_factor,
+                polydispersity: m.polydispersity,
+            },
+            scene: SceneSpec {
+                theta_deg: s.theta_deg,
+                h: s.h,
+                l: s.l,
+                bc: s.bc,
+                seed: s.seed,
+                start: s.start,
+                bagnold_amplitude: amp,
+                bagnold_surface_speed: amp * s.h.powf(1.5),
+            },
+            run: RunControls {
+                dt: r.dt,
+                transient: r.transient,
+                transient_max: r.transient_max,
+                steady_window: r.steady_window,
+                steady_check: r.steady_check,
+                average: r.average,
+                sample_dt: r.sample_dt,
+                series_dt: r.series_dt,
+                snapshot_dt: r.snapshot_dt,
+                block: r.block,
+                skin: r.skin,
+                min_steps_per_collision: r.min_steps_per_collision,
+                max_overlap: r.max_overlap,
+            },
+            measure: MeasureSpec {
+                dy_fine: ms.dy_fine,
+                dy: ms.dy,
+                bottom: ms.bottom,
+                bulk_from_base: ms.bulk_from_base,
+                bulk_from_surface: ms.bulk_from_surface,
+                psi6_crystal: ms.psi6_crystal,
+            },
+        }
+    }
+
+    /// The part of the spec the simulation stage depends on: everything but the profile settings
+    /// (the stored slab width `dy_fine` belongs to the simulation).
+    pub fn sim_json(&self) -> String {
+        #[derive(Serialize)]
+        struct Sim<'a> {
+            model: &'a ModelSpec,
+            scene: &'a SceneSpec,
+            run: &'a RunControls,
+            sampler: SamplerPart,
+        }
+        #[derive(Serialize)]
+        struct SamplerPart {
+            dy_fine: f64,
+        }
+        canonical_json(&Sim {
+            model: &self.model,
+            scene: &self.scene,
+            run: &self.run,
+            sampler: SamplerPart { dy_fine: self.measure.dy_fine },
+        })
+    }
+
+    /// Canonical JSON of the profile-stage settings.
+    pub fn profile_json(&self) -> String {
+        canonical_json(&self.measure)
+    }
+
+    /// Canonical JSON of the whole spec.
+    pub fn json(&self) -> String {
+        canonical_json(self)
+    }
+
+    /// Number of flowing disks N = round(H·L).
+    pub fn n_flow(&self) -> usize {
+        (self.scene.h * self.scene.l).round() as usize
+    }
+
+    /// Upper bound of the simulated time [τ] (transient maximum for "auto").
+    pub fn max_time(&self) -> f64 {
+        let tr = match self.run.transient {
+            Transient::Fixed(t) => t,
+            Transient::Auto => self.run.transient_max,
+        };
+        tr + self.run.average
+    }
+
+    /// Estimated particle-steps (upper bound for an "auto" transient).
+    pub fn particle_steps(&self) -> f64 {
+        self.n_flow() as f64 * (self.max_time() / self.run.dt).round()
+    }
+
+    /// The engine's contact law.
+    pub fn contact_law(&self) -> ContactLaw {
+        ContactLaw {
+            kn: self.model.kn,
+            kt: self.model.kt,
+            gamma_n: self.model.gamma_n,
+            gamma_t: self.model.gamma_t,
+            mu: self.model.mu,
+        }
+    }
+
+    /// Flattened (dotted path, JSON value) leaves, for diffs between specs.
+    pub fn leaves(&self) -> Vec<(String, serde_json::Value)> {
+        let mut out = Vec::new();
+        if let serde_json::Value::Object(m) = serde_json::to_value(self).expect("json") {
+            for (sec, v) in m {
+                if let serde_json::Value::Object(inner) = v {
+                    for (k, x) in inner {
+                        out.push((format!("{sec}.{k}"), x));
+                    }
+                }
+            }
+        }
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
+    }
+}
+
+/// A grid coordinate value, typed for Parquet columns.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Coord {
+    F64(f64),
+    I64(i64),
+    Str(String),
+}
+
+impl std::fmt::Display for Coord {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Coord::F64(x) => write!(f, "{x}"),
+            Coord::I64(x) => write!(f, "{x}"),
+            Coord::Str(s) => f.write_str(s),
+        }
+    }
+}
+
+/// One point of the plan.
+#[derive(Debug, Clone)]
+pub struct Point {
+    /// Stable index in plan order (`--point INDEX`).
+    pub index: usize,
+    /// Coordinates: (dotted path, value from the resolved spec), for every axis of the study.
+    pub coords: Vec<(String, Coord)>,
+    pub spec: RunSpec,
+}
+
+impl Point {
+    /// "theta_deg=22 H=50 bc=BC1".
+    pub fn label(&self) -> String {
+        let mut parts = Vec::new();
+        for (p, v) in &self.coords {
+            parts.push(format!("{}={v}", p.rsplit('.').next().unwrap_or(p)));
+        }
+        if parts.is_empty() {
+            "base".into()
+        } else {
+            parts.join(" ")
+        }
+    }
+}
+
+/// A study's points.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    pub manifest: Manifest,
+    pub points: Vec<Point>,
+}
+
+/// The spec value at a dotted manifest path, typed.
+pub fn coord_of(spec: &RunSpec, path: &str) -> Option<Coord> {
+    let v = serde_json::to_value(spec).ok()?;
+    let (sec, key) = path.split_once('.')?;
+    match v.get(sec)?.get(key)? {
+        serde_json::Value::String(s) => Some(Coord::Str(s.clone())),
+        serde_json::Value::Number(n) if path == "scene.seed" => n.as_i64().map(Coord::I64),
+        serde_json::Value::Number(n) => n.as_f64().map(Coord::F64),
+        serde_json::Value::Bool(b) => Some(Coord::Str(b.to_string())),
+        _ => None,
+    }
+}
+
+impl Plan {
+    /// Load a manifest file and expand it.
+    pub fn load(path: &std::path::Path) -> Result<Plan, ManifestError> {
+        Ok(Plan::from_manifest(Manifest::load(path)?))
+    }
+
+    /// Expand a validated manifest. The coordinates always include theta_deg, H, bc (the
+    /// contract's columns), then the other axes in manifest order.
+    pub fn from_manifest(manifest: Manifest) -> Plan {
+        let mut paths: Vec<String> = ["scene.theta_deg", "scene.H", "scene.bc"].map(String::from).to_vec();
+        for a in &manifest.axes {
+            if !paths.contains(a) {
+                paths.push(a.clone());
+            }
+        }
+        let points = manifest
+            .points
+            .iter()
+            .enumerate()
+            .map(|(index, rp)| {
+                let spec = RunSpec::resolve(&rp.sections);
+                let coords = paths
+                    .iter()
+                    .map(|p| {
+                        // A path the spec stores differently (model.gamma_n given but resolved) still
+                        // exists in the spec; transient "auto" is a string.
+                        let c = coord_of(&spec, p).unwrap_or(Coord::Str(String::new()));
+                        (p.clone(), c)
+                    })
+                    .collect();
+                Point { index, coords, spec }
+            })
+            .collect();
+        Plan { manifest, points }
+    }
+
+    /// Column name of a coordinate in study tables: the last path component, or the full path
+    /// when two axes share it.
+    pub fn column_name(&self, path: &str) -> String {
+        let last = path.rsplit('.').next().unwrap_or(path);
+        let clash = self
+            .points
+            .first()
+            .map(|p| p.coords.iter().filter(|(q, _)| q.rsplit('.').next() == Some(last)).count() > 1)
+            .unwrap_or(false);
+        if clash {
+            path.into()
+        } else {
+            last.into()
+        }
+    }
+
+    /// Points matching `--only` (`key=value[,key=value…]`; key = dotted path or its last part).
+    pub fn filter(&self, only: &str) -> Result<Vec<usize>, String> {
+        let mut conds = Vec::new();
+        for part in only.split(',').filter(|s| !s.trim().is_empty()) {
+            let (k, v) = part
+                .split_once('=')
+                .ok_or_else(|| format!("--only: `{part}` is not key=value (e.g. theta_deg=22,bc=BC1)"))?;
+            conds.push((k.trim().to_string(), v.trim().to_string()));
+        }
+        let mut out = Vec::new();
+        for p in &self.points {
+            let mut all = true;
+            for (k, v) in &conds {
+                let path = if k.contains('.') { k.clone() } else { find_path(k).ok_or_else(|| format!("--only: unknown parameter `{k}`"))? };
+                let Some(c) = coord_of(&p.spec, &path) else {
+                    return Err(format!("--only: unknown parameter `{k}`"));
+                };
+                let ok = match (&c, v.parse::<f64>()) {
+                    (Coord::F64(x), Ok(y)) => *x == y,
+                    (Coord::I64(x), Ok(y)) => (*x as f64) == y,
+                    _ => c.to_string() == *v,
+                };
+                all &= ok;
+            }
+            if all {
+                out.push(p.index);
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// Dotted path of a short parameter name (`theta_deg` → `scene.theta_deg`).
+fn find_path(short: &str) -> Option<String> {
+    let spec = RunSpec::resolve(&PointSections::default());
+    spec.leaves().into_iter().map(|(p, _)| p).find(|p| p.rsplit('.').next() == Some(short))
+}
