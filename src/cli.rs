@@ -1,1 +1,367 @@
-//! Command line (pipeline owner). SKELETON.
+//! Command line (clap derive). `main.rs` only calls [`main`]; errors are printed as one line and
+//! mapped to exit codes: 0 success, 1 failure, 2 usage error, 130 interrupted (Ctrl-C / SIGTERM).
+use crate::cache::{self, Cache, Stage};
+use crate::study::runner::{self, measured_throughput, RunError, RunOptions, Status};
+use crate::study::Plan;
+use clap::{Parser, Subcommand};
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Throughput assumed for cost estimates when the cache holds no measured run [particle-steps/s].
+const ASSUMED_THROUGHPUT: f64 = 2.0e6;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "granstudy",
+    version,
+    about = "Reproducible DEM parameter studies of 2D dense granular flow down a rough incline",
+    long_about = "Reproducible DEM parameter studies of 2D dense granular flow down a rough incline \
+(Mitarai & Nakanishi, PRL 94, 128001 (2005)), compared with Jenkins–Richman kinetic theory.\n\n\
+A study is a TOML manifest (studies/*.toml; keys and defaults: docs/manifest.md, or \
+`granstudy run --help`). Results are cached by content: a point is recomputed only when its \
+resolved parameters or the code that produces its result change.\n\n\
+Typical use:\n  granstudy plan studies/smoke.toml     # what is cached, what must run, estimated cost\n  \
+granstudy run studies/smoke.toml      # compute what is missing, write reports/smoke/\n  \
+granstudy report studies/smoke.toml   # re-write the report from cached results only"
+)]
+pub struct Cli {
+    /// Cache directory (content-addressed results).
+    #[arg(long, global = true, default_value = "cache", value_name = "DIR")]
+    pub cache_dir: PathBuf,
+    /// Reports directory; a study writes into <DIR>/<study name>/.
+    #[arg(long, global = true, default_value = "reports", value_name = "DIR")]
+    pub reports_dir: PathBuf,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Compute every missing point of a study (in parallel), then write its Parquet files and report.
+    #[command(
+        long_about = "Plan the study, compute the points whose results are not cached (one \
+single-threaded simulation per worker, --jobs workers), then write reports/<study>/profiles.parquet, \
+series.parquet and the report. Cached points are reused; an interrupted run (Ctrl-C) keeps every \
+finished point and leaves no partial entry. Several `granstudy run` processes may share one cache: \
+each point is computed once, the others wait and reuse it.",
+        after_long_help = include_str!("../docs/manifest.md")
+    )]
+    Run {
+        /// Study manifest (TOML).
+        manifest: PathBuf,
+        /// Parallel workers (points computed at once); default: the number of CPUs.
+        #[arg(long, short)]
+        jobs: Option<usize>,
+        /// Only points matching key=value[,key=value…], e.g. `theta_deg=22,bc=BC1` (keys: a dotted
+        /// path such as scene.H, or its last part).
+        #[arg(long, value_name = "FILTER")]
+        only: Option<String>,
+        /// Only the point with this index (as listed by `granstudy plan`); skips the report
+        /// (used by Slurm array tasks).
+        #[arg(long, value_name = "INDEX")]
+        point: Option<usize>,
+        /// Skip the report stage (the Parquet files are still written).
+        #[arg(long)]
+        no_report: bool,
+        /// Plain log lines instead of progress bars, even on a terminal.
+        #[arg(long)]
+        plain: bool,
+        /// No progress output.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Show each point: cached, running elsewhere (locked), or why it must run, with its cost.
+    Plan {
+        /// Study manifest (TOML).
+        manifest: PathBuf,
+        /// Workers assumed for the wall-time estimate; default: the number of CPUs.
+        #[arg(long, short)]
+        jobs: Option<usize>,
+    },
+    /// Write the study's Parquet files and report from cached results only (computes nothing).
+    Report {
+        /// Study manifest (TOML).
+        manifest: PathBuf,
+        /// Fail if any point of the study has no cached result (default: report what exists and
+        /// name what is missing).
+        #[arg(long)]
+        strict: bool,
+    },
+    /// Inspect and maintain the cache.
+    Cache {
+        #[command(subcommand)]
+        action: CacheAction,
+    },
+    /// Engine throughput benchmark (particle-steps per second).
+    Bench,
+    /// Kinetic-theory functions at one area fraction: g0, f1–f4 and √(f2 f3)/f1 (= tan θ in the bulk).
+    Theory {
+        /// Area fraction ν.
+        #[arg(long)]
+        nu: f64,
+        /// Rotational to translational temperature ratio T̃/T.
+        #[arg(long, default_value_t = 1.0)]
+        t: f64,
+        /// Normal restitution e_p.
+        #[arg(long, default_value_t = 0.92)]
+        e: f64,
+        /// JSON output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write (and with --submit, submit) a Slurm job array for the study's missing points.
+    Slurm {
+        manifest: PathBuf,
+        #[arg(long)]
+        submit: bool,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum CacheAction {
+    /// List entries: stage, key, size, wall time, point.
+    Ls,
+    /// Recompute every file checksum; list corrupt entries (exit 1 if any). `run` recomputes them.
+    Verify,
+    /// Remove entries that no given manifest uses (default: every studies/*.toml), at the current
+    /// code fingerprints, plus leftovers of crashed runs. Entries locked by a running process are
+    /// kept. Do not run while a `granstudy run` is starting on the same cache.
+    Gc {
+        /// Manifests whose points to keep (default: studies/*.toml).
+        manifests: Vec<PathBuf>,
+        /// Only list what would be removed.
+        #[arg(long)]
+        dry_run: bool,
+    },
+}
+
+/// Global stop flag set by Ctrl-C / SIGTERM.
+fn stop_flag() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    let _ = ctrlc::set_handler(move || {
+        if s.swap(true, Ordering::SeqCst) {
+            // Second signal: leave now (temporary directories never look complete).
+            std::process::exit(130);
+        }
+        eprintln!("granstudy: stopping after the running steps (press Ctrl-C again to abort now)");
+    });
+    stop
+}
+
+fn jobs_default(j: Option<usize>) -> usize {
+    j.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1))
+}
+
+fn fmt_secs(s: f64) -> String {
+    if s < 120.0 {
+        format!("{s:.0} s")
+    } else if s < 7200.0 {
+        format!("{:.0} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
+}
+
+/// Exit status and one-line error.
+pub struct Failure {
+    pub code: i32,
+    pub msg: String,
+}
+
+impl<E: std::fmt::Display> From<E> for Failure {
+    fn from(e: E) -> Self {
+        Failure { code: 1, msg: e.to_string() }
+    }
+}
+
+fn run_err(e: RunError) -> Failure {
+    let code = match e {
+        RunError::Interrupted { .. } => 130,
+        RunError::Usage(_) => 2,
+        _ => 1,
+    };
+    Failure { code, msg: e.to_string() }
+}
+
+/// Parse the command line and run it; returns the exit code.
+pub fn main() -> i32 {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(()) => 0,
+        Err(f) => {
+            let one_line = f.msg.replace('\n', " ");
+            eprintln!("granstudy: error: {one_line}");
+            f.code
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<(), Failure> {
+    let cache = Cache::new(&cli.cache_dir);
+    match cli.command {
+        Command::Run { manifest, jobs, only, point, no_report, plain, quiet } => {
+            let plan = Plan::load(&manifest)?;
+            let opts = RunOptions {
+                cache_dir: cli.cache_dir.clone(),
+                reports_dir: cli.reports_dir.clone(),
+                jobs: jobs_default(jobs),
+                only,
+                point,
+                report: !no_report,
+                plain,
+                quiet,
+            };
+            let stop = stop_flag();
+            let t0 = std::time::Instant::now();
+            let out = runner::run_study(&plan, &opts, &stop).map_err(run_err)?;
+            println!(
+                "study {}: {} point(s): {} simulated, {} profiled, {} reused from the cache ({:.1} s)",
+                plan.manifest.study.name,
+                out.points,
+                out.sim_computed,
+                out.profile_computed,
+                out.reused,
+                t0.elapsed().as_secs_f64()
+            );
+            if let Some(d) = out.report_dir {
+                println!("wrote {}", d.display());
+            }
+            if !out.missing.is_empty() {
+                println!("missing (not computed): {}", out.missing.join(", "));
+            }
+            Ok(())
+        }
+        Command::Plan { manifest, jobs } => {
+            let plan = Plan::load(&manifest)?;
+            let st = runner::plan_status(&plan, &cache);
+            let (tp, src) = match measured_throughput(&cache) {
+                Some(t) => (t, "measured from cached runs"),
+                None => (ASSUMED_THROUGHPUT, "assumed; no run cached yet"),
+            };
+            let jobs = jobs_default(jobs);
+            println!("study {} ({}): {} point(s)", plan.manifest.study.name, manifest.display(), st.len());
+            let mut todo_ps = 0.0;
+            let mut n_todo = 0;
+            let mut n_cached = 0;
+            for s in &st {
+                let (txt, cost) = match &s.status {
+                    Status::Cached => {
+                        n_cached += 1;
+                        ("cached".to_string(), String::new())
+                    }
+                    Status::Running => ("running elsewhere (locked)".to_string(), String::new()),
+                    Status::ProfileOnly(why) => (format!("profile stage only: {why}"), " (seconds)".into()),
+                    Status::MustRun(why) => {
+                        n_todo += 1;
+                        todo_ps += s.particle_steps;
+                        (format!("must run: {why}"), format!(" (≤ {:.2e} particle-steps, ≤ {})", s.particle_steps, fmt_secs(s.particle_steps / tp)))
+                    }
+                };
+                println!("  {:>3}  {:<32} {:.12}  {txt}{cost}", s.index, s.label, s.sim_key);
+            }
+            let par = jobs.min(n_todo.max(1)) as f64;
+            println!(
+                "{n_cached} cached, {n_todo} to simulate: ≤ {todo_ps:.2e} particle-steps, ≤ {} wall time with {jobs} job(s) at {tp:.2e} particle-steps/s per job ({src})",
+                fmt_secs(todo_ps / tp / par)
+            );
+            Ok(())
+        }
+        Command::Report { manifest, strict } => {
+            let plan = Plan::load(&manifest)?;
+            let (dir, missing) = runner::report_study(&plan, &cache, &cli.reports_dir, strict, true).map_err(run_err)?;
+            println!("wrote {}", dir.display());
+            if !missing.is_empty() {
+                println!("missing (run `granstudy run {}`): {}", manifest.display(), missing.join(", "));
+            }
+            Ok(())
+        }
+        Command::Cache { action } => cache_cmd(&cache, action),
+        Command::Bench => {
+            // TODO(engine helper): call crate::bench's benchmark entry point once it exists.
+            Err(Failure { code: 1, msg: "`granstudy bench` is not available in this build yet (engine benchmark pending); use `cargo bench`".into() })
+        }
+        Command::Theory { nu, t, e, json } => {
+            // TODO(report helper): print crate::theory::kinetic::cli_report(nu, t, e, json) once merged.
+            let _ = (nu, t, e, json);
+            Err(Failure { code: 1, msg: "`granstudy theory` is not available in this build yet (kinetic theory pending)".into() })
+        }
+        Command::Slurm { manifest, submit } => {
+            let _ = (manifest, submit);
+            Err(Failure { code: 1, msg: "`granstudy slurm` is not implemented yet (issue 7); run points with `granstudy run <manifest> --point INDEX`".into() })
+        }
+    }
+}
+
+fn spec_label(m: &cache::Meta) -> String {
+    let s = &m.spec;
+    let g = |a: &str, b: &str| s.get(a).and_then(|x| x.get(b)).map(|v| v.to_string().trim_matches('"').to_string()).unwrap_or_default();
+    format!("theta_deg={} H={} bc={}", g("scene", "theta_deg"), g("scene", "H"), g("scene", "bc"))
+}
+
+fn cache_cmd(cache: &Cache, action: CacheAction) -> Result<(), Failure> {
+    match action {
+        CacheAction::Ls => {
+            let es = cache.entries();
+            let mut total = 0;
+            for e in &es {
+                total += e.bytes;
+                match &e.meta {
+                    Some(m) => println!("{:<8} {:.16}  {:>8.2} MB  {:>8.1} s  {}", e.stage.dir(), e.key, e.bytes as f64 / 1e6, m.wall_s, spec_label(m)),
+                    None => println!("{:<8} {:.16}  {:>8.2} MB  (no meta.json: incomplete or corrupt)", e.stage.dir(), e.key, e.bytes as f64 / 1e6),
+                }
+            }
+            println!("{} entries, {:.1} MB in {}", es.len(), total as f64 / 1e6, cache.root.display());
+            Ok(())
+        }
+        CacheAction::Verify => {
+            let n = cache.entries().len();
+            let bad = cache.verify_all();
+            for (e, msg) in &bad {
+                println!("CORRUPT {} {}: {msg}", e.stage.dir(), e.key);
+            }
+            println!("{n} entries verified, {} corrupt", bad.len());
+            if bad.is_empty() {
+                Ok(())
+            } else {
+                Err(Failure { code: 1, msg: format!("{} corrupt cache entr(y/ies); `granstudy run` recomputes them", bad.len()) })
+            }
+        }
+        CacheAction::Gc { manifests, dry_run } => {
+            let manifests = if manifests.is_empty() { studies_in(Path::new("studies")) } else { manifests };
+            if manifests.is_empty() {
+                return Err(Failure { code: 2, msg: "cache gc: no manifest given and none in studies/: refusing to remove everything".into() });
+            }
+            let mut keep = HashSet::new();
+            for m in &manifests {
+                let plan = Plan::load(m)?;
+                for p in &plan.points {
+                    let sk = cache::sim_key(&p.spec);
+                    keep.insert((Stage::Profile, cache::profile_key(&sk, &p.spec)));
+                    keep.insert((Stage::Sim, sk));
+                }
+            }
+            if dry_run {
+                for e in cache.entries() {
+                    if !keep.contains(&(e.stage, e.key.clone())) {
+                        println!("would remove {} {} ({:.2} MB)", e.stage.dir(), e.key, e.bytes as f64 / 1e6);
+                    }
+                }
+                return Ok(());
+            }
+            let (removed, bytes) = cache.gc(&keep)?;
+            println!("removed {} entr(y/ies), {:.1} MB; kept the points of {} manifest(s)", removed.len(), bytes as f64 / 1e6, manifests.len());
+            Ok(())
+        }
+    }
+}
+
+fn studies_in(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|rd| rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "toml")).collect())
+        .unwrap_or_default();
+    v.sort();
+    v
+}

@@ -1,8 +1,11 @@
 //! Studies: manifest → plan (grid of fully resolved RunSpecs) → simulate → profile → outputs.
 pub mod manifest;
 pub mod plan;
+pub mod progress;
 pub mod runner;
 pub mod simulate;
+pub mod tables;
 
 pub use manifest::{Manifest, ManifestError};
 pub use plan::{canonical_json, Coord, Plan, Point, RunSpec};
+pub use runner::{plan_status, report_study, run_study, RunError, RunOptions, RunOutcome, Status};

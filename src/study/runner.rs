@@ -1,0 +1,568 @@
+//! Running a study: cache look-up, parallel computation of missing points (a dedicated rayon pool,
+//! one single-threaded run per point), the profile stage, study outputs and the report.
+use super::plan::{Coord, Plan, Point, RunSpec};
+use super::progress::Reporter;
+use super::simulate::{simulate, SimError};
+use super::tables;
+use crate::cache::{self, Cache, Lookup, Meta, Stage};
+use crate::measure::{self, ProfileContext, ProfileSettings, RunSummary, SampleStore};
+use crate::report::{RunResult, StudyResults};
+use crate::store;
+use crate::table::{Column, Table};
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// Errors of the pipeline, each naming the point or file.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Cache(#[from] cache::CacheError),
+    #[error(transparent)]
+    Store(#[from] store::StoreError),
+    #[error("{point}: simulation failed: {source}")]
+    Sim { point: String, source: crate::dem::DemError },
+    #[error("{point}: measurement failed: {source}")]
+    Measure { point: String, source: measure::MeasureError },
+    #[error("{0}")]
+    Data(String),
+    #[error("interrupted: {done} of {total} points finished; no partial cache entry was kept")]
+    Interrupted { done: usize, total: usize },
+    #[error("{n} point(s) failed; first: {first}")]
+    Failed { n: usize, first: String },
+    #[error("report: {0}")]
+    Report(String),
+    #[error("missing results for {n} point(s): {list}")]
+    Missing { n: usize, list: String },
+    #[error("{0}")]
+    Usage(String),
+}
+
+/// Options of `granstudy run`.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub cache_dir: PathBuf,
+    pub reports_dir: PathBuf,
+    pub jobs: usize,
+    pub only: Option<String>,
+    pub point: Option<usize>,
+    /// Run the report stage after computing (false: Parquet outputs only).
+    pub report: bool,
+    /// Plain log lines even on a terminal.
+    pub plain: bool,
+    pub quiet: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default)]
+pub struct RunOutcome {
+    pub points: usize,
+    pub sim_computed: usize,
+    pub profile_computed: usize,
+    pub reused: usize,
+    pub report_dir: Option<PathBuf>,
+    pub missing: Vec<String>,
+}
+
+const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+fn spec_value(spec: &RunSpec) -> serde_json::Value {
+    serde_json::from_str(&spec.json()).unwrap_or(serde_json::Value::Null)
+}
+
+fn base_meta(stage: Stage, key: &str, spec: &RunSpec, fingerprint: String, wall_s: f64, info: serde_json::Value) -> Meta {
+    Meta {
+        stage,
+        key: key.into(),
+        spec: spec_value(spec),
+        granstudy_version: VERSION.into(),
+        fingerprint,
+        host: cache::host_name(),
+        wall_s,
+        threads: 1,
+        created_unix: cache::now_unix(),
+        files: BTreeMap::new(),
+        info,
+    }
+}
+
+fn file_meta(t: &mut Table, spec: &RunSpec, key: &str, stage: &str) {
+    t.metadata.insert("granstudy_version".into(), VERSION.into());
+    t.metadata.insert("key".into(), key.into());
+    t.metadata.insert("stage".into(), stage.into());
+    t.metadata.insert("spec".into(), spec.json());
+    t.metadata.insert("units".into(), tables::units_json(t));
+}
+
+enum Got {
+    Reused,
+    Computed,
+    Busy,
+}
+
+struct Ctx<'a> {
+    cache: &'a Cache,
+    rep: &'a Reporter,
+    stop: &'a AtomicBool,
+}
+
+impl Ctx<'_> {
+    /// Look up or compute a stage entry. `blocking`: wait for another process's lock.
+    fn get(
+        &self,
+        stage: Stage,
+        key: &str,
+        label: &str,
+        blocking: bool,
+        compute: &dyn Fn(&Path) -> Result<(f64, serde_json::Value, String), RunError>,
+        spec: &RunSpec,
+    ) -> Result<Got, RunError> {
+        match self.cache.lookup(stage, key) {
+            Lookup::Complete(_) => return Ok(Got::Reused),
+            Lookup::Corrupt(msg) => self.rep.log(&format!("{label}: {} cache entry {key} is corrupt ({msg}): recomputing", stage.dir())),
+            Lookup::Missing => {}
+        }
+        let lock = if blocking {
+            match self.cache.try_lock(stage, key)? {
+                Some(l) => l,
+                None => {
+                    self.rep.log(&format!("{label}: waiting for another process computing {} entry {}", stage.dir(), &key[..12]));
+                    self.cache.lock(stage, key)?
+                }
+            }
+        } else {
+            match self.cache.try_lock(stage, key)? {
+                Some(l) => l,
+                None => return Ok(Got::Busy),
+            }
+        };
+        // Under the lock: another process may have finished it meanwhile.
+        match self.cache.lookup(stage, key) {
+            Lookup::Complete(_) => return Ok(Got::Reused),
+            Lookup::Corrupt(_) => self.cache.remove(&lock)?,
+            Lookup::Missing => {}
+        }
+        if self.stop.load(Ordering::SeqCst) {
+            return Err(RunError::Interrupted { done: 0, total: 0 });
+        }
+        let tmp = self.cache.begin(&lock)?;
+        let (wall, info, fp) = compute(tmp.path())?;
+        self.cache.commit(tmp, base_meta(stage, key, spec, fp, wall, info))?;
+        Ok(Got::Computed)
+    }
+}
+
+/// Compute the simulation stage into `dir`.
+fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<(f64, serde_json::Value, String), RunError> {
+    let label = point.label();
+    let t0 = Instant::now();
+    let mut pp = ctx.rep.start(&label);
+    let stop = ctx.stop;
+    let res = simulate(&point.spec, &mut |p| {
+        pp.update(p);
+        !stop.load(Ordering::SeqCst)
+    });
+    let out = match res {
+        Ok(o) => o,
+        Err(SimError::Interrupted) => {
+            pp.finish(&format!("{label}: interrupted"));
+            return Err(RunError::Interrupted { done: 0, total: 0 });
+        }
+        Err(SimError::Dem(e)) => {
+            pp.finish(&format!("{label}: failed: {e}"));
+            return Err(RunError::Sim { point: label, source: e });
+        }
+    };
+    let wall = t0.elapsed().as_secs_f64();
+    let spec = &point.spec;
+    let mut samples = out.samples.to_table();
+    file_meta(&mut samples, spec, key, "sim");
+    samples.metadata.insert("sample_dt".into(), format!("{}", out.samples.sample_dt));
+    store::write_table(&samples, &dir.join("samples.parquet"))?;
+    let mut series = tables::series_table(&out.series, out.transient.length);
+    file_meta(&mut series, spec, key, "sim");
+    store::write_table(&series, &dir.join("series.parquet"))?;
+    let mut snaps = tables::snapshots_table(&out.snapshots);
+    file_meta(&mut snaps, spec, key, "sim");
+    store::write_table(&snaps, &dir.join("snapshots.parquet"))?;
+    let mut info = tables::sim_info(&out);
+    info["throughput"] = serde_json::json!(out.particle_steps / wall.max(1e-9));
+    let steady = match out.transient.steady_reached {
+        Some(true) => format!(", steady after {:.0} τ", out.transient.length),
+        Some(false) => format!(", NOT steady by transient_max = {:.0} τ", out.transient.length),
+        None => String::new(),
+    };
+    pp.finish(&format!(
+        "{label}: simulated {:.0} τ in {wall:.1} s ({:.2e} particle-steps/s{steady})",
+        out.steps as f64 * spec.run.dt,
+        out.particle_steps / wall.max(1e-9)
+    ));
+    Ok((wall, info, cache::sim_fingerprint()))
+}
+
+/// Read a sim entry's series.
+fn read_series(cache: &Cache, sim_key: &str) -> Result<Table, RunError> {
+    Ok(store::read_table(&cache.entry_dir(Stage::Sim, sim_key).join("series.parquet"))?)
+}
+
+fn profile_settings(spec: &RunSpec) -> ProfileSettings {
+    ProfileSettings {
+        dy: spec.measure.dy,
+        bottom: spec.measure.bottom,
+        bulk_from_base: spec.measure.bulk_from_base,
+        bulk_from_surface: spec.measure.bulk_from_surface,
+        psi6_crystal: spec.measure.psi6_crystal,
+    }
+}
+
+/// Compute the profile stage of `point` from its simulation entry into `dir`.
+fn compute_profile(point: &Point, sim_key: &str, key: &str, dir: &Path, cache: &Cache) -> Result<(f64, serde_json::Value, String), RunError> {
+    let t0 = Instant::now();
+    let label = point.label();
+    let spec = &point.spec;
+    let sd = cache.entry_dir(Stage::Sim, sim_key);
+    let st = store::read_table(&sd.join("samples.parquet"))?;
+    let samples = SampleStore::from_table(&st).map_err(|e| RunError::Measure { point: label.clone(), source: e })?;
+    let (_, avg) = tables::series_from_table(&read_series(cache, sim_key)?).map_err(RunError::Data)?;
+    let ctx = ProfileContext {
+        theta_deg: spec.scene.theta_deg,
+        depth: spec.scene.h,
+        length: spec.scene.l,
+        n_flow: spec.n_flow(),
+        inertia_factor: spec.model.inertia_factor,
+    };
+    let (mut prof, summary) = measure::compute_profiles(&samples, &avg, &ctx, &profile_settings(spec))
+        .map_err(|e| RunError::Measure { point: label, source: e })?;
+    file_meta(&mut prof, spec, sim_key, "profile");
+    prof.metadata.insert("profile_key".into(), key.into());
+    store::write_table(&prof, &dir.join("profile.parquet"))?;
+    let sj = serde_json::to_string_pretty(&summary).map_err(|e| RunError::Data(e.to_string()))?;
+    std::fs::write(dir.join("summary.json"), sj).map_err(|e| cache::CacheError::Io { path: dir.display().to_string(), source: e })?;
+    Ok((t0.elapsed().as_secs_f64(), serde_json::json!({ "sim_key": sim_key }), cache::profile_fingerprint()))
+}
+
+/// Per point: (sim computed, profile computed); `None` when another process holds a lock.
+fn do_point(point: &Point, ctx: &Ctx<'_>, blocking: bool) -> Result<Option<(bool, bool)>, RunError> {
+    let label = point.label();
+    let sk = cache::sim_key(&point.spec);
+    let sim = ctx.get(Stage::Sim, &sk, &label, blocking, &|dir| compute_sim(point, &sk, dir, ctx), &point.spec)?;
+    let sim_computed = match sim {
+        Got::Busy => return Ok(None),
+        Got::Reused => false,
+        Got::Computed => true,
+    };
+    let pk = cache::profile_key(&sk, &point.spec);
+    let prof = ctx.get(Stage::Profile, &pk, &label, blocking, &|dir| compute_profile(point, &sk, &pk, dir, ctx.cache), &point.spec)?;
+    Ok(match prof {
+        Got::Busy => None,
+        Got::Reused => Some((sim_computed, false)),
+        Got::Computed => Some((sim_computed, true)),
+    })
+}
+
+/// `granstudy run`: compute what is missing, then (unless disabled or `--point`) the report.
+pub fn run_study(plan: &Plan, opts: &RunOptions, stop: &AtomicBool) -> Result<RunOutcome, RunError> {
+    let cache = Cache::new(&opts.cache_dir);
+    let selected: Vec<usize> = match (&opts.point, &opts.only) {
+        (Some(i), _) if *i >= plan.points.len() => {
+            return Err(RunError::Usage(format!("--point {i}: the study has {} points (0..{})", plan.points.len(), plan.points.len().saturating_sub(1))))
+        }
+        (Some(i), Some(only)) => plan.filter(only).map_err(RunError::Usage)?.into_iter().filter(|j| j == i).collect(),
+        (Some(i), None) => vec![*i],
+        (None, Some(only)) => plan.filter(only).map_err(RunError::Usage)?,
+        (None, None) => (0..plan.points.len()).collect(),
+    };
+    if selected.is_empty() {
+        return Err(RunError::Usage("no point of the study matches the selection".into()));
+    }
+    let rep = Reporter::new(selected.len(), opts.plain, opts.quiet);
+    let ctx = Ctx { cache: &cache, rep: &rep, stop };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.jobs.max(1))
+        .thread_name(|i| format!("granstudy-run-{i}"))
+        .build()
+        .map_err(|e| RunError::Usage(format!("cannot start {} worker threads: {e}", opts.jobs)))?;
+    let sim_n = AtomicUsize::new(0);
+    let prof_n = AtomicUsize::new(0);
+    let reused = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let failures = std::sync::Mutex::new(Vec::<String>::new());
+    let interrupted = AtomicBool::new(false);
+    let handle = |i: usize, blocking: bool| -> bool {
+        if stop.load(Ordering::SeqCst) {
+            interrupted.store(true, Ordering::SeqCst);
+            return true;
+        }
+        let p = &plan.points[i];
+        match do_point(p, &ctx, blocking) {
+            Ok(None) => return false,
+            Ok(Some((s, pr))) => {
+                if s {
+                    sim_n.fetch_add(1, Ordering::SeqCst);
+                }
+                if pr {
+                    prof_n.fetch_add(1, Ordering::SeqCst);
+                }
+                if !s && !pr {
+                    reused.fetch_add(1, Ordering::SeqCst);
+                }
+                if s || pr {
+                    rep.log(&format!("point {} ({}): computed{}{}", i, p.label(), if s { " sim" } else { "" }, if pr { " profile" } else { "" }));
+                }
+                done.fetch_add(1, Ordering::SeqCst);
+            }
+            Err(RunError::Interrupted { .. }) => interrupted.store(true, Ordering::SeqCst),
+            Err(e) => {
+                rep.log(&format!("point {} ({}): FAILED: {e}", i, p.label()));
+                failures.lock().unwrap_or_else(|e| e.into_inner()).push(format!("point {i} ({}): {e}", p.label()));
+            }
+        }
+        rep.point_done();
+        true
+    };
+    // First pass: skip points locked by another process; second pass: wait for them.
+    let deferred: Vec<usize> = pool.install(|| selected.par_iter().filter(|&&i| !handle(i, false)).copied().collect());
+    if !deferred.is_empty() {
+        pool.install(|| deferred.par_iter().for_each(|&i| {
+            handle(i, true);
+        }));
+    }
+    rep.finish();
+    let failures = failures.into_inner().unwrap_or_default();
+    let outcome = RunOutcome {
+        points: selected.len(),
+        sim_computed: sim_n.load(Ordering::SeqCst),
+        profile_computed: prof_n.load(Ordering::SeqCst),
+        reused: reused.load(Ordering::SeqCst),
+        report_dir: None,
+        missing: Vec::new(),
+    };
+    if interrupted.load(Ordering::SeqCst) {
+        return Err(RunError::Interrupted { done: done.load(Ordering::SeqCst), total: selected.len() });
+    }
+    if let Some(first) = failures.first() {
+        return Err(RunError::Failed { n: failures.len(), first: first.clone() });
+    }
+    if opts.point.is_some() {
+        return Ok(outcome);
+    }
+    let (dir, missing) = report_study(plan, &cache, &opts.reports_dir, false, opts.report)?;
+    Ok(RunOutcome { report_dir: Some(dir), missing, ..outcome })
+}
+
+/// The loaded results of one point.
+fn load_point(plan: &Plan, p: &Point, cache: &Cache) -> Result<Option<RunResult>, RunError> {
+    let sk = cache::sim_key(&p.spec);
+    let pk = cache::profile_key(&sk, &p.spec);
+    let (Lookup::Complete(sm), Lookup::Complete(_)) = (cache.lookup(Stage::Sim, &sk), cache.lookup(Stage::Profile, &pk)) else {
+        return Ok(None);
+    };
+    let pd = cache.entry_dir(Stage::Profile, &pk);
+    let prof = store::read_table(&pd.join("profile.parquet"))?;
+    let summary: RunSummary = serde_json::from_str(
+        &std::fs::read_to_string(pd.join("summary.json")).map_err(|e| RunError::Data(format!("{}: {e}", pd.display())))?,
+    )
+    .map_err(|e| RunError::Data(format!("{}/summary.json: {e}", pd.display())))?;
+    let series = read_series(cache, &sk)?;
+    let mut consts: Vec<(String, Column)> = p
+        .coords
+        .iter()
+        .map(|(path, c)| {
+            let col = match c {
+                Coord::F64(x) => Column::F64(vec![*x]),
+                Coord::I64(x) => Column::I64(vec![*x]),
+                Coord::Str(s) => Column::Str(vec![s.clone()]),
+            };
+            (plan.column_name(path), col)
+        })
+        .collect();
+    consts.push(("key".into(), Column::Str(vec![sk.clone()])));
+    let cref: Vec<(&str, Column)> = consts.iter().map(|(n, c)| (n.as_str(), c.clone())).collect();
+    let profile = prof.with_constant_columns(&cref).map_err(|e| RunError::Data(format!("{}: {e}", p.label())))?;
+    let series = series.with_constant_columns(&cref).map_err(|e| RunError::Data(format!("{}: {e}", p.label())))?;
+    let particle_steps = sm.info.get("particle_steps").and_then(|v| v.as_f64()).unwrap_or(0.0);
+    Ok(Some(RunResult {
+        key: sk,
+        theta_deg: p.spec.scene.theta_deg,
+        depth: p.spec.scene.h,
+        bc: format!("{:?}", p.spec.scene.bc),
+        restitution: p.spec.model.restitution,
+        mu: p.spec.model.mu,
+        coords: p.coords.iter().map(|(k, v)| (k.clone(), v.to_string())).collect(),
+        spec_json: p.spec.json(),
+        profile,
+        series,
+        summary,
+        wall_s: sm.wall_s,
+        particle_steps,
+    }))
+}
+
+/// Write `reports/<study>/{profiles,series}.parquet` from the cache and (if `report`) the report.
+/// Returns the directory and the labels of points without results. `strict`: missing is an error.
+pub fn report_study(plan: &Plan, cache: &Cache, reports_dir: &Path, strict: bool, report: bool) -> Result<(PathBuf, Vec<String>), RunError> {
+    let mut runs = Vec::new();
+    let mut missing = Vec::new();
+    for p in &plan.points {
+        match load_point(plan, p, cache)? {
+            Some(r) => runs.push(r),
+            None => missing.push(format!("point {} ({})", p.index, p.label())),
+        }
+    }
+    if strict && !missing.is_empty() {
+        return Err(RunError::Missing { n: missing.len(), list: missing.join(", ") });
+    }
+    if runs.is_empty() {
+        return Err(RunError::Missing { n: missing.len(), list: format!("{} (run `granstudy run` first)", missing.join(", ")) });
+    }
+    let name = &plan.manifest.study.name;
+    let dir = reports_dir.join(name);
+    std::fs::create_dir_all(&dir).map_err(|e| RunError::Data(format!("{}: {e}", dir.display())))?;
+    let runs_meta: Vec<serde_json::Value> = runs
+        .iter()
+        .map(|r| serde_json::json!({ "key": r.key, "coords": r.coords.iter().cloned().collect::<BTreeMap<_, _>>(), "spec": serde_json::from_str::<serde_json::Value>(&r.spec_json).unwrap_or_default(), "wall_s": r.wall_s }))
+        .collect();
+    let study_meta = |t: &mut Table| {
+        t.metadata.clear();
+        t.metadata.insert("granstudy_version".into(), VERSION.into());
+        t.metadata.insert("study".into(), name.clone());
+        t.metadata.insert("manifest".into(), plan.manifest.text.clone());
+        t.metadata.insert("runs".into(), serde_json::Value::Array(runs_meta.clone()).to_string());
+        t.metadata.insert("keys".into(), runs.iter().map(|r| r.key.as_str()).collect::<Vec<_>>().join(","));
+        t.metadata.insert("units".into(), tables::units_json(t));
+        t.metadata.insert("missing".into(), missing.join("; "));
+    };
+    let profiles: Vec<Table> = runs.iter().map(|r| r.profile.clone()).collect();
+    let mut pt = Table::concat(&profiles).map_err(|e| RunError::Data(format!("profiles of different runs do not match: {e}")))?;
+    study_meta(&mut pt);
+    store::write_table(&pt, &dir.join("profiles.parquet"))?;
+    let series: Vec<Table> = runs.iter().map(|r| r.series.clone()).collect();
+    let mut st = Table::concat(&series).map_err(|e| RunError::Data(format!("series of different runs do not match: {e}")))?;
+    study_meta(&mut st);
+    store::write_table(&st, &dir.join("series.parquet"))?;
+    if report {
+        let study = StudyResults {
+            name: name.clone(),
+            description: plan.manifest.study.description.clone(),
+            manifest_text: plan.manifest.text.clone(),
+            settings: plan.manifest.report.clone(),
+            runs,
+            missing: missing.clone(),
+        };
+        // A bug in the report must not lose the study's data (written above): report it as an error.
+        let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| crate::report::write_report(&study, &dir)));
+        match res {
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => return Err(RunError::Report(e.to_string())),
+            Err(p) => {
+                let msg = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
+                return Err(RunError::Report(format!("the report stage panicked: {msg}")));
+            }
+        }
+    }
+    Ok((dir, missing))
+}
+
+/// Status of a point for `granstudy plan`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Status {
+    Cached,
+    /// Another process holds the lock of one of its entries.
+    Running,
+    /// The simulation is cached; only the (cheap) profile stage must run.
+    ProfileOnly(String),
+    MustRun(String),
+}
+
+/// One line of `granstudy plan`.
+#[derive(Debug, Clone)]
+pub struct PointStatus {
+    pub index: usize,
+    pub label: String,
+    pub sim_key: String,
+    pub status: Status,
+    /// Upper bound of the particle-steps (auto transient at its maximum).
+    pub particle_steps: f64,
+}
+
+/// Classify every point of the plan against the cache.
+pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
+    let cached_specs: Vec<(RunSpec, String)> = cache
+        .entries()
+        .into_iter()
+        .filter(|e| e.stage == Stage::Sim)
+        .filter_map(|e| e.meta)
+        .filter_map(|m| serde_json::from_value::<RunSpec>(m.spec.clone()).ok().map(|s| (s, m.fingerprint)))
+        .collect();
+    plan.points
+        .iter()
+        .map(|p| {
+            let sk = cache::sim_key(&p.spec);
+            let pk = cache::profile_key(&sk, &p.spec);
+            let status = if cache.is_locked(Stage::Sim, &sk) || cache.is_locked(Stage::Profile, &pk) {
+                Status::Running
+            } else {
+                match (cache.lookup(Stage::Sim, &sk), cache.lookup(Stage::Profile, &pk)) {
+                    (Lookup::Complete(_), Lookup::Complete(_)) => Status::Cached,
+                    (Lookup::Complete(_), Lookup::Corrupt(m)) => Status::ProfileOnly(format!("profile entry corrupt ({m})")),
+                    (Lookup::Complete(_), Lookup::Missing) => {
+                        Status::ProfileOnly("measurement settings or measurement code changed, or never profiled".into())
+                    }
+                    (Lookup::Corrupt(m), _) => Status::MustRun(format!("cache entry corrupt ({m})")),
+                    (Lookup::Missing, _) => Status::MustRun(why_missing(&p.spec, &cached_specs)),
+                }
+            };
+            PointStatus { index: p.index, label: p.label(), sim_key: sk, status, particle_steps: p.spec.particle_steps() }
+        })
+        .collect()
+}
+
+/// Spec leaves that enter the simulation key.
+fn sim_relevant(path: &str) -> bool {
+    !path.starts_with("measure.") || path == "measure.dy_fine"
+}
+
+/// Why a simulation is not cached: compare with the nearest cached spec.
+fn why_missing(spec: &RunSpec, cached: &[(RunSpec, String)]) -> String {
+    let sim = spec.sim_json();
+    if cached.iter().any(|(s, fp)| s.sim_json() == sim && *fp != cache::sim_fingerprint()) {
+        return "engine fingerprint changed (same parameters cached with other code)".into();
+    }
+    let mine = spec.leaves();
+    let mut best: Option<(usize, Vec<String>)> = None;
+    for (s, fp) in cached {
+        if *fp != cache::sim_fingerprint() {
+            continue;
+        }
+        let theirs = s.leaves();
+        let diffs: Vec<String> = mine
+            .iter()
+            .zip(&theirs)
+            .filter(|(a, b)| a.0 == b.0 && sim_relevant(&a.0) && a.1 != b.1)
+            .map(|(a, b)| format!("{}: {} → {}", a.0, b.1, a.1))
+            .collect();
+        if best.as_ref().is_none_or(|(n, _)| diffs.len() < *n) {
+            best = Some((diffs.len(), diffs));
+        }
+    }
+    match best {
+        Some((n, d)) if n > 0 && n <= 3 => format!("changed parameter vs nearest cached run: {}", d.join(", ")),
+        _ => "new point".into(),
+    }
+}
+
+/// Measured throughput [particle-steps/s per thread] from cached simulations, if any.
+pub fn measured_throughput(cache: &Cache) -> Option<f64> {
+    let (mut ps, mut w) = (0.0, 0.0);
+    for e in cache.entries() {
+        if let (Stage::Sim, Some(m)) = (e.stage, e.meta) {
+            if let Some(p) = m.info.get("particle_steps").and_then(|v| v.as_f64()) {
+                ps += p;
+                w += m.wall_s;
+            }
+        }
+    }
+    (w > 0.0 && ps > 0.0).then(|| ps / w)
+}

@@ -1,0 +1,131 @@
+//! Conversions between stage outputs and [`Table`]s, and the units written into file metadata.
+use super::simulate::{Snapshot, SimOutput};
+use crate::dem::SeriesSample;
+use crate::table::Table;
+use std::collections::BTreeMap;
+
+/// Units of the known columns (σ = m = g = 1, τ = √(σ/g)); written as JSON into `units` metadata.
+pub fn units() -> BTreeMap<&'static str, &'static str> {
+    BTreeMap::from([
+        ("theta_deg", "degree"),
+        ("H", "sigma (nominal depth, N = H*L)"),
+        ("bc", "BC1 = base disks of diameter 2 sigma, BC2 = sigma"),
+        ("key", "simulation cache key (sha256)"),
+        ("y", "sigma (bin centre above the base disks' centre line)"),
+        ("nu", "1 (area fraction)"),
+        ("vx", "sigma/tau"),
+        ("spin", "1/tau"),
+        ("shear_rate", "1/tau"),
+        ("T", "m sigma^2/tau^2 = m g sigma"),
+        ("T_rot", "m sigma^2/tau^2 = m g sigma"),
+        ("S", "m g / sigma (2D stress)"),
+        ("N", "m g / sigma (2D stress, compressive positive)"),
+        ("dissipation", "m g / (sigma tau) (power per area)"),
+        ("q_y", "m g / tau (energy flux)"),
+        ("dq_dy", "m g / (sigma tau)"),
+        ("psi6", "1"),
+        ("t", "tau (from the start of the run)"),
+        ("ke", "m g sigma per flowing disk"),
+        ("ke_rot", "m g sigma per flowing disk"),
+        ("vx_mean", "sigma/tau"),
+        ("surface", "sigma"),
+        ("max_overlap", "sigma"),
+        ("phase", "transient | average"),
+        ("x", "sigma"),
+        ("vy", "sigma/tau"),
+        ("omega", "1/tau"),
+        ("radius", "sigma"),
+    ])
+}
+
+/// JSON of the units of `t`'s columns (`"*_err"` columns share their quantity's unit).
+pub fn units_json(t: &Table) -> String {
+    let u = units();
+    let mut m = serde_json::Map::new();
+    for n in t.names() {
+        let base = n.strip_suffix("_err").unwrap_or(n);
+        if let Some(v) = u.get(base) {
+            m.insert(n.clone(), serde_json::Value::String((*v).into()));
+        }
+    }
+    serde_json::Value::Object(m).to_string()
+}
+
+/// Time series → table (`phase` marks the samples at or after the start of averaging).
+pub fn series_table(series: &[SeriesSample], avg_start: f64) -> Table {
+    let mut t = Table::new();
+    let col = |f: fn(&SeriesSample) -> f64| series.iter().map(f).collect::<Vec<_>>();
+    t.push_f64("t", col(|s| s.t)).expect("cols");
+    t.push_f64("ke", col(|s| s.ke)).expect("cols");
+    t.push_f64("ke_rot", col(|s| s.ke_rot)).expect("cols");
+    t.push_f64("vx_mean", col(|s| s.vx_mean)).expect("cols");
+    t.push_f64("surface", col(|s| s.surface)).expect("cols");
+    t.push_f64("max_overlap", col(|s| s.max_overlap)).expect("cols");
+    // Half a step of slack: the start time is a whole number of steps.
+    let phase = series
+        .iter()
+        .map(|s| if s.t >= avg_start - 1e-9 * avg_start.max(1.0) { "average" } else { "transient" }.to_string())
+        .collect();
+    t.push_str("phase", phase).expect("cols");
+    t
+}
+
+/// Inverse of [`series_table`]; returns (all samples, averaging samples).
+pub fn series_from_table(t: &Table) -> Result<(Vec<SeriesSample>, Vec<SeriesSample>), String> {
+    let get = |n: &str| t.f64(n).ok_or_else(|| format!("series table lacks the f64 column `{n}`"));
+    let (tt, ke, kr, vx, su, mo) = (get("t")?, get("ke")?, get("ke_rot")?, get("vx_mean")?, get("surface")?, get("max_overlap")?);
+    let phase = t.str("phase").ok_or("series table lacks `phase`")?;
+    let mut all = Vec::with_capacity(tt.len());
+    let mut avg = Vec::new();
+    for i in 0..tt.len() {
+        let s = SeriesSample { t: tt[i], ke: ke[i], ke_rot: kr[i], vx_mean: vx[i], surface: su[i], max_overlap: mo[i] };
+        all.push(s);
+        if phase[i] == "average" {
+            avg.push(s);
+        }
+    }
+    Ok((all, avg))
+}
+
+/// Snapshots → long table (one row per snapshot and disk).
+pub fn snapshots_table(snaps: &[Snapshot]) -> Table {
+    let mut t = Table::new();
+    let (mut si, mut ts, mut id) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut x, mut y, mut vx, mut vy, mut om, mut r) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (k, s) in snaps.iter().enumerate() {
+        let p = &s.particles;
+        for i in 0..p.len() {
+            si.push(k as i64);
+            ts.push(s.t);
+            id.push(i as i64);
+            x.push(p.x[i]);
+            y.push(p.y[i]);
+            vx.push(p.vx[i]);
+            vy.push(p.vy[i]);
+            om.push(p.omega[i]);
+            r.push(p.radius[i]);
+        }
+    }
+    t.push_i64("snapshot", si).expect("cols");
+    t.push_f64("t", ts).expect("cols");
+    t.push_i64("id", id).expect("cols");
+    t.push_f64("x", x).expect("cols");
+    t.push_f64("y", y).expect("cols");
+    t.push_f64("vx", vx).expect("cols");
+    t.push_f64("vy", vy).expect("cols");
+    t.push_f64("omega", om).expect("cols");
+    t.push_f64("radius", r).expect("cols");
+    t
+}
+
+/// Facts about a simulation, stored in `meta.json`'s `info`.
+pub fn sim_info(out: &SimOutput) -> serde_json::Value {
+    serde_json::json!({
+        "transient": out.transient,
+        "steps": out.steps,
+        "n_flow": out.n_flow,
+        "particle_steps": out.particle_steps,
+        "n_series": out.series.len(),
+        "n_snapshots": out.snapshots.len(),
+    })
+}
