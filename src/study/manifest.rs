@@ -356,6 +356,12 @@ fn serde_err(file: &str, doc: Option<&Doc<'_>>, text: &str, e: &toml::de::Error)
         .and_then(|s| doc.and_then(|d| d.key_at(s.start)))
         .unwrap_or_else(|| "(document)".into());
     let msg = e.message().trim().to_string();
+    // A missing field: the span is its table; name table.field.
+    if let Some(field) = msg.strip_prefix("missing field `").and_then(|r| r.split('`').next()) {
+        let whole = span.as_ref().is_none_or(|s| s.start == 0 && s.end >= text.trim_end().len());
+        key = if whole { field.to_string() } else { format!("{key}.{field}") };
+        return ManifestError::At { file: file.into(), line, key, msg };
+    }
     // For an unknown field the span is the key itself; name it exactly.
     if let (Some(s), true) = (&span, msg.starts_with("unknown field")) {
         let k = text.get(s.clone()).unwrap_or("").trim_matches('"').to_string();

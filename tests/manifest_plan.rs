@@ -1,0 +1,119 @@
+//! Grid expansion, resolution into RunSpecs, canonical JSON and cache keys.
+use granstudy::cache;
+use granstudy::study::{Coord, Manifest, Plan, RunSpec};
+use std::path::Path;
+
+fn plan(text: &str) -> Plan {
+    Plan::from_manifest(Manifest::parse(Path::new("t.toml"), text.to_string()).expect("valid manifest"))
+}
+
+fn coord(p: &granstudy::study::Point, path: &str) -> Coord {
+    p.coords.iter().find(|(k, _)| k == path).map(|(_, c)| c.clone()).expect("coord")
+}
+
+#[test]
+fn cartesian_product_in_manifest_order_with_exclude_and_include() {
+    // bc written first: it must vary slowest although "scene.H" sorts before it.
+    let p = plan(
+        r#"
+[study]
+name = "g"
+[grid]
+"scene.bc" = ["BC2", "BC1"]
+"scene.H" = [10, 20, 30]
+exclude = [{ "scene.bc" = "BC1", "scene.H" = 20 }]
+include = [{ "scene.H" = 40, "scene.theta_deg" = 25.0 }, { "scene.bc" = "BC2", "scene.H" = 10 }]
+"#,
+    );
+    let got: Vec<(String, f64)> = p
+        .points
+        .iter()
+        .map(|pt| {
+            let Coord::Str(bc) = coord(pt, "scene.bc") else { panic!() };
+            let Coord::F64(h) = coord(pt, "scene.H") else { panic!() };
+            (bc, h)
+        })
+        .collect();
+    let want: Vec<(String, f64)> = [("BC2", 10.0), ("BC2", 20.0), ("BC2", 30.0), ("BC1", 10.0), ("BC1", 30.0), ("BC1", 40.0)]
+        .iter()
+        .map(|(b, h)| (b.to_string(), *h))
+        .collect();
+    // The second include duplicates point 0 and is dropped; the first takes bc from the base (BC1).
+    assert_eq!(got, want);
+    assert_eq!(p.points[5].spec.scene.theta_deg, 25.0);
+    assert_eq!(p.points.iter().map(|x| x.index).collect::<Vec<_>>(), (0..6).collect::<Vec<_>>());
+    // Contract coordinates come first, then other axes.
+    let names: Vec<&str> = p.points[0].coords.iter().map(|(k, _)| k.as_str()).collect();
+    assert_eq!(names, ["scene.theta_deg", "scene.H", "scene.bc"]);
+    assert_eq!(p.column_name("scene.H"), "H");
+}
+
+#[test]
+fn restitution_and_gamma_n_are_both_resolved() {
+    let p = plan("[study]\nname = \"r\"\n[model]\nrestitution = 0.92\n");
+    let m = &p.points[0].spec.model;
+    // PHYSICS.md: γ_n ≈ 33.56 gives e = 0.92 at k_n = 2e5 (quoted to 4 digits, hence 0.005).
+    assert!((m.gamma_n - 33.56).abs() < 0.005, "gamma_n = {}", m.gamma_n);
+    assert_eq!(m.restitution, 0.92);
+    let p = plan("[study]\nname = \"r\"\n[model]\ngamma_n = 50.0\n");
+    let m = &p.points[0].spec.model;
+    // PHYSICS.md: γ_n = 50 gives e = 0.883 (quoted to 3 digits).
+    assert!((m.restitution - 0.883).abs() < 0.0005, "e = {}", m.restitution);
+    assert_eq!(m.gamma_n, 50.0);
+    // Default: the paper's e_p = 0.92.
+    let p = plan("[study]\nname = \"r\"\n");
+    assert_eq!(p.points[0].spec.model.restitution, 0.92);
+    assert!((p.points[0].spec.model.kt - 2e5 * 2.0 / 7.0).abs() < 1e-9);
+}
+
+#[test]
+fn canonical_json_is_sorted_and_round_trips() {
+    let p = plan("[study]\nname = \"c\"\n[scene]\ntheta_deg = 21.1\n[run]\ndt = 7e-5\nsample_dt = 0.07\nseries_dt = 0.07\nsnapshot_dt = 0.7\nblock = 0.7\n");
+    let spec = &p.points[0].spec;
+    let j = spec.json();
+    let back: RunSpec = serde_json::from_str(&j).unwrap();
+    assert_eq!(&back, spec, "exact round trip of every float");
+    assert_eq!(back.json(), j, "canonical form is a fixed point");
+    // Keys sorted at every level.
+    fn check(v: &serde_json::Value) {
+        if let serde_json::Value::Object(m) = v {
+            let keys: Vec<&String> = m.keys().collect();
+            let mut sorted = keys.clone();
+            sorted.sort();
+            assert_eq!(keys, sorted);
+            m.values().for_each(check);
+        }
+    }
+    let v: serde_json::Value = serde_json::from_str(&j).unwrap();
+    check(&v);
+    // Every default is present.
+    assert_eq!(v["run"]["transient"], "auto");
+    assert_eq!(v["measure"]["dy_fine"], 0.25);
+    assert_eq!(v["scene"]["H"], 50.0);
+}
+
+#[test]
+fn keys_depend_on_what_changes_each_stage() {
+    let base = "[study]\nname = \"k\"\n";
+    let a = plan(base).points[0].spec.clone();
+    let same = plan(&format!("{base}[scene]\nH = 50.0\n")).points[0].spec.clone();
+    let other_study = plan("[study]\nname = \"other\"\ndescription = \"x\"\n[report]\ndensity_tol = 0.1\n").points[0].spec.clone();
+    let dy = plan(&format!("{base}[measure]\ndy = 0.5\n")).points[0].spec.clone();
+    let h = plan(&format!("{base}[scene]\nH = 51\n")).points[0].spec.clone();
+    let ka = cache::sim_key(&a);
+    assert_eq!(ka.len(), 64);
+    assert_eq!(ka, cache::sim_key(&same), "H = 50 and 50.0 are one run");
+    assert_eq!(ka, cache::sim_key(&other_study), "study and report settings do not enter the key");
+    assert_eq!(ka, cache::sim_key(&dy), "profile settings do not change the simulation");
+    assert_ne!(cache::profile_key(&ka, &a), cache::profile_key(&ka, &dy));
+    assert_ne!(ka, cache::sim_key(&h));
+}
+
+#[test]
+fn only_filter_selects_points() {
+    let p = plan("[study]\nname = \"f\"\n[grid]\n\"scene.theta_deg\" = [20.0, 22.0]\n\"scene.bc\" = [\"BC1\", \"BC2\"]\n");
+    assert_eq!(p.filter("theta_deg=22,bc=BC1").unwrap(), vec![2]);
+    assert_eq!(p.filter("scene.bc=BC2").unwrap(), vec![1, 3]);
+    assert!(p.filter("nonsense=1").is_err());
+    assert!(p.filter("theta_deg").is_err());
+}
