@@ -152,7 +152,11 @@ fn stop_flag() -> Arc<AtomicBool> {
 }
 
 fn jobs_default(j: Option<usize>) -> usize {
-    j.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1))
+    j.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    })
 }
 
 fn fmt_secs(s: f64) -> String {
@@ -173,7 +177,10 @@ pub struct Failure {
 
 impl<E: std::fmt::Display> From<E> for Failure {
     fn from(e: E) -> Self {
-        Failure { code: 1, msg: e.to_string() }
+        Failure {
+            code: 1,
+            msg: e.to_string(),
+        }
     }
 }
 
@@ -183,7 +190,10 @@ fn run_err(e: RunError) -> Failure {
         RunError::Usage(_) => 2,
         _ => 1,
     };
-    Failure { code, msg: e.to_string() }
+    Failure {
+        code,
+        msg: e.to_string(),
+    }
 }
 
 /// Parse the command line and run it; returns the exit code.
@@ -202,7 +212,15 @@ pub fn main() -> i32 {
 fn dispatch(cli: Cli) -> Result<(), Failure> {
     let cache = Cache::new(&cli.cache_dir);
     match cli.command {
-        Command::Run { manifest, jobs, only, point, no_report, plain, quiet } => {
+        Command::Run {
+            manifest,
+            jobs,
+            only,
+            point,
+            no_report,
+            plain,
+            quiet,
+        } => {
             let plan = Plan::load(&manifest)?;
             let opts = RunOptions {
                 cache_dir: cli.cache_dir.clone(),
@@ -242,7 +260,12 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                 None => (ASSUMED_THROUGHPUT, "assumed; no run cached yet"),
             };
             let jobs = jobs_default(jobs);
-            println!("study {} ({}): {} point(s)", plan.manifest.study.name, manifest.display(), st.len());
+            println!(
+                "study {} ({}): {} point(s)",
+                plan.manifest.study.name,
+                manifest.display(),
+                st.len()
+            );
             let mut todo_ps = 0.0;
             let mut n_todo = 0;
             let mut n_cached = 0;
@@ -253,14 +276,26 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                         ("cached".to_string(), String::new())
                     }
                     Status::Running => ("running elsewhere (locked)".to_string(), String::new()),
-                    Status::ProfileOnly(why) => (format!("profile stage only: {why}"), " (seconds)".into()),
+                    Status::ProfileOnly(why) => {
+                        (format!("profile stage only: {why}"), " (seconds)".into())
+                    }
                     Status::MustRun(why) => {
                         n_todo += 1;
                         todo_ps += s.particle_steps;
-                        (format!("must run: {why}"), format!(" (≤ {:.2e} particle-steps, ≤ {})", s.particle_steps, fmt_secs(s.particle_steps / tp)))
+                        (
+                            format!("must run: {why}"),
+                            format!(
+                                " (≤ {:.2e} particle-steps, ≤ {})",
+                                s.particle_steps,
+                                fmt_secs(s.particle_steps / tp)
+                            ),
+                        )
                     }
                 };
-                println!("  {:>3}  {:<32} {:.12}  {txt}{cost}", s.index, s.label, s.sim_key);
+                println!(
+                    "  {:>3}  {:<32} {:.12}  {txt}{cost}",
+                    s.index, s.label, s.sim_key
+                );
             }
             let par = jobs.min(n_todo.max(1)) as f64;
             println!(
@@ -271,10 +306,16 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
         }
         Command::Report { manifest, strict } => {
             let plan = Plan::load(&manifest)?;
-            let (dir, missing) = runner::report_study(&plan, &cache, &cli.reports_dir, strict, true).map_err(run_err)?;
+            let (dir, missing) =
+                runner::report_study(&plan, &cache, &cli.reports_dir, strict, true)
+                    .map_err(run_err)?;
             println!("wrote {}", dir.display());
             if !missing.is_empty() {
-                println!("missing (run `granstudy run {}`): {}", manifest.display(), missing.join(", "));
+                println!(
+                    "missing (run `granstudy run {}`): {}",
+                    manifest.display(),
+                    missing.join(", ")
+                );
             }
             Ok(())
         }
@@ -286,7 +327,12 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
         Command::Theory { nu, t, e, json } => {
             // TODO(report helper): print crate::theory::kinetic::cli_report(nu, t, e, json) once merged.
             let _ = (nu, t, e, json);
-            Err(Failure { code: 1, msg: "`granstudy theory` is not available in this build yet (kinetic theory pending)".into() })
+            Err(Failure {
+                code: 1,
+                msg:
+                    "`granstudy theory` is not available in this build yet (kinetic theory pending)"
+                        .into(),
+            })
         }
         Command::Slurm { manifest, submit } => {
             let _ = (manifest, submit);
@@ -297,8 +343,18 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
 
 fn spec_label(m: &cache::Meta) -> String {
     let s = &m.spec;
-    let g = |a: &str, b: &str| s.get(a).and_then(|x| x.get(b)).map(|v| v.to_string().trim_matches('"').to_string()).unwrap_or_default();
-    format!("theta_deg={} H={} bc={}", g("scene", "theta_deg"), g("scene", "H"), g("scene", "bc"))
+    let g = |a: &str, b: &str| {
+        s.get(a)
+            .and_then(|x| x.get(b))
+            .map(|v| v.to_string().trim_matches('"').to_string())
+            .unwrap_or_default()
+    };
+    format!(
+        "theta_deg={} H={} bc={}",
+        g("scene", "theta_deg"),
+        g("scene", "H"),
+        g("scene", "bc")
+    )
 }
 
 fn cache_cmd(cache: &Cache, action: CacheAction) -> Result<(), Failure> {
@@ -309,11 +365,28 @@ fn cache_cmd(cache: &Cache, action: CacheAction) -> Result<(), Failure> {
             for e in &es {
                 total += e.bytes;
                 match &e.meta {
-                    Some(m) => println!("{:<8} {:.16}  {:>8.2} MB  {:>8.1} s  {}", e.stage.dir(), e.key, e.bytes as f64 / 1e6, m.wall_s, spec_label(m)),
-                    None => println!("{:<8} {:.16}  {:>8.2} MB  (no meta.json: incomplete or corrupt)", e.stage.dir(), e.key, e.bytes as f64 / 1e6),
+                    Some(m) => println!(
+                        "{:<8} {:.16}  {:>8.2} MB  {:>8.1} s  {}",
+                        e.stage.dir(),
+                        e.key,
+                        e.bytes as f64 / 1e6,
+                        m.wall_s,
+                        spec_label(m)
+                    ),
+                    None => println!(
+                        "{:<8} {:.16}  {:>8.2} MB  (no meta.json: incomplete or corrupt)",
+                        e.stage.dir(),
+                        e.key,
+                        e.bytes as f64 / 1e6
+                    ),
                 }
             }
-            println!("{} entries, {:.1} MB in {}", es.len(), total as f64 / 1e6, cache.root.display());
+            println!(
+                "{} entries, {:.1} MB in {}",
+                es.len(),
+                total as f64 / 1e6,
+                cache.root.display()
+            );
             Ok(())
         }
         CacheAction::Verify => {
@@ -326,11 +399,21 @@ fn cache_cmd(cache: &Cache, action: CacheAction) -> Result<(), Failure> {
             if bad.is_empty() {
                 Ok(())
             } else {
-                Err(Failure { code: 1, msg: format!("{} corrupt cache entr(y/ies); `granstudy run` recomputes them", bad.len()) })
+                Err(Failure {
+                    code: 1,
+                    msg: format!(
+                        "{} corrupt cache entr(y/ies); `granstudy run` recomputes them",
+                        bad.len()
+                    ),
+                })
             }
         }
         CacheAction::Gc { manifests, dry_run } => {
-            let manifests = if manifests.is_empty() { studies_in(Path::new("studies")) } else { manifests };
+            let manifests = if manifests.is_empty() {
+                studies_in(Path::new("studies"))
+            } else {
+                manifests
+            };
             if manifests.is_empty() {
                 return Err(Failure { code: 2, msg: "cache gc: no manifest given and none in studies/: refusing to remove everything".into() });
             }
@@ -346,13 +429,23 @@ fn cache_cmd(cache: &Cache, action: CacheAction) -> Result<(), Failure> {
             if dry_run {
                 for e in cache.entries() {
                     if !keep.contains(&(e.stage, e.key.clone())) {
-                        println!("would remove {} {} ({:.2} MB)", e.stage.dir(), e.key, e.bytes as f64 / 1e6);
+                        println!(
+                            "would remove {} {} ({:.2} MB)",
+                            e.stage.dir(),
+                            e.key,
+                            e.bytes as f64 / 1e6
+                        );
                     }
                 }
                 return Ok(());
             }
             let (removed, bytes) = cache.gc(&keep)?;
-            println!("removed {} entr(y/ies), {:.1} MB; kept the points of {} manifest(s)", removed.len(), bytes as f64 / 1e6, manifests.len());
+            println!(
+                "removed {} entr(y/ies), {:.1} MB; kept the points of {} manifest(s)",
+                removed.len(),
+                bytes as f64 / 1e6,
+                manifests.len()
+            );
             Ok(())
         }
     }
@@ -360,7 +453,12 @@ fn cache_cmd(cache: &Cache, action: CacheAction) -> Result<(), Failure> {
 
 fn studies_in(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map(|rd| rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "toml")).collect())
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+                .collect()
+        })
         .unwrap_or_default();
     v.sort();
     v

@@ -13,25 +13,139 @@ fn parse(body: &str) -> Result<Manifest, ManifestError> {
 fn manifest_mistakes_are_located_and_explained() {
     // (case, manifest body after the [study] header, line, key, words the message must contain)
     let cases: &[(&str, &str, usize, &str, &[&str])] = &[
-        ("unknown key", "[scene]\nthetta_deg = 22.0\n", 4, "scene.thetta_deg", &["unknown field", "theta_deg"]),
-        ("unknown section", "[scenery]\nH = 3\n", 3, "scenery", &["unknown field"]),
-        ("wrong type", "[scene]\nH = \"fifty\"\n", 4, "scene.H", &["invalid type"]),
-        ("theta 95", "[scene]\ntheta_deg = 95.0\n", 4, "scene.theta_deg", &["95", "(0, 90)"]),
-        ("negative H", "[scene]\nH = -5\n", 4, "scene.H", &["-5", "(0, 100000]"]),
-        ("two dampings", "[model]\nrestitution = 0.9\ngamma_n = 50.0\n", 5, "model.gamma_n", &["not both"]),
-        ("restitution > 1", "[model]\nrestitution = 1.5\n", 4, "model.restitution", &["(0, 1]"]),
-        ("bad bc", "[scene]\nbc = \"BC3\"\n", 4, "scene.bc", &["BC1", "BC2"]),
-        ("odd L for BC1", "[scene]\nL = 21.0\n", 4, "scene.L", &["multiple", "2"]),
-        ("bad transient", "[run]\ntransient = \"soon\"\n", 4, "run.transient", &["auto"]),
-        ("dy not multiple", "[measure]\ndy = 0.3\n", 4, "measure.dy", &["multiple", "0.25"]),
-        ("sample_dt not multiple of dt", "[run]\ndt = 3e-4\n", 3, "run.sample_dt", &["multiple", "0.0003"]),
-        ("empty grid", "[grid]\n\"scene.H\" = []\n", 4, "scene.H", &["empty"]),
-        ("grid unknown parameter", "[grid]\n\"scene.depth\" = [1.0]\n", 4, "scene.depth", &["unknown parameter"]),
-        ("grid unknown section", "[grid]\n\"study.name\" = [\"a\"]\n", 4, "study.name", &["section"]),
-        ("grid wrong type", "[grid]\n\"scene.H\" = [\n  50,\n  \"x\",\n]\n", 6, "scene.H", &["invalid type", "x"]),
-        ("grid value out of range", "[grid]\n\"scene.theta_deg\" = [20.0,\n 95.0]\n", 5, "scene.theta_deg", &["95", "(0, 90)", "grid value"]),
-        ("grid not a list", "[grid]\n\"scene.H\" = 50\n", 4, "scene.H", &["list"]),
-        ("exclude non-axis", "[grid]\n\"scene.H\" = [10, 20]\nexclude = [{ \"scene.bc\" = \"BC1\" }]\n", 5, "scene.bc", &["exclude", "grid axes"]),
+        (
+            "unknown key",
+            "[scene]\nthetta_deg = 22.0\n",
+            4,
+            "scene.thetta_deg",
+            &["unknown field", "theta_deg"],
+        ),
+        (
+            "unknown section",
+            "[scenery]\nH = 3\n",
+            3,
+            "scenery",
+            &["unknown field"],
+        ),
+        (
+            "wrong type",
+            "[scene]\nH = \"fifty\"\n",
+            4,
+            "scene.H",
+            &["invalid type"],
+        ),
+        (
+            "theta 95",
+            "[scene]\ntheta_deg = 95.0\n",
+            4,
+            "scene.theta_deg",
+            &["95", "(0, 90)"],
+        ),
+        (
+            "negative H",
+            "[scene]\nH = -5\n",
+            4,
+            "scene.H",
+            &["-5", "(0, 100000]"],
+        ),
+        (
+            "two dampings",
+            "[model]\nrestitution = 0.9\ngamma_n = 50.0\n",
+            5,
+            "model.gamma_n",
+            &["not both"],
+        ),
+        (
+            "restitution > 1",
+            "[model]\nrestitution = 1.5\n",
+            4,
+            "model.restitution",
+            &["(0, 1]"],
+        ),
+        (
+            "bad bc",
+            "[scene]\nbc = \"BC3\"\n",
+            4,
+            "scene.bc",
+            &["BC1", "BC2"],
+        ),
+        (
+            "odd L for BC1",
+            "[scene]\nL = 21.0\n",
+            4,
+            "scene.L",
+            &["multiple", "2"],
+        ),
+        (
+            "bad transient",
+            "[run]\ntransient = \"soon\"\n",
+            4,
+            "run.transient",
+            &["auto"],
+        ),
+        (
+            "dy not multiple",
+            "[measure]\ndy = 0.3\n",
+            4,
+            "measure.dy",
+            &["multiple", "0.25"],
+        ),
+        (
+            "sample_dt not multiple of dt",
+            "[run]\ndt = 3e-4\n",
+            3,
+            "run.sample_dt",
+            &["multiple", "0.0003"],
+        ),
+        (
+            "empty grid",
+            "[grid]\n\"scene.H\" = []\n",
+            4,
+            "scene.H",
+            &["empty"],
+        ),
+        (
+            "grid unknown parameter",
+            "[grid]\n\"scene.depth\" = [1.0]\n",
+            4,
+            "scene.depth",
+            &["unknown parameter"],
+        ),
+        (
+            "grid unknown section",
+            "[grid]\n\"study.name\" = [\"a\"]\n",
+            4,
+            "study.name",
+            &["section"],
+        ),
+        (
+            "grid wrong type",
+            "[grid]\n\"scene.H\" = [\n  50,\n  \"x\",\n]\n",
+            6,
+            "scene.H",
+            &["invalid type", "x"],
+        ),
+        (
+            "grid value out of range",
+            "[grid]\n\"scene.theta_deg\" = [20.0,\n 95.0]\n",
+            5,
+            "scene.theta_deg",
+            &["95", "(0, 90)", "grid value"],
+        ),
+        (
+            "grid not a list",
+            "[grid]\n\"scene.H\" = 50\n",
+            4,
+            "scene.H",
+            &["list"],
+        ),
+        (
+            "exclude non-axis",
+            "[grid]\n\"scene.H\" = [10, 20]\nexclude = [{ \"scene.bc\" = \"BC1\" }]\n",
+            5,
+            "scene.bc",
+            &["exclude", "grid axes"],
+        ),
         ("syntax error", "[scene]\nH = = 3\n", 4, "(document)", &[]),
     ];
     for (name, body, line, key, words) in cases {
@@ -40,9 +154,19 @@ fn manifest_mistakes_are_located_and_explained() {
             Err(e) => e,
         };
         let msg = err.to_string();
-        assert!(msg.starts_with("studies/bad.toml:"), "case `{name}`: no file in `{msg}`");
-        assert_eq!(err.line(), Some(*line), "case `{name}`: wrong line in `{msg}`");
-        assert!(msg.contains(&format!("`{key}`")), "case `{name}`: key `{key}` not named in `{msg}`");
+        assert!(
+            msg.starts_with("studies/bad.toml:"),
+            "case `{name}`: no file in `{msg}`"
+        );
+        assert_eq!(
+            err.line(),
+            Some(*line),
+            "case `{name}`: wrong line in `{msg}`"
+        );
+        assert!(
+            msg.contains(&format!("`{key}`")),
+            "case `{name}`: key `{key}` not named in `{msg}`"
+        );
         for w in *words {
             assert!(msg.contains(w), "case `{name}`: `{w}` missing from `{msg}`");
         }
@@ -52,11 +176,18 @@ fn manifest_mistakes_are_located_and_explained() {
 #[test]
 fn missing_name_and_bad_name_are_errors() {
     let e = Manifest::parse(Path::new("m.toml"), "[scene]\nH = 5\n".into()).unwrap_err();
-    assert!(e.to_string().contains("`study`") && e.to_string().contains("missing field"), "{e}");
-    let e = Manifest::parse(Path::new("m.toml"), "[study]\ndescription = \"x\"\n".into()).unwrap_err();
+    assert!(
+        e.to_string().contains("`study`") && e.to_string().contains("missing field"),
+        "{e}"
+    );
+    let e =
+        Manifest::parse(Path::new("m.toml"), "[study]\ndescription = \"x\"\n".into()).unwrap_err();
     assert!(e.to_string().contains("`study.name`"), "{e}");
     let e = Manifest::parse(Path::new("m.toml"), "[study]\nname = \"a/b\"\n".into()).unwrap_err();
-    assert!(e.to_string().contains("`study.name`") && e.line() == Some(2), "{e}");
+    assert!(
+        e.to_string().contains("`study.name`") && e.line() == Some(2),
+        "{e}"
+    );
 }
 
 #[test]

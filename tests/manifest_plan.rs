@@ -4,11 +4,17 @@ use granstudy::study::{Coord, Manifest, Plan, RunSpec};
 use std::path::Path;
 
 fn plan(text: &str) -> Plan {
-    Plan::from_manifest(Manifest::parse(Path::new("t.toml"), text.to_string()).expect("valid manifest"))
+    Plan::from_manifest(
+        Manifest::parse(Path::new("t.toml"), text.to_string()).expect("valid manifest"),
+    )
 }
 
 fn coord(p: &granstudy::study::Point, path: &str) -> Coord {
-    p.coords.iter().find(|(k, _)| k == path).map(|(_, c)| c.clone()).expect("coord")
+    p.coords
+        .iter()
+        .find(|(k, _)| k == path)
+        .map(|(_, c)| c.clone())
+        .expect("coord")
 }
 
 #[test]
@@ -29,19 +35,33 @@ include = [{ "scene.H" = 40, "scene.theta_deg" = 25.0 }, { "scene.bc" = "BC2", "
         .points
         .iter()
         .map(|pt| {
-            let Coord::Str(bc) = coord(pt, "scene.bc") else { panic!() };
-            let Coord::F64(h) = coord(pt, "scene.H") else { panic!() };
+            let Coord::Str(bc) = coord(pt, "scene.bc") else {
+                panic!()
+            };
+            let Coord::F64(h) = coord(pt, "scene.H") else {
+                panic!()
+            };
             (bc, h)
         })
         .collect();
-    let want: Vec<(String, f64)> = [("BC2", 10.0), ("BC2", 20.0), ("BC2", 30.0), ("BC1", 10.0), ("BC1", 30.0), ("BC1", 40.0)]
-        .iter()
-        .map(|(b, h)| (b.to_string(), *h))
-        .collect();
+    let want: Vec<(String, f64)> = [
+        ("BC2", 10.0),
+        ("BC2", 20.0),
+        ("BC2", 30.0),
+        ("BC1", 10.0),
+        ("BC1", 30.0),
+        ("BC1", 40.0),
+    ]
+    .iter()
+    .map(|(b, h)| (b.to_string(), *h))
+    .collect();
     // The second include duplicates point 0 and is dropped; the first takes bc from the base (BC1).
     assert_eq!(got, want);
     assert_eq!(p.points[5].spec.scene.theta_deg, 25.0);
-    assert_eq!(p.points.iter().map(|x| x.index).collect::<Vec<_>>(), (0..6).collect::<Vec<_>>());
+    assert_eq!(
+        p.points.iter().map(|x| x.index).collect::<Vec<_>>(),
+        (0..6).collect::<Vec<_>>()
+    );
     // Contract coordinates come first, then other axes.
     let names: Vec<&str> = p.points[0].coords.iter().map(|(k, _)| k.as_str()).collect();
     assert_eq!(names, ["scene.theta_deg", "scene.H", "scene.bc"]);
@@ -58,7 +78,11 @@ fn restitution_and_gamma_n_are_both_resolved() {
     let p = plan("[study]\nname = \"r\"\n[model]\ngamma_n = 50.0\n");
     let m = &p.points[0].spec.model;
     // PHYSICS.md: γ_n = 50 gives e = 0.883 (quoted to 3 digits).
-    assert!((m.restitution - 0.883).abs() < 0.0005, "e = {}", m.restitution);
+    assert!(
+        (m.restitution - 0.883).abs() < 0.0005,
+        "e = {}",
+        m.restitution
+    );
     assert_eq!(m.gamma_n, 50.0);
     // Default: the paper's e_p = 0.92.
     let p = plan("[study]\nname = \"r\"\n");
@@ -96,15 +120,33 @@ fn canonical_json_is_sorted_and_round_trips() {
 fn keys_depend_on_what_changes_each_stage() {
     let base = "[study]\nname = \"k\"\n";
     let a = plan(base).points[0].spec.clone();
-    let same = plan(&format!("{base}[scene]\nH = 50.0\n")).points[0].spec.clone();
-    let other_study = plan("[study]\nname = \"other\"\ndescription = \"x\"\n[report]\ndensity_tol = 0.1\n").points[0].spec.clone();
-    let dy = plan(&format!("{base}[measure]\ndy = 0.5\n")).points[0].spec.clone();
-    let h = plan(&format!("{base}[scene]\nH = 51\n")).points[0].spec.clone();
+    let same = plan(&format!("{base}[scene]\nH = 50.0\n")).points[0]
+        .spec
+        .clone();
+    let other_study =
+        plan("[study]\nname = \"other\"\ndescription = \"x\"\n[report]\ndensity_tol = 0.1\n")
+            .points[0]
+            .spec
+            .clone();
+    let dy = plan(&format!("{base}[measure]\ndy = 0.5\n")).points[0]
+        .spec
+        .clone();
+    let h = plan(&format!("{base}[scene]\nH = 51\n")).points[0]
+        .spec
+        .clone();
     let ka = cache::sim_key(&a);
     assert_eq!(ka.len(), 64);
     assert_eq!(ka, cache::sim_key(&same), "H = 50 and 50.0 are one run");
-    assert_eq!(ka, cache::sim_key(&other_study), "study and report settings do not enter the key");
-    assert_eq!(ka, cache::sim_key(&dy), "profile settings do not change the simulation");
+    assert_eq!(
+        ka,
+        cache::sim_key(&other_study),
+        "study and report settings do not enter the key"
+    );
+    assert_eq!(
+        ka,
+        cache::sim_key(&dy),
+        "profile settings do not change the simulation"
+    );
     assert_ne!(cache::profile_key(&ka, &a), cache::profile_key(&ka, &dy));
     assert_ne!(ka, cache::sim_key(&h));
 }

@@ -7,7 +7,8 @@ use std::time::{Duration, Instant};
 const BIN: &str = env!("CARGO_BIN_EXE_granstudy");
 
 fn smoke_text() -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/smoke.toml")).unwrap()
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/smoke.toml"))
+        .unwrap()
 }
 
 struct Env {
@@ -25,7 +26,9 @@ impl Env {
     }
     fn cmd(&self, args: &[&str]) -> Command {
         let mut c = Command::new(BIN);
-        c.current_dir(self.path()).args(args).env_remove("GRANSTUDY_FINGERPRINT_SALT");
+        c.current_dir(self.path())
+            .args(args)
+            .env_remove("GRANSTUDY_FINGERPRINT_SALT");
         c
     }
     fn run(&self, args: &[&str]) -> Output {
@@ -33,7 +36,11 @@ impl Env {
     }
     fn ok(&self, args: &[&str]) -> String {
         let o = self.run(args);
-        let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
         assert!(o.status.success(), "granstudy {args:?} failed:\n{text}");
         text
     }
@@ -61,10 +68,21 @@ fn entries(stage_dir: &Path) -> Vec<PathBuf> {
 
 /// (simulated, profiled, reused) from the run's summary line.
 fn counts(out: &str) -> (usize, usize, usize) {
-    let line = out.lines().find(|l| l.starts_with("study ")).unwrap_or_else(|| panic!("no summary line in:\n{out}"));
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("study "))
+        .unwrap_or_else(|| panic!("no summary line in:\n{out}"));
     let num = |word: &str| -> usize {
-        let i = line.find(word).unwrap_or_else(|| panic!("`{word}` not in `{line}`"));
-        line[..i].trim_end().rsplit(' ').next().unwrap().parse().unwrap()
+        let i = line
+            .find(word)
+            .unwrap_or_else(|| panic!("`{word}` not in `{line}`"));
+        line[..i]
+            .trim_end()
+            .rsplit(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
     };
     (num(" simulated"), num(" profiled"), num(" reused"))
 }
@@ -79,7 +97,12 @@ fn smoke_incremental_runs() {
     assert!(env.path().join("reports/smoke/series.parquet").is_file());
     assert_eq!(env.sim_entries().len(), 2);
     for e in env.sim_entries() {
-        for f in ["samples.parquet", "series.parquet", "snapshots.parquet", "meta.json"] {
+        for f in [
+            "samples.parquet",
+            "series.parquet",
+            "snapshots.parquet",
+            "meta.json",
+        ] {
             assert!(e.join(f).is_file(), "{} lacks {f}", e.display());
         }
     }
@@ -93,7 +116,9 @@ fn smoke_incremental_runs() {
     let plan = env.ok(&["plan", "study.toml"]);
     assert_eq!(plan.matches("  cached").count(), 2, "{plan}");
     // Study and report settings change no result.
-    let edited = smoke_text().replace("description = ", "description = \"edited\" #").replace("[model]", "[report]\ndensity_tol = 0.05\n\n[model]");
+    let edited = smoke_text()
+        .replace("description = ", "description = \"edited\" #")
+        .replace("[model]", "[report]\ndensity_tol = 0.05\n\n[model]");
     env.write_manifest(&edited);
     let out = env.ok(&["run", "study.toml", "--no-report", "--plain"]);
     assert_eq!(counts(&out), (0, 0, 2), "{out}");
@@ -105,14 +130,36 @@ fn smoke_incremental_runs() {
     let grown = smoke_text().replace("[22.0, 24.0]", "[22.0, 24.0, 26.0]");
     env.write_manifest(&grown);
     let plan = env.ok(&["plan", "study.toml"]);
-    assert!(plan.contains("must run: changed parameter vs nearest cached run: scene.theta_deg"), "{plan}");
+    assert!(
+        plan.contains("must run: changed parameter vs nearest cached run: scene.theta_deg"),
+        "{plan}"
+    );
     let out = env.ok(&["run", "study.toml", "--no-report", "--plain"]);
     assert_eq!(counts(&out), (1, 1, 2), "{out}");
     // A changed engine fingerprint recomputes everything (the salt stands in for a code change).
-    let plan = String::from_utf8_lossy(&env.cmd(&["plan", "study.toml"]).env("GRANSTUDY_FINGERPRINT_SALT", "x").output().unwrap().stdout).to_string();
-    assert_eq!(plan.matches("engine fingerprint changed").count(), 3, "{plan}");
-    let o = env.cmd(&["run", "study.toml", "--no-report", "--plain"]).env("GRANSTUDY_FINGERPRINT_SALT", "x").output().unwrap();
-    let out = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let plan = String::from_utf8_lossy(
+        &env.cmd(&["plan", "study.toml"])
+            .env("GRANSTUDY_FINGERPRINT_SALT", "x")
+            .output()
+            .unwrap()
+            .stdout,
+    )
+    .to_string();
+    assert_eq!(
+        plan.matches("engine fingerprint changed").count(),
+        3,
+        "{plan}"
+    );
+    let o = env
+        .cmd(&["run", "study.toml", "--no-report", "--plain"])
+        .env("GRANSTUDY_FINGERPRINT_SALT", "x")
+        .output()
+        .unwrap();
+    let out = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(o.status.success(), "{out}");
     assert_eq!(counts(&out), (3, 3, 0), "{out}");
 }
@@ -121,10 +168,21 @@ fn smoke_incremental_runs() {
 fn fingerprints_exclude_report_cli_and_docs() {
     // The stage fingerprints (build.rs) hash only engine and measurement sources (+ simulate.rs);
     // so a change under src/report, src/cli.rs or docs cannot change any cache key.
-    let b = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("build.rs")).unwrap();
+    let b =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("build.rs")).unwrap();
     let stages = &b[b.find("const STAGES").unwrap()..b.find("fn collect").unwrap()];
-    for bad in ["src/report", "src/cli", "docs", "src/theory", "src/cache", "src/store"] {
-        assert!(!stages.contains(bad), "{bad} is part of a stage fingerprint");
+    for bad in [
+        "src/report",
+        "src/cli",
+        "docs",
+        "src/theory",
+        "src/cache",
+        "src/store",
+    ] {
+        assert!(
+            !stages.contains(bad),
+            "{bad} is part of a stage fingerprint"
+        );
     }
     assert!(stages.contains("src/dem") && stages.contains("src/measure"));
 }
@@ -132,11 +190,25 @@ fn fingerprints_exclude_report_cli_and_docs() {
 #[test]
 fn concurrent_runs_compute_each_point_once() {
     let env = Env::new(&smoke_text());
-    let spawn = || env.cmd(&["run", "study.toml", "--jobs", "1", "--no-report", "--plain"]).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let spawn = || {
+        env.cmd(&["run", "study.toml", "--jobs", "1", "--no-report", "--plain"])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
     let (a, b) = (spawn(), spawn());
     let (oa, ob) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
-    let ta = format!("{}{}", String::from_utf8_lossy(&oa.stdout), String::from_utf8_lossy(&oa.stderr));
-    let tb = format!("{}{}", String::from_utf8_lossy(&ob.stdout), String::from_utf8_lossy(&ob.stderr));
+    let ta = format!(
+        "{}{}",
+        String::from_utf8_lossy(&oa.stdout),
+        String::from_utf8_lossy(&oa.stderr)
+    );
+    let tb = format!(
+        "{}{}",
+        String::from_utf8_lossy(&ob.stdout),
+        String::from_utf8_lossy(&ob.stderr)
+    );
     assert!(oa.status.success(), "{ta}");
     assert!(ob.status.success(), "{tb}");
     let (sa, _, ra) = counts(&ta);
@@ -159,12 +231,29 @@ fn corrupt_entry_is_detected_and_recomputed() {
     bytes[mid] ^= 0xff;
     std::fs::write(&victim, &bytes).unwrap();
     let o = env.run(&["cache", "verify"]);
-    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    assert!(!o.status.success(), "verify must fail on a corrupt entry:\n{text}");
-    assert!(text.contains("CORRUPT sim") && text.contains("series.parquet"), "{text}");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        !o.status.success(),
+        "verify must fail on a corrupt entry:\n{text}"
+    );
+    assert!(
+        text.contains("CORRUPT sim") && text.contains("series.parquet"),
+        "{text}"
+    );
     let out = env.ok(&["run", "study.toml", "--no-report", "--plain"]);
-    assert!(out.contains("corrupt"), "run must say it found a corrupt entry:\n{out}");
-    assert_eq!(counts(&out).0, 1, "only the corrupt simulation is recomputed:\n{out}");
+    assert!(
+        out.contains("corrupt"),
+        "run must say it found a corrupt entry:\n{out}"
+    );
+    assert_eq!(
+        counts(&out).0,
+        1,
+        "only the corrupt simulation is recomputed:\n{out}"
+    );
     assert!(env.ok(&["cache", "verify"]).contains("0 corrupt"));
     // A truncated meta.json: the entry is incomplete, never used.
     let meta = env.sim_entries()[1].join("meta.json");
@@ -177,21 +266,43 @@ fn corrupt_entry_is_detected_and_recomputed() {
 #[test]
 fn interrupted_run_leaves_no_partial_entry() {
     // A longer single point so that the signal arrives mid-run.
-    let text = smoke_text().replace("average = 4.0", "average = 400.0").replace("[22.0, 24.0]", "[22.0]");
+    let text = smoke_text()
+        .replace("average = 4.0", "average = 400.0")
+        .replace("[22.0, 24.0]", "[22.0]");
     let env = Env::new(&text);
-    let child = env.cmd(&["run", "study.toml", "--no-report", "--plain"]).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let child = env
+        .cmd(&["run", "study.toml", "--no-report", "--plain"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     std::thread::sleep(Duration::from_millis(1500));
-    let st = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    let st = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
     assert!(st.success());
     let o = child.wait_with_output().unwrap();
-    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert_eq!(o.status.code(), Some(130), "{text}");
     assert!(text.contains("interrupted"), "{text}");
     assert!(env.sim_entries().is_empty(), "no entry may look complete");
     // No temporary directory is left either.
-    for sh in std::fs::read_dir(env.path().join("cache/sim")).into_iter().flatten().flatten() {
+    for sh in std::fs::read_dir(env.path().join("cache/sim"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
         for e in std::fs::read_dir(sh.path()).unwrap().flatten() {
-            assert!(!e.file_name().to_string_lossy().starts_with(".tmp-"), "left {}", e.path().display());
+            assert!(
+                !e.file_name().to_string_lossy().starts_with(".tmp-"),
+                "left {}",
+                e.path().display()
+            );
         }
     }
 }
@@ -203,7 +314,11 @@ fn cache_ls_and_gc() {
     let ls = env.ok(&["cache", "ls"]);
     assert!(ls.contains("4 entries"), "{ls}");
     // Keep only point 0: a manifest with one grid value.
-    std::fs::write(env.path().join("one.toml"), smoke_text().replace("[22.0, 24.0]", "[22.0]")).unwrap();
+    std::fs::write(
+        env.path().join("one.toml"),
+        smoke_text().replace("[22.0, 24.0]", "[22.0]"),
+    )
+    .unwrap();
     let gc = env.ok(&["cache", "gc", "one.toml"]);
     assert!(gc.contains("removed 2"), "{gc}");
     let out = env.ok(&["run", "one.toml", "--no-report", "--plain"]);
@@ -217,7 +332,10 @@ fn cli_errors_are_one_line_and_nonzero() {
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(err.contains("study.toml:4") && err.contains("scene.theta_deg"), "{err}");
+    assert!(
+        err.contains("study.toml:4") && err.contains("scene.theta_deg"),
+        "{err}"
+    );
     let o = env.run(&["report", "nonexistent.toml"]);
     assert!(!o.status.success());
     let o = env.run(&["run", "study.toml", "--point", "7"]);

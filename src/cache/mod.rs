@@ -26,13 +26,19 @@ use std::sync::atomic::{AtomicU64, Ordering};
 #[derive(Debug, thiserror::Error)]
 pub enum CacheError {
     #[error("cache {path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("cache entry {path}: {msg}")]
     Bad { path: String, msg: String },
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CacheError + '_ {
-    move |source| CacheError::Io { path: path.display().to_string(), source }
+    move |source| CacheError::Io {
+        path: path.display().to_string(),
+        source,
+    }
 }
 
 /// Lowercase hex of bytes (sha2 0.11 digests do not format with `{:x}`).
@@ -139,7 +145,10 @@ fn sha256_file(path: &Path) -> Result<FileSum, CacheError> {
         n_total += n as u64;
         h.update(&buf[..n]);
     }
-    Ok(FileSum { sha256: hex(&h.finalize()), bytes: n_total })
+    Ok(FileSum {
+        sha256: hex(&h.finalize()),
+        bytes: n_total,
+    })
 }
 
 /// Host name, for the record.
@@ -227,16 +236,24 @@ impl Cache {
 
     /// Check `meta.json` and the files it lists.
     fn verify_dir(dir: &Path, key: &str) -> Result<Meta, String> {
-        let text = std::fs::read_to_string(dir.join("meta.json")).map_err(|e| format!("meta.json: {e}"))?;
-        let meta: Meta = serde_json::from_str(&text).map_err(|e| format!("meta.json is not valid: {e}"))?;
+        let text = std::fs::read_to_string(dir.join("meta.json"))
+            .map_err(|e| format!("meta.json: {e}"))?;
+        let meta: Meta =
+            serde_json::from_str(&text).map_err(|e| format!("meta.json is not valid: {e}"))?;
         if meta.key != key {
-            return Err(format!("meta.json names key {} but the entry is {key}", meta.key));
+            return Err(format!(
+                "meta.json names key {} but the entry is {key}",
+                meta.key
+            ));
         }
         for (name, sum) in &meta.files {
             let p = dir.join(name);
             let got = sha256_file(&p).map_err(|e| e.to_string())?;
             if got.bytes != sum.bytes {
-                return Err(format!("{name}: {} bytes, meta.json says {}", got.bytes, sum.bytes));
+                return Err(format!(
+                    "{name}: {} bytes, meta.json says {}",
+                    got.bytes, sum.bytes
+                ));
             }
             if got.sha256 != sum.sha256 {
                 return Err(format!("{name}: checksum mismatch (corrupt)"));
@@ -249,14 +266,23 @@ impl Cache {
         let shard = self.shard(stage, key);
         std::fs::create_dir_all(&shard).map_err(io(&shard))?;
         let p = self.lock_path(stage, key);
-        std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&p).map_err(io(&p))
+        std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&p)
+            .map_err(io(&p))
     }
 
     /// Take the entry's lock if free; `None` when another process (or thread) holds it.
     pub fn try_lock(&self, stage: Stage, key: &str) -> Result<Option<EntryLock>, CacheError> {
         let f = self.open_lock(stage, key)?;
         match f.try_lock() {
-            Ok(()) => Ok(Some(EntryLock { _file: f, stage, key: key.into() })),
+            Ok(()) => Ok(Some(EntryLock {
+                _file: f,
+                stage,
+                key: key.into(),
+            })),
             Err(std::fs::TryLockError::WouldBlock) => Ok(None),
             Err(std::fs::TryLockError::Error(e)) => Err(io(&self.lock_path(stage, key))(e)),
         }
@@ -266,13 +292,19 @@ impl Cache {
     pub fn lock(&self, stage: Stage, key: &str) -> Result<EntryLock, CacheError> {
         let f = self.open_lock(stage, key)?;
         f.lock().map_err(io(&self.lock_path(stage, key)))?;
-        Ok(EntryLock { _file: f, stage, key: key.into() })
+        Ok(EntryLock {
+            _file: f,
+            stage,
+            key: key.into(),
+        })
     }
 
     /// Is someone computing this entry now? (Does not create anything when no lock file exists.)
     pub fn is_locked(&self, stage: Stage, key: &str) -> bool {
         let p = self.lock_path(stage, key);
-        let Ok(f) = std::fs::OpenOptions::new().write(true).open(&p) else { return false };
+        let Ok(f) = std::fs::OpenOptions::new().write(true).open(&p) else {
+            return false;
+        };
         matches!(f.try_lock(), Err(std::fs::TryLockError::WouldBlock))
     }
 
@@ -292,7 +324,11 @@ impl Cache {
         let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
         let dir = shard.join(format!("{prefix}{}-{n}", std::process::id()));
         std::fs::create_dir_all(&dir).map_err(io(&dir))?;
-        Ok(TempEntry { dir, fin: self.entry_dir(lock.stage, &lock.key), committed: false })
+        Ok(TempEntry {
+            dir,
+            fin: self.entry_dir(lock.stage, &lock.key),
+            committed: false,
+        })
     }
 
     /// Finish an entry: checksum every file, write `meta.json` last, rename into place.
@@ -314,7 +350,10 @@ impl Cache {
         }
         meta.files = files;
         let mp = tmp.dir.join("meta.json");
-        let text = serde_json::to_string_pretty(&meta).map_err(|e| CacheError::Bad { path: mp.display().to_string(), msg: e.to_string() })?;
+        let text = serde_json::to_string_pretty(&meta).map_err(|e| CacheError::Bad {
+            path: mp.display().to_string(),
+            msg: e.to_string(),
+        })?;
         {
             use std::io::Write;
             let mut f = File::create(&mp).map_err(io(&mp))?;
@@ -323,7 +362,9 @@ impl Cache {
         }
         if tmp.fin.exists() {
             // A corrupt entry (we hold the lock): move it aside, then delete.
-            let trash = tmp.fin.with_extension(format!("trash-{}", std::process::id()));
+            let trash = tmp
+                .fin
+                .with_extension(format!("trash-{}", std::process::id()));
             std::fs::rename(&tmp.fin, &trash).map_err(io(&tmp.fin))?;
             let _ = std::fs::remove_dir_all(&trash);
         }
@@ -353,21 +394,45 @@ impl Cache {
         let mut out = Vec::new();
         for stage in Stage::ALL {
             let sd = self.root.join(stage.dir());
-            let Ok(shards) = std::fs::read_dir(&sd) else { continue };
-            let mut shards: Vec<_> = shards.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect();
+            let Ok(shards) = std::fs::read_dir(&sd) else {
+                continue;
+            };
+            let mut shards: Vec<_> = shards
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| p.is_dir())
+                .collect();
             shards.sort();
             for sh in shards {
-                let Ok(rd) = std::fs::read_dir(&sh) else { continue };
-                let mut dirs: Vec<_> = rd.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect();
+                let Ok(rd) = std::fs::read_dir(&sh) else {
+                    continue;
+                };
+                let mut dirs: Vec<_> = rd
+                    .flatten()
+                    .map(|e| e.path())
+                    .filter(|p| p.is_dir())
+                    .collect();
                 dirs.sort();
                 for d in dirs {
-                    let key = d.file_name().unwrap_or_default().to_string_lossy().to_string();
+                    let key = d
+                        .file_name()
+                        .unwrap_or_default()
+                        .to_string_lossy()
+                        .to_string();
                     if key.starts_with('.') || key.contains('.') {
                         continue;
                     }
                     let bytes = dir_size(&d);
-                    let meta = std::fs::read_to_string(d.join("meta.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
-                    out.push(EntryInfo { stage, key, path: d, bytes, meta });
+                    let meta = std::fs::read_to_string(d.join("meta.json"))
+                        .ok()
+                        .and_then(|t| serde_json::from_str(&t).ok());
+                    out.push(EntryInfo {
+                        stage,
+                        key,
+                        path: d,
+                        bytes,
+                        meta,
+                    });
                 }
             }
         }
@@ -400,9 +465,13 @@ impl Cache {
             }
         }
         for stage in Stage::ALL {
-            let Ok(shards) = std::fs::read_dir(self.root.join(stage.dir())) else { continue };
+            let Ok(shards) = std::fs::read_dir(self.root.join(stage.dir())) else {
+                continue;
+            };
             for sh in shards.flatten() {
-                let Ok(rd) = std::fs::read_dir(sh.path()) else { continue };
+                let Ok(rd) = std::fs::read_dir(sh.path()) else {
+                    continue;
+                };
                 for f in rd.flatten() {
                     let name = f.file_name().to_string_lossy().to_string();
                     let stale = if let Some(rest) = name.strip_prefix(".tmp-") {
@@ -426,13 +495,21 @@ impl Cache {
 
 fn dir_size(d: &Path) -> u64 {
     std::fs::read_dir(d)
-        .map(|rd| rd.flatten().filter_map(|e| e.metadata().ok()).map(|m| m.len()).sum())
+        .map(|rd| {
+            rd.flatten()
+                .filter_map(|e| e.metadata().ok())
+                .map(|m| m.len())
+                .sum()
+        })
         .unwrap_or(0)
 }
 
 /// Seconds since the Unix epoch.
 pub fn now_unix() -> u64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0)
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0)
 }
 
 #[cfg(test)]

@@ -22,13 +22,19 @@ use std::sync::Arc;
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
     #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("{path}: not a valid granstudy Parquet table: {msg}")]
     Invalid { path: String, msg: String },
 }
 
 fn invalid(path: &Path, msg: impl std::fmt::Display) -> StoreError {
-    StoreError::Invalid { path: path.display().to_string(), msg: msg.to_string() }
+    StoreError::Invalid {
+        path: path.display().to_string(),
+        msg: msg.to_string(),
+    }
 }
 
 /// Write `table` to `path` (overwrites).
@@ -51,17 +57,33 @@ pub fn write_table(table: &Table, path: &Path) -> Result<(), StoreError> {
     } else {
         RecordBatch::try_new(schema.clone(), arrays).map_err(|e| invalid(path, e))?
     };
-    let kv: Vec<KeyValue> = table.metadata.iter().map(|(k, v)| KeyValue::new(k.clone(), v.clone())).collect();
+    let kv: Vec<KeyValue> = table
+        .metadata
+        .iter()
+        .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
+        .collect();
     let props = WriterProperties::builder()
-        .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).map_err(|e| invalid(path, e))?))
+        .set_compression(Compression::ZSTD(
+            ZstdLevel::try_new(3).map_err(|e| invalid(path, e))?,
+        ))
         .set_key_value_metadata(Some(kv))
         .build();
-    let file = std::fs::File::create(path).map_err(|source| StoreError::Io { path: path.display().to_string(), source })?;
-    let mut w = ArrowWriter::try_new_with_options(file, schema, ArrowWriterOptions::new().with_properties(props))
-        .map_err(|e| invalid(path, e))?;
+    let file = std::fs::File::create(path).map_err(|source| StoreError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let mut w = ArrowWriter::try_new_with_options(
+        file,
+        schema,
+        ArrowWriterOptions::new().with_properties(props),
+    )
+    .map_err(|e| invalid(path, e))?;
     w.write(&batch).map_err(|e| invalid(path, e))?;
     let f = w.into_inner().map_err(|e| invalid(path, e))?;
-    f.sync_all().map_err(|source| StoreError::Io { path: path.display().to_string(), source })?;
+    f.sync_all().map_err(|source| StoreError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
     Ok(())
 }
 
@@ -70,12 +92,18 @@ pub fn read_table(path: &Path) -> Result<Table, StoreError> {
     let p = path.to_path_buf();
     match std::panic::catch_unwind(move || read_inner(&p)) {
         Ok(r) => r,
-        Err(_) => Err(invalid(path, "the Parquet reader failed on this file (corrupt?)")),
+        Err(_) => Err(invalid(
+            path,
+            "the Parquet reader failed on this file (corrupt?)",
+        )),
     }
 }
 
 fn read_inner(path: &Path) -> Result<Table, StoreError> {
-    let file = std::fs::File::open(path).map_err(|source| StoreError::Io { path: path.display().to_string(), source })?;
+    let file = std::fs::File::open(path).map_err(|source| StoreError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
     let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| invalid(path, e))?;
     let mut metadata = BTreeMap::new();
     if let Some(kv) = builder.metadata().file_metadata().key_value_metadata() {
@@ -99,7 +127,10 @@ fn read_inner(path: &Path) -> Result<Table, StoreError> {
             DataType::Float64 => Ok(Column::F64(Vec::new())),
             DataType::Int64 => Ok(Column::I64(Vec::new())),
             DataType::Utf8 => Ok(Column::Str(Vec::new())),
-            other => Err(invalid(path, format!("column `{}` has unsupported type {other}", f.name()))),
+            other => Err(invalid(
+                path,
+                format!("column `{}` has unsupported type {other}", f.name()),
+            )),
         })
         .collect::<Result<_, _>>()?;
     for batch in reader {
@@ -107,12 +138,30 @@ fn read_inner(path: &Path) -> Result<Table, StoreError> {
         for (i, col) in cols.iter_mut().enumerate() {
             let a = batch.column(i);
             if a.null_count() > 0 {
-                return Err(invalid(path, format!("column `{}` has nulls", schema.field(i).name())));
+                return Err(invalid(
+                    path,
+                    format!("column `{}` has nulls", schema.field(i).name()),
+                ));
             }
-            let bad = || invalid(path, format!("column `{}` changed type", schema.field(i).name()));
+            let bad = || {
+                invalid(
+                    path,
+                    format!("column `{}` changed type", schema.field(i).name()),
+                )
+            };
             match col {
-                Column::F64(v) => v.extend_from_slice(a.as_any().downcast_ref::<Float64Array>().ok_or_else(bad)?.values()),
-                Column::I64(v) => v.extend_from_slice(a.as_any().downcast_ref::<Int64Array>().ok_or_else(bad)?.values()),
+                Column::F64(v) => v.extend_from_slice(
+                    a.as_any()
+                        .downcast_ref::<Float64Array>()
+                        .ok_or_else(bad)?
+                        .values(),
+                ),
+                Column::I64(v) => v.extend_from_slice(
+                    a.as_any()
+                        .downcast_ref::<Int64Array>()
+                        .ok_or_else(bad)?
+                        .values(),
+                ),
                 Column::Str(v) => {
                     let s = a.as_any().downcast_ref::<StringArray>().ok_or_else(bad)?;
                     v.extend(s.iter().map(|x| x.unwrap_or_default().to_string()));
@@ -123,7 +172,14 @@ fn read_inner(path: &Path) -> Result<Table, StoreError> {
     let mut t = Table::new();
     for (f, c) in schema.fields().iter().zip(cols) {
         if c.len() as i64 != n_rows {
-            return Err(invalid(path, format!("column `{}` has {} rows, the footer says {n_rows}", f.name(), c.len())));
+            return Err(invalid(
+                path,
+                format!(
+                    "column `{}` has {} rows, the footer says {n_rows}",
+                    f.name(),
+                    c.len()
+                ),
+            ));
         }
         t.push(f.name().clone(), c).map_err(|e| invalid(path, e))?;
     }
@@ -139,7 +195,8 @@ mod tests {
         let mut t = Table::new();
         t.push_f64("y", vec![0.5, 1.5, 2.5]).unwrap();
         t.push_i64("block", vec![0, 1, 2]).unwrap();
-        t.push_str("bc", vec!["BC1".into(), "BC2".into(), "BC1".into()]).unwrap();
+        t.push_str("bc", vec!["BC1".into(), "BC2".into(), "BC1".into()])
+            .unwrap();
         t.metadata.insert("key".into(), "abc".into());
         t
     }

@@ -16,10 +16,18 @@ use toml::Spanned;
 #[derive(Debug, thiserror::Error)]
 pub enum ManifestError {
     #[error("{file}: cannot read: {source}")]
-    Io { file: String, source: std::io::Error },
+    Io {
+        file: String,
+        source: std::io::Error,
+    },
     /// `file:line: key: message` — the key is the dotted path (`scene.theta_deg`).
     #[error("{file}:{line}: `{key}`: {msg}")]
-    At { file: String, line: usize, key: String, msg: String },
+    At {
+        file: String,
+        line: usize,
+        key: String,
+        msg: String,
+    },
 }
 
 impl ManifestError {
@@ -285,7 +293,11 @@ const GRID_SECTIONS: &[&str] = &["model", "scene", "run", "measure"];
 
 /// Byte offset → 1-based line.
 fn line_of(text: &str, offset: usize) -> usize {
-    text.as_bytes()[..offset.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1
+    text.as_bytes()[..offset.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
 }
 
 struct Doc<'a> {
@@ -357,14 +369,32 @@ fn serde_err(file: &str, doc: Option<&Doc<'_>>, text: &str, e: &toml::de::Error)
         .unwrap_or_else(|| "(document)".into());
     let msg = e.message().trim().to_string();
     // A missing field: the span is its table; name table.field.
-    if let Some(field) = msg.strip_prefix("missing field `").and_then(|r| r.split('`').next()) {
-        let whole = span.as_ref().is_none_or(|s| s.start == 0 && s.end >= text.trim_end().len());
-        key = if whole { field.to_string() } else { format!("{key}.{field}") };
-        return ManifestError::At { file: file.into(), line, key, msg };
+    if let Some(field) = msg
+        .strip_prefix("missing field `")
+        .and_then(|r| r.split('`').next())
+    {
+        let whole = span
+            .as_ref()
+            .is_none_or(|s| s.start == 0 && s.end >= text.trim_end().len());
+        key = if whole {
+            field.to_string()
+        } else {
+            format!("{key}.{field}")
+        };
+        return ManifestError::At {
+            file: file.into(),
+            line,
+            key,
+            msg,
+        };
     }
     // For an unknown field the span is the key itself; name it exactly.
     if let (Some(s), true) = (&span, msg.starts_with("unknown field")) {
-        let k = text.get(s.clone()).unwrap_or("").trim_matches('"').to_string();
+        let k = text
+            .get(s.clone())
+            .unwrap_or("")
+            .trim_matches('"')
+            .to_string();
         if !k.is_empty() {
             key = match key.rsplit_once('.') {
                 Some((parent, _)) if !key.ends_with(&k) => format!("{parent}.{k}"),
@@ -372,7 +402,12 @@ fn serde_err(file: &str, doc: Option<&Doc<'_>>, text: &str, e: &toml::de::Error)
             };
         }
     }
-    ManifestError::At { file: file.into(), line, key, msg }
+    ManifestError::At {
+        file: file.into(),
+        line,
+        key,
+        msg,
+    }
 }
 
 /// One out-of-range value: dotted key, value shown, allowed range.
@@ -384,7 +419,11 @@ struct Issue {
 
 fn check(issues: &mut Vec<Issue>, key: &'static str, v: f64, ok: bool, allowed: &str) {
     if !ok || !v.is_finite() {
-        issues.push(Issue { key, value: format!("{v}"), allowed: allowed.into() });
+        issues.push(Issue {
+            key,
+            value: format!("{v}"),
+            allowed: allowed.into(),
+        });
     }
 }
 
@@ -402,66 +441,234 @@ fn range_issues(p: &PointSections) -> Vec<Issue> {
     let mut v = Vec::new();
     let m = &p.model;
     check(&mut v, "model.kn", m.kn, m.kn > 0.0, "must be > 0 (m g/σ)");
-    check(&mut v, "model.kt_over_kn", m.kt_over_kn, m.kt_over_kn >= 0.0, "must be ≥ 0");
+    check(
+        &mut v,
+        "model.kt_over_kn",
+        m.kt_over_kn,
+        m.kt_over_kn >= 0.0,
+        "must be ≥ 0",
+    );
     match (m.restitution, m.gamma_n) {
         (Some(_), Some(g)) => v.push(Issue {
             key: "model.gamma_n",
             value: format!("{g}"),
             allowed: "give either `model.restitution` or `model.gamma_n`, not both".into(),
         }),
-        (Some(e), None) => check(&mut v, "model.restitution", e, e > 0.0 && e <= 1.0, "must be in (0, 1]"),
+        (Some(e), None) => check(
+            &mut v,
+            "model.restitution",
+            e,
+            e > 0.0 && e <= 1.0,
+            "must be in (0, 1]",
+        ),
         (None, Some(g)) => {
             // Underdamped disk–disk pair (m_eff = 1/2): γ_n² < 4 k_n/m_eff.
             let gmax = (8.0 * m.kn).sqrt();
-            check(&mut v, "model.gamma_n", g, g >= 0.0 && g < gmax, &format!("must be in [0, {gmax:.6}) (underdamped: γ_n < 2√(2 k_n))"));
+            check(
+                &mut v,
+                "model.gamma_n",
+                g,
+                g >= 0.0 && g < gmax,
+                &format!("must be in [0, {gmax:.6}) (underdamped: γ_n < 2√(2 k_n))"),
+            );
         }
         (None, None) => {}
     }
-    check(&mut v, "model.gamma_t", m.gamma_t, m.gamma_t >= 0.0, "must be ≥ 0 (τ⁻¹)");
+    check(
+        &mut v,
+        "model.gamma_t",
+        m.gamma_t,
+        m.gamma_t >= 0.0,
+        "must be ≥ 0 (τ⁻¹)",
+    );
     check(&mut v, "model.mu", m.mu, m.mu >= 0.0, "must be ≥ 0");
-    check(&mut v, "model.inertia_factor", m.inertia_factor, m.inertia_factor > 0.0 && m.inertia_factor <= 0.5, "must be in (0, 0.5]");
-    check(&mut v, "model.polydispersity", m.polydispersity, (0.0..0.5).contains(&m.polydispersity), "must be in [0, 0.5)");
+    check(
+        &mut v,
+        "model.inertia_factor",
+        m.inertia_factor,
+        m.inertia_factor > 0.0 && m.inertia_factor <= 0.5,
+        "must be in (0, 0.5]",
+    );
+    check(
+        &mut v,
+        "model.polydispersity",
+        m.polydispersity,
+        (0.0..0.5).contains(&m.polydispersity),
+        "must be in [0, 0.5)",
+    );
     let s = &p.scene;
-    check(&mut v, "scene.theta_deg", s.theta_deg, s.theta_deg > 0.0 && s.theta_deg < 90.0, "must be in (0, 90) degrees");
-    check(&mut v, "scene.H", s.h, s.h > 0.0 && s.h <= 1e5, "must be in (0, 100000] (σ)");
+    check(
+        &mut v,
+        "scene.theta_deg",
+        s.theta_deg,
+        s.theta_deg > 0.0 && s.theta_deg < 90.0,
+        "must be in (0, 90) degrees",
+    );
+    check(
+        &mut v,
+        "scene.H",
+        s.h,
+        s.h > 0.0 && s.h <= 1e5,
+        "must be in (0, 100000] (σ)",
+    );
     let unit = match s.bc {
         crate::dem::BaseKind::BC1 => 2.0,
         crate::dem::BaseKind::BC2 => 1.0,
     };
-    check(&mut v, "scene.L", s.l, s.l >= 2.0 && is_multiple(s.l, unit), &format!("must be ≥ 2 and a multiple of the base disk diameter {unit} for {:?}", s.bc));
-    check(&mut v, "scene.bagnold_amplitude", s.bagnold_amplitude, s.bagnold_amplitude >= 0.0, "must be ≥ 0 (σ^-1/2 τ⁻¹)");
+    check(
+        &mut v,
+        "scene.L",
+        s.l,
+        s.l >= 2.0 && is_multiple(s.l, unit),
+        &format!(
+            "must be ≥ 2 and a multiple of the base disk diameter {unit} for {:?}",
+            s.bc
+        ),
+    );
+    check(
+        &mut v,
+        "scene.bagnold_amplitude",
+        s.bagnold_amplitude,
+        s.bagnold_amplitude >= 0.0,
+        "must be ≥ 0 (σ^-1/2 τ⁻¹)",
+    );
     let r = &p.run;
-    check(&mut v, "run.dt", r.dt, r.dt > 0.0 && r.dt < 1.0, "must be in (0, 1) τ");
+    check(
+        &mut v,
+        "run.dt",
+        r.dt,
+        r.dt > 0.0 && r.dt < 1.0,
+        "must be in (0, 1) τ",
+    );
     if let Transient::Fixed(t) = r.transient {
-        check(&mut v, "run.transient", t, t >= 0.0, "must be ≥ 0 τ or \"auto\"");
+        check(
+            &mut v,
+            "run.transient",
+            t,
+            t >= 0.0,
+            "must be ≥ 0 τ or \"auto\"",
+        );
     }
-    check(&mut v, "run.transient_max", r.transient_max, r.transient_max > 0.0, "must be > 0 τ");
-    check(&mut v, "run.steady_window", r.steady_window, r.steady_window > 0.0, "must be > 0 τ");
-    check(&mut v, "run.steady_check", r.steady_check, r.steady_check > 0.0, "must be > 0 τ");
-    for (key, x) in [("run.sample_dt", r.sample_dt), ("run.series_dt", r.series_dt), ("run.snapshot_dt", r.snapshot_dt)] {
-        check(&mut v, key, x, is_multiple(x, r.dt), &format!("must be a positive whole multiple of run.dt = {}", r.dt));
+    check(
+        &mut v,
+        "run.transient_max",
+        r.transient_max,
+        r.transient_max > 0.0,
+        "must be > 0 τ",
+    );
+    check(
+        &mut v,
+        "run.steady_window",
+        r.steady_window,
+        r.steady_window > 0.0,
+        "must be > 0 τ",
+    );
+    check(
+        &mut v,
+        "run.steady_check",
+        r.steady_check,
+        r.steady_check > 0.0,
+        "must be > 0 τ",
+    );
+    for (key, x) in [
+        ("run.sample_dt", r.sample_dt),
+        ("run.series_dt", r.series_dt),
+        ("run.snapshot_dt", r.snapshot_dt),
+    ] {
+        check(
+            &mut v,
+            key,
+            x,
+            is_multiple(x, r.dt),
+            &format!("must be a positive whole multiple of run.dt = {}", r.dt),
+        );
     }
-    check(&mut v, "run.block", r.block, is_multiple(r.block, r.sample_dt), &format!("must be a positive whole multiple of run.sample_dt = {}", r.sample_dt));
-    check(&mut v, "run.average", r.average, r.average > 0.0 && r.average >= 2.0 * r.block, &format!("must be ≥ 2 blocks (2 × run.block = {})", 2.0 * r.block));
+    check(
+        &mut v,
+        "run.block",
+        r.block,
+        is_multiple(r.block, r.sample_dt),
+        &format!(
+            "must be a positive whole multiple of run.sample_dt = {}",
+            r.sample_dt
+        ),
+    );
+    check(
+        &mut v,
+        "run.average",
+        r.average,
+        r.average > 0.0 && r.average >= 2.0 * r.block,
+        &format!("must be ≥ 2 blocks (2 × run.block = {})", 2.0 * r.block),
+    );
     check(&mut v, "run.skin", r.skin, r.skin > 0.0, "must be > 0 σ");
-    check(&mut v, "run.min_steps_per_collision", r.min_steps_per_collision, r.min_steps_per_collision > 0.0, "must be > 0");
-    check(&mut v, "run.max_overlap", r.max_overlap, r.max_overlap > 0.0 && r.max_overlap < 1.0, "must be in (0, 1)");
+    check(
+        &mut v,
+        "run.min_steps_per_collision",
+        r.min_steps_per_collision,
+        r.min_steps_per_collision > 0.0,
+        "must be > 0",
+    );
+    check(
+        &mut v,
+        "run.max_overlap",
+        r.max_overlap,
+        r.max_overlap > 0.0 && r.max_overlap < 1.0,
+        "must be in (0, 1)",
+    );
     let ms = &p.measure;
-    check(&mut v, "measure.dy_fine", ms.dy_fine, ms.dy_fine > 0.0, "must be > 0 σ");
-    check(&mut v, "measure.dy", ms.dy, is_multiple(ms.dy, ms.dy_fine), &format!("must be a positive whole multiple of measure.dy_fine = {}", ms.dy_fine));
-    check(&mut v, "measure.bottom", ms.bottom, ms.bottom >= 0.0, "must be ≥ 0 σ");
-    check(&mut v, "measure.bulk_from_base", ms.bulk_from_base, ms.bulk_from_base >= 0.0, "must be ≥ 0 σ");
-    check(&mut v, "measure.bulk_from_surface", ms.bulk_from_surface, ms.bulk_from_surface >= 0.0, "must be ≥ 0 σ");
-    check(&mut v, "measure.psi6_crystal", ms.psi6_crystal, ms.psi6_crystal > 0.0 && ms.psi6_crystal <= 1.0, "must be in (0, 1]");
+    check(
+        &mut v,
+        "measure.dy_fine",
+        ms.dy_fine,
+        ms.dy_fine > 0.0,
+        "must be > 0 σ",
+    );
+    check(
+        &mut v,
+        "measure.dy",
+        ms.dy,
+        is_multiple(ms.dy, ms.dy_fine),
+        &format!(
+            "must be a positive whole multiple of measure.dy_fine = {}",
+            ms.dy_fine
+        ),
+    );
+    check(
+        &mut v,
+        "measure.bottom",
+        ms.bottom,
+        ms.bottom >= 0.0,
+        "must be ≥ 0 σ",
+    );
+    check(
+        &mut v,
+        "measure.bulk_from_base",
+        ms.bulk_from_base,
+        ms.bulk_from_base >= 0.0,
+        "must be ≥ 0 σ",
+    );
+    check(
+        &mut v,
+        "measure.bulk_from_surface",
+        ms.bulk_from_surface,
+        ms.bulk_from_surface >= 0.0,
+        "must be ≥ 0 σ",
+    );
+    check(
+        &mut v,
+        "measure.psi6_crystal",
+        ms.psi6_crystal,
+        ms.psi6_crystal > 0.0 && ms.psi6_crystal <= 1.0,
+        "must be in (0, 1]",
+    );
     v
 }
 
 /// Numeric-aware equality of TOML values (50 == 50.0).
 pub fn values_eq(a: &toml::Value, b: &toml::Value) -> bool {
     match (a, b) {
-        (toml::Value::Integer(x), toml::Value::Float(y)) | (toml::Value::Float(y), toml::Value::Integer(x)) => {
-            (*x as f64) == *y
-        }
+        (toml::Value::Integer(x), toml::Value::Float(y))
+        | (toml::Value::Float(y), toml::Value::Integer(x)) => (*x as f64) == *y,
         _ => a == b,
     }
 }
@@ -477,7 +684,9 @@ pub fn value_text(v: &toml::Value) -> String {
 
 fn set_path(root: &mut toml::Table, path: &str, value: toml::Value) {
     let (sec, key) = path.split_once('.').expect("validated path");
-    let entry = root.entry(sec.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    let entry = root
+        .entry(sec.to_string())
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
     if let toml::Value::Table(t) = entry {
         t.insert(key.to_string(), value);
     }
@@ -486,8 +695,10 @@ fn set_path(root: &mut toml::Table, path: &str, value: toml::Value) {
 impl Manifest {
     /// Read and validate a manifest file.
     pub fn load(path: &Path) -> Result<Manifest, ManifestError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ManifestError::Io { file: file_name(path), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Io {
+            file: file_name(path),
+            source,
+        })?;
         Manifest::parse(path, text)
     }
 
@@ -501,7 +712,11 @@ impl Manifest {
         let mf: ManifestFile =
             toml::from_str(&text).map_err(|e| serde_err(&file, Some(&doc), &text, &e))?;
         let name_ok = !mf.study.name.is_empty()
-            && mf.study.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            && mf
+                .study
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
         if !name_ok {
             return Err(ManifestError::At {
                 file,
@@ -517,11 +732,18 @@ impl Manifest {
         ] {
             if !(x >= 0.0 && x.is_finite()) {
                 let parts: Vec<&str> = key.split('.').collect();
-                return Err(ManifestError::At { file, line: doc.line(&parts), key: key.into(), msg: format!("{x}: must be ≥ 0") });
+                return Err(ManifestError::At {
+                    file,
+                    line: doc.line(&parts),
+                    key: key.into(),
+                    msg: format!("{x}: must be ≥ 0"),
+                });
             }
         }
         // Base sections as a raw table (points override keys in it).
-        let mut raw: toml::Table = text.parse().map_err(|e: toml::de::Error| serde_err(&file, Some(&doc), &text, &e))?;
+        let mut raw: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| serde_err(&file, Some(&doc), &text, &e))?;
         let grid = raw.remove("grid");
         raw.remove("study");
         raw.remove("report");
@@ -557,7 +779,8 @@ impl Manifest {
         }
         combos.retain(|c| {
             !excludes.iter().any(|ex| {
-                ex.iter().all(|(p, v, _)| c.iter().any(|(cp, cv, _)| cp == p && values_eq(cv, v)))
+                ex.iter()
+                    .all(|(p, v, _)| c.iter().any(|(cp, cv, _)| cp == p && values_eq(cv, v)))
             })
         });
         combos.extend(includes);
@@ -594,22 +817,44 @@ impl Manifest {
             set_path(&mut root, p, v.clone());
         }
         let grid_ctx = |key: &str| -> Option<(usize, String)> {
-            set.iter().find(|(p, _, _)| p == key).map(|(p, v, line)| (*line, format!(" (grid value {p} = {})", value_text(v))))
+            set.iter()
+                .find(|(p, _, _)| p == key)
+                .map(|(p, v, line)| (*line, format!(" (grid value {p} = {})", value_text(v))))
         };
-        let sections: PointSections = toml::Value::Table(root).try_into().map_err(|e: toml::de::Error| {
-            // Values set by the grid carry no span: attribute the error to the grid value.
-            let msg = e.message().trim().to_string();
-            if let Some((p, v, line)) = set.last() {
-                ManifestError::At { file: file.into(), line: *line, key: p.clone(), msg: format!("grid value {}: {msg}", value_text(v)) }
-            } else {
-                ManifestError::At { file: file.into(), line: 1, key: "(document)".into(), msg }
-            }
-        })?;
+        let sections: PointSections =
+            toml::Value::Table(root)
+                .try_into()
+                .map_err(|e: toml::de::Error| {
+                    // Values set by the grid carry no span: attribute the error to the grid value.
+                    let msg = e.message().trim().to_string();
+                    if let Some((p, v, line)) = set.last() {
+                        ManifestError::At {
+                            file: file.into(),
+                            line: *line,
+                            key: p.clone(),
+                            msg: format!("grid value {}: {msg}", value_text(v)),
+                        }
+                    } else {
+                        ManifestError::At {
+                            file: file.into(),
+                            line: 1,
+                            key: "(document)".into(),
+                            msg,
+                        }
+                    }
+                })?;
         if let Some(issue) = range_issues(&sections).into_iter().next() {
             let (line, ctx) = grid_ctx(issue.key).unwrap_or_else(|| {
                 let parts: Vec<&str> = issue.key.split('.').collect();
                 let written = doc.get(&parts).is_some();
-                (doc.line(&parts), if written || !set.is_empty() { String::new() } else { " (default value)".into() })
+                (
+                    doc.line(&parts),
+                    if written || !set.is_empty() {
+                        String::new()
+                    } else {
+                        " (default value)".into()
+                    },
+                )
             });
             return Err(ManifestError::At {
                 file: file.into(),
@@ -628,13 +873,27 @@ impl Manifest {
         doc: &Doc<'_>,
         text: &str,
         grid: Option<&toml::Value>,
-    ) -> Result<(Vec<Axis>, Vec<Vec<(String, toml::Value, usize)>>, Vec<Vec<(String, toml::Value, usize)>>), ManifestError> {
+    ) -> Result<
+        (
+            Vec<Axis>,
+            Vec<Vec<(String, toml::Value, usize)>>,
+            Vec<Vec<(String, toml::Value, usize)>>,
+        ),
+        ManifestError,
+    > {
         let Some(toml::Value::Table(grid)) = grid else {
             return Ok((Vec::new(), Vec::new(), Vec::new()));
         };
-        let err = |line: usize, key: &str, msg: String| ManifestError::At { file: file.into(), line, key: key.into(), msg };
+        let err = |line: usize, key: &str, msg: String| ManifestError::At {
+            file: file.into(),
+            line,
+            key: key.into(),
+            msg,
+        };
         let check_path = |path: &str, line: usize| -> Result<(), ManifestError> {
-            let ok = path.split_once('.').is_some_and(|(s, k)| GRID_SECTIONS.contains(&s) && !k.is_empty() && !k.contains('.'));
+            let ok = path.split_once('.').is_some_and(|(s, k)| {
+                GRID_SECTIONS.contains(&s) && !k.is_empty() && !k.contains('.')
+            });
             if !ok {
                 return Err(err(line, path, format!("a grid key must be a parameter `section.key` with section one of {GRID_SECTIONS:?}")));
             }
@@ -654,7 +913,11 @@ impl Manifest {
             if let Err(e) = toml::Value::Table(t).try_into::<PointSections>() {
                 let m = e.message().trim().to_string();
                 if m.contains("unknown field") {
-                    return Err(err(line, path, format!("grid over an unknown parameter: {m}")));
+                    return Err(err(
+                        line,
+                        path,
+                        format!("grid over an unknown parameter: {m}"),
+                    ));
                 }
             }
             Ok(())
@@ -662,62 +925,110 @@ impl Manifest {
         let mut axes = Vec::new();
         let mut excludes = Vec::new();
         let mut includes = Vec::new();
-        let point_list = |name: &str| -> Result<Vec<Vec<(String, toml::Value, usize)>>, ManifestError> {
-            let gline = doc.line(&["grid", name]);
-            let Some(v) = grid.get(name) else { return Ok(Vec::new()) };
-            let toml::Value::Array(items) = v else {
-                return Err(err(gline, &format!("grid.{name}"), "must be a list of inline tables of grid coordinates".into()));
-            };
-            let spanned = doc.get(&["grid", name]).and_then(|s| s.get_ref().as_array().map(|a| a.to_vec()));
-            let mut out = Vec::new();
-            for (i, it) in items.iter().enumerate() {
-                let line = spanned.as_ref().and_then(|a| a.get(i)).map_or(gline, |s| line_of(text, s.span().start));
-                let toml::Value::Table(t) = it else {
-                    return Err(err(line, &format!("grid.{name}"), format!("entry {i} must be an inline table like {{ \"scene.theta_deg\" = 22.0 }}")));
+        let point_list =
+            |name: &str| -> Result<Vec<Vec<(String, toml::Value, usize)>>, ManifestError> {
+                let gline = doc.line(&["grid", name]);
+                let Some(v) = grid.get(name) else {
+                    return Ok(Vec::new());
                 };
-                if t.is_empty() {
-                    return Err(err(line, &format!("grid.{name}"), format!("entry {i} is empty")));
+                let toml::Value::Array(items) = v else {
+                    return Err(err(
+                        gline,
+                        &format!("grid.{name}"),
+                        "must be a list of inline tables of grid coordinates".into(),
+                    ));
+                };
+                let spanned = doc
+                    .get(&["grid", name])
+                    .and_then(|s| s.get_ref().as_array().map(|a| a.to_vec()));
+                let mut out = Vec::new();
+                for (i, it) in items.iter().enumerate() {
+                    let line = spanned
+                        .as_ref()
+                        .and_then(|a| a.get(i))
+                        .map_or(gline, |s| line_of(text, s.span().start));
+                    let toml::Value::Table(t) = it else {
+                        return Err(err(line, &format!("grid.{name}"), format!("entry {i} must be an inline table like {{ \"scene.theta_deg\" = 22.0 }}")));
+                    };
+                    if t.is_empty() {
+                        return Err(err(
+                            line,
+                            &format!("grid.{name}"),
+                            format!("entry {i} is empty"),
+                        ));
+                    }
+                    let mut pt = Vec::new();
+                    for (k, v) in t {
+                        check_path(k, line)?;
+                        pt.push((k.clone(), v.clone(), line));
+                    }
+                    out.push(pt);
                 }
-                let mut pt = Vec::new();
-                for (k, v) in t {
-                    check_path(k, line)?;
-                    pt.push((k.clone(), v.clone(), line));
-                }
-                out.push(pt);
-            }
-            Ok(out)
-        };
+                Ok(out)
+            };
         // Axes in manifest order (toml's map is sorted; the spans give the order).
         let mut keys: Vec<(usize, String)> = grid
             .keys()
             .filter(|k| *k != "exclude" && *k != "include")
-            .map(|k| (doc.get(&["grid", k]).map_or(0, |s| s.span().start), k.clone()))
+            .map(|k| {
+                (
+                    doc.get(&["grid", k]).map_or(0, |s| s.span().start),
+                    k.clone(),
+                )
+            })
             .collect();
         keys.sort();
         for (_, k) in keys {
             let line = doc.line(&["grid", &k]);
             check_path(&k, line)?;
             let toml::Value::Array(vals) = &grid[&k] else {
-                return Err(err(line, &k, "a grid entry must be a list of values".into()));
+                return Err(err(
+                    line,
+                    &k,
+                    "a grid entry must be a list of values".into(),
+                ));
             };
             if vals.is_empty() {
-                return Err(err(line, &k, "empty grid list: give at least one value".into()));
+                return Err(err(
+                    line,
+                    &k,
+                    "empty grid list: give at least one value".into(),
+                ));
             }
-            let spanned = doc.get(&["grid", &k]).and_then(|s| s.get_ref().as_array().map(|a| a.to_vec()));
+            let spanned = doc
+                .get(&["grid", &k])
+                .and_then(|s| s.get_ref().as_array().map(|a| a.to_vec()));
             let lines = (0..vals.len())
-                .map(|i| spanned.as_ref().and_then(|a| a.get(i)).map_or(line, |s| line_of(text, s.span().start)))
+                .map(|i| {
+                    spanned
+                        .as_ref()
+                        .and_then(|a| a.get(i))
+                        .map_or(line, |s| line_of(text, s.span().start))
+                })
                 .collect();
             for (i, v) in vals.iter().enumerate() {
                 if matches!(v, toml::Value::Array(_) | toml::Value::Table(_)) {
-                    return Err(err(line, &k, format!("grid value {i} must be a scalar, not {}", v.type_str())));
+                    return Err(err(
+                        line,
+                        &k,
+                        format!("grid value {i} must be a scalar, not {}", v.type_str()),
+                    ));
                 }
             }
-            axes.push(Axis { path: k, values: vals.clone(), lines });
+            axes.push(Axis {
+                path: k,
+                values: vals.clone(),
+                lines,
+            });
         }
         for ex in point_list("exclude")? {
             for (p, _, line) in &ex {
                 if !axes.iter().any(|a| &a.path == p) {
-                    return Err(err(*line, p, "an exclude entry may only name grid axes".into()));
+                    return Err(err(
+                        *line,
+                        p,
+                        "an exclude entry may only name grid axes".into(),
+                    ));
                 }
             }
             excludes.push(ex);

@@ -87,7 +87,9 @@ pub fn canonical_json<T: Serialize>(v: &T) -> String {
                 entries.sort_by(|a, b| a.0.cmp(&b.0));
                 serde_json::Value::Object(entries.into_iter().map(|(k, v)| (k, sort(v))).collect())
             }
-            serde_json::Value::Array(a) => serde_json::Value::Array(a.into_iter().map(sort).collect()),
+            serde_json::Value::Array(a) => {
+                serde_json::Value::Array(a.into_iter().map(sort).collect())
+            }
             other => other,
         }
     }
@@ -102,7 +104,13 @@ impl RunSpec {
         let m_eff = 0.5; // two unit-mass disks
         let (gamma_n, restitution) = match (m.restitution, m.gamma_n) {
             (_, Some(g)) => {
-                let law = ContactLaw { kn: m.kn, kt: 0.0, gamma_n: g, gamma_t: 0.0, mu: 0.0 };
+                let law = ContactLaw {
+                    kn: m.kn,
+                    kt: 0.0,
+                    gamma_n: g,
+                    gamma_t: 0.0,
+                    mu: 0.0,
+                };
                 (g, law.restitution(m_eff))
             }
             (e, None) => {
@@ -111,7 +119,11 @@ impl RunSpec {
             }
         };
         let s = &p.scene;
-        let amp = if s.start == Start::Bagnold { s.bagnold_amplitude } else { 0.0 };
+        let amp = if s.start == Start::Bagnold {
+            s.bagnold_amplitude
+        } else {
+            0.0
+        };
         let r = &p.run;
         let ms = &p.measure;
         RunSpec {
@@ -180,7 +192,9 @@ impl RunSpec {
             model: &self.model,
             scene: &self.scene,
             run: &self.run,
-            sampler: SamplerPart { dy_fine: self.measure.dy_fine },
+            sampler: SamplerPart {
+                dy_fine: self.measure.dy_fine,
+            },
         })
     }
 
@@ -313,7 +327,9 @@ impl Plan {
     /// Expand a validated manifest. The coordinates always include theta_deg, H, bc (the
     /// contract's columns), then the other axes in manifest order.
     pub fn from_manifest(manifest: Manifest) -> Plan {
-        let mut paths: Vec<String> = ["scene.theta_deg", "scene.H", "scene.bc"].map(String::from).to_vec();
+        let mut paths: Vec<String> = ["scene.theta_deg", "scene.H", "scene.bc"]
+            .map(String::from)
+            .to_vec();
         for a in &manifest.axes {
             if !paths.contains(a) {
                 paths.push(a.clone());
@@ -334,7 +350,11 @@ impl Plan {
                         (p.clone(), c)
                     })
                     .collect();
-                Point { index, coords, spec }
+                Point {
+                    index,
+                    coords,
+                    spec,
+                }
             })
             .collect();
         Plan { manifest, points }
@@ -347,7 +367,13 @@ impl Plan {
         let clash = self
             .points
             .first()
-            .map(|p| p.coords.iter().filter(|(q, _)| q.rsplit('.').next() == Some(last)).count() > 1)
+            .map(|p| {
+                p.coords
+                    .iter()
+                    .filter(|(q, _)| q.rsplit('.').next() == Some(last))
+                    .count()
+                    > 1
+            })
             .unwrap_or(false);
         if clash {
             path.into()
@@ -360,16 +386,20 @@ impl Plan {
     pub fn filter(&self, only: &str) -> Result<Vec<usize>, String> {
         let mut conds = Vec::new();
         for part in only.split(',').filter(|s| !s.trim().is_empty()) {
-            let (k, v) = part
-                .split_once('=')
-                .ok_or_else(|| format!("--only: `{part}` is not key=value (e.g. theta_deg=22,bc=BC1)"))?;
+            let (k, v) = part.split_once('=').ok_or_else(|| {
+                format!("--only: `{part}` is not key=value (e.g. theta_deg=22,bc=BC1)")
+            })?;
             conds.push((k.trim().to_string(), v.trim().to_string()));
         }
         let mut out = Vec::new();
         for p in &self.points {
             let mut all = true;
             for (k, v) in &conds {
-                let path = if k.contains('.') { k.clone() } else { find_path(k).ok_or_else(|| format!("--only: unknown parameter `{k}`"))? };
+                let path = if k.contains('.') {
+                    k.clone()
+                } else {
+                    find_path(k).ok_or_else(|| format!("--only: unknown parameter `{k}`"))?
+                };
                 let Some(c) = coord_of(&p.spec, &path) else {
                     return Err(format!("--only: unknown parameter `{k}`"));
                 };
@@ -391,5 +421,8 @@ impl Plan {
 /// Dotted path of a short parameter name (`theta_deg` → `scene.theta_deg`).
 fn find_path(short: &str) -> Option<String> {
     let spec = RunSpec::resolve(&PointSections::default());
-    spec.leaves().into_iter().map(|(p, _)| p).find(|p| p.rsplit('.').next() == Some(short))
+    spec.leaves()
+        .into_iter()
+        .map(|(p, _)| p)
+        .find(|p| p.rsplit('.').next() == Some(short))
 }

@@ -33,14 +33,28 @@ impl Reporter {
             let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
             let overall = multi.add(ProgressBar::new(total as u64));
             overall.set_style(
-                ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} points  {elapsed_precise}  {msg}")
-                    .unwrap_or_else(|_| ProgressStyle::default_bar())
-                    .progress_chars("=> "),
+                ProgressStyle::with_template(
+                    "{prefix:>12} [{bar:30}] {pos}/{len} points  {elapsed_precise}  {msg}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
             );
             overall.set_prefix("study");
-            Reporter { multi: Some(multi), overall: Some(overall), total, done: Mutex::new(0), quiet }
+            Reporter {
+                multi: Some(multi),
+                overall: Some(overall),
+                total,
+                done: Mutex::new(0),
+                quiet,
+            }
         } else {
-            Reporter { multi: None, overall: None, total, done: Mutex::new(0), quiet }
+            Reporter {
+                multi: None,
+                overall: None,
+                total,
+                done: Mutex::new(0),
+                quiet,
+            }
         }
     }
 
@@ -71,7 +85,14 @@ impl Reporter {
             b
         });
         self.log(&format!("start {label}"));
-        PointProgress { rep: self, bar, label: label.into(), start: Instant::now(), last_log: Instant::now(), start_steps: None }
+        PointProgress {
+            rep: self,
+            bar,
+            label: label.into(),
+            start: Instant::now(),
+            last_log: Instant::now(),
+            start_steps: None,
+        }
     }
 
     /// A point finished (computed, reused or failed).
@@ -105,7 +126,10 @@ impl PointProgress<'_> {
             Phase::Transient => "transient",
             Phase::Average => "average",
         };
-        let msg = format!("t = {:.1}/{:.0} τ {phase}, {:.2e} particle-steps/s", p.t, p.t_end, rate);
+        let msg = format!(
+            "t = {:.1}/{:.0} τ {phase}, {:.2e} particle-steps/s",
+            p.t, p.t_end, rate
+        );
         if let Some(b) = &self.bar {
             b.set_length((p.t_end * 10.0).max(1.0) as u64);
             b.set_position((p.t * 10.0) as u64);

@@ -23,9 +23,15 @@ pub enum RunError {
     #[error(transparent)]
     Store(#[from] store::StoreError),
     #[error("{point}: simulation failed: {source}")]
-    Sim { point: String, source: crate::dem::DemError },
+    Sim {
+        point: String,
+        source: crate::dem::DemError,
+    },
     #[error("{point}: measurement failed: {source}")]
-    Measure { point: String, source: measure::MeasureError },
+    Measure {
+        point: String,
+        source: measure::MeasureError,
+    },
     #[error("{0}")]
     Data(String),
     #[error("interrupted: {done} of {total} points finished; no partial cache entry was kept")]
@@ -72,7 +78,14 @@ fn spec_value(spec: &RunSpec) -> serde_json::Value {
     serde_json::from_str(&spec.json()).unwrap_or(serde_json::Value::Null)
 }
 
-fn base_meta(stage: Stage, key: &str, spec: &RunSpec, fingerprint: String, wall_s: f64, info: serde_json::Value) -> Meta {
+fn base_meta(
+    stage: Stage,
+    key: &str,
+    spec: &RunSpec,
+    fingerprint: String,
+    wall_s: f64,
+    info: serde_json::Value,
+) -> Meta {
     Meta {
         stage,
         key: key.into(),
@@ -89,12 +102,16 @@ fn base_meta(stage: Stage, key: &str, spec: &RunSpec, fingerprint: String, wall_
 }
 
 fn file_meta(t: &mut Table, spec: &RunSpec, key: &str, stage: &str) {
-    t.metadata.insert("granstudy_version".into(), VERSION.into());
+    t.metadata
+        .insert("granstudy_version".into(), VERSION.into());
     t.metadata.insert("key".into(), key.into());
     t.metadata.insert("stage".into(), stage.into());
     t.metadata.insert("spec".into(), spec.json());
     t.metadata.insert("units".into(), tables::units_json(t));
 }
+
+/// What a stage computation returns: wall time, stage facts for meta.json, fingerprint used.
+type Computed = (f64, serde_json::Value, String);
 
 enum Got {
     Reused,
@@ -116,19 +133,26 @@ impl Ctx<'_> {
         key: &str,
         label: &str,
         blocking: bool,
-        compute: &dyn Fn(&Path) -> Result<(f64, serde_json::Value, String), RunError>,
+        compute: &dyn Fn(&Path) -> Result<Computed, RunError>,
         spec: &RunSpec,
     ) -> Result<Got, RunError> {
         match self.cache.lookup(stage, key) {
             Lookup::Complete(_) => return Ok(Got::Reused),
-            Lookup::Corrupt(msg) => self.rep.log(&format!("{label}: {} cache entry {key} is corrupt ({msg}): recomputing", stage.dir())),
+            Lookup::Corrupt(msg) => self.rep.log(&format!(
+                "{label}: {} cache entry {key} is corrupt ({msg}): recomputing",
+                stage.dir()
+            )),
             Lookup::Missing => {}
         }
         let lock = if blocking {
             match self.cache.try_lock(stage, key)? {
                 Some(l) => l,
                 None => {
-                    self.rep.log(&format!("{label}: waiting for another process computing {} entry {}", stage.dir(), &key[..12]));
+                    self.rep.log(&format!(
+                        "{label}: waiting for another process computing {} entry {}",
+                        stage.dir(),
+                        &key[..12]
+                    ));
                     self.cache.lock(stage, key)?
                 }
             }
@@ -149,13 +173,14 @@ impl Ctx<'_> {
         }
         let tmp = self.cache.begin(&lock)?;
         let (wall, info, fp) = compute(tmp.path())?;
-        self.cache.commit(tmp, base_meta(stage, key, spec, fp, wall, info))?;
+        self.cache
+            .commit(tmp, base_meta(stage, key, spec, fp, wall, info))?;
         Ok(Got::Computed)
     }
 }
 
 /// Compute the simulation stage into `dir`.
-fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<(f64, serde_json::Value, String), RunError> {
+fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<Computed, RunError> {
     let label = point.label();
     let t0 = Instant::now();
     let mut pp = ctx.rep.start(&label);
@@ -172,14 +197,19 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<(f
         }
         Err(SimError::Dem(e)) => {
             pp.finish(&format!("{label}: failed: {e}"));
-            return Err(RunError::Sim { point: label, source: e });
+            return Err(RunError::Sim {
+                point: label,
+                source: e,
+            });
         }
     };
     let wall = t0.elapsed().as_secs_f64();
     let spec = &point.spec;
     let mut samples = out.samples.to_table();
     file_meta(&mut samples, spec, key, "sim");
-    samples.metadata.insert("sample_dt".into(), format!("{}", out.samples.sample_dt));
+    samples
+        .metadata
+        .insert("sample_dt".into(), format!("{}", out.samples.sample_dt));
     store::write_table(&samples, &dir.join("samples.parquet"))?;
     let mut series = tables::series_table(&out.series, out.transient.length);
     file_meta(&mut series, spec, key, "sim");
@@ -191,7 +221,10 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<(f
     info["throughput"] = serde_json::json!(out.particle_steps / wall.max(1e-9));
     let steady = match out.transient.steady_reached {
         Some(true) => format!(", steady after {:.0} τ", out.transient.length),
-        Some(false) => format!(", NOT steady by transient_max = {:.0} τ", out.transient.length),
+        Some(false) => format!(
+            ", NOT steady by transient_max = {:.0} τ",
+            out.transient.length
+        ),
         None => String::new(),
     };
     pp.finish(&format!(
@@ -204,7 +237,9 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<(f
 
 /// Read a sim entry's series.
 fn read_series(cache: &Cache, sim_key: &str) -> Result<Table, RunError> {
-    Ok(store::read_table(&cache.entry_dir(Stage::Sim, sim_key).join("series.parquet"))?)
+    Ok(store::read_table(
+        &cache.entry_dir(Stage::Sim, sim_key).join("series.parquet"),
+    )?)
 }
 
 fn profile_settings(spec: &RunSpec) -> ProfileSettings {
@@ -218,14 +253,24 @@ fn profile_settings(spec: &RunSpec) -> ProfileSettings {
 }
 
 /// Compute the profile stage of `point` from its simulation entry into `dir`.
-fn compute_profile(point: &Point, sim_key: &str, key: &str, dir: &Path, cache: &Cache) -> Result<(f64, serde_json::Value, String), RunError> {
+fn compute_profile(
+    point: &Point,
+    sim_key: &str,
+    key: &str,
+    dir: &Path,
+    cache: &Cache,
+) -> Result<Computed, RunError> {
     let t0 = Instant::now();
     let label = point.label();
     let spec = &point.spec;
     let sd = cache.entry_dir(Stage::Sim, sim_key);
     let st = store::read_table(&sd.join("samples.parquet"))?;
-    let samples = SampleStore::from_table(&st).map_err(|e| RunError::Measure { point: label.clone(), source: e })?;
-    let (_, avg) = tables::series_from_table(&read_series(cache, sim_key)?).map_err(RunError::Data)?;
+    let samples = SampleStore::from_table(&st).map_err(|e| RunError::Measure {
+        point: label.clone(),
+        source: e,
+    })?;
+    let (_, avg) =
+        tables::series_from_table(&read_series(cache, sim_key)?).map_err(RunError::Data)?;
     let ctx = ProfileContext {
         theta_deg: spec.scene.theta_deg,
         depth: spec.scene.h,
@@ -233,28 +278,58 @@ fn compute_profile(point: &Point, sim_key: &str, key: &str, dir: &Path, cache: &
         n_flow: spec.n_flow(),
         inertia_factor: spec.model.inertia_factor,
     };
-    let (mut prof, summary) = measure::compute_profiles(&samples, &avg, &ctx, &profile_settings(spec))
-        .map_err(|e| RunError::Measure { point: label, source: e })?;
+    let (mut prof, summary) =
+        measure::compute_profiles(&samples, &avg, &ctx, &profile_settings(spec)).map_err(|e| {
+            RunError::Measure {
+                point: label,
+                source: e,
+            }
+        })?;
     file_meta(&mut prof, spec, sim_key, "profile");
     prof.metadata.insert("profile_key".into(), key.into());
     store::write_table(&prof, &dir.join("profile.parquet"))?;
     let sj = serde_json::to_string_pretty(&summary).map_err(|e| RunError::Data(e.to_string()))?;
-    std::fs::write(dir.join("summary.json"), sj).map_err(|e| cache::CacheError::Io { path: dir.display().to_string(), source: e })?;
-    Ok((t0.elapsed().as_secs_f64(), serde_json::json!({ "sim_key": sim_key }), cache::profile_fingerprint()))
+    std::fs::write(dir.join("summary.json"), sj).map_err(|e| cache::CacheError::Io {
+        path: dir.display().to_string(),
+        source: e,
+    })?;
+    Ok((
+        t0.elapsed().as_secs_f64(),
+        serde_json::json!({ "sim_key": sim_key }),
+        cache::profile_fingerprint(),
+    ))
 }
 
 /// Per point: (sim computed, profile computed); `None` when another process holds a lock.
-fn do_point(point: &Point, ctx: &Ctx<'_>, blocking: bool) -> Result<Option<(bool, bool)>, RunError> {
+fn do_point(
+    point: &Point,
+    ctx: &Ctx<'_>,
+    blocking: bool,
+) -> Result<Option<(bool, bool)>, RunError> {
     let label = point.label();
     let sk = cache::sim_key(&point.spec);
-    let sim = ctx.get(Stage::Sim, &sk, &label, blocking, &|dir| compute_sim(point, &sk, dir, ctx), &point.spec)?;
+    let sim = ctx.get(
+        Stage::Sim,
+        &sk,
+        &label,
+        blocking,
+        &|dir| compute_sim(point, &sk, dir, ctx),
+        &point.spec,
+    )?;
     let sim_computed = match sim {
         Got::Busy => return Ok(None),
         Got::Reused => false,
         Got::Computed => true,
     };
     let pk = cache::profile_key(&sk, &point.spec);
-    let prof = ctx.get(Stage::Profile, &pk, &label, blocking, &|dir| compute_profile(point, &sk, &pk, dir, ctx.cache), &point.spec)?;
+    let prof = ctx.get(
+        Stage::Profile,
+        &pk,
+        &label,
+        blocking,
+        &|dir| compute_profile(point, &sk, &pk, dir, ctx.cache),
+        &point.spec,
+    )?;
     Ok(match prof {
         Got::Busy => None,
         Got::Reused => Some((sim_computed, false)),
@@ -263,22 +338,41 @@ fn do_point(point: &Point, ctx: &Ctx<'_>, blocking: bool) -> Result<Option<(bool
 }
 
 /// `granstudy run`: compute what is missing, then (unless disabled or `--point`) the report.
-pub fn run_study(plan: &Plan, opts: &RunOptions, stop: &AtomicBool) -> Result<RunOutcome, RunError> {
+pub fn run_study(
+    plan: &Plan,
+    opts: &RunOptions,
+    stop: &AtomicBool,
+) -> Result<RunOutcome, RunError> {
     let cache = Cache::new(&opts.cache_dir);
     let selected: Vec<usize> = match (&opts.point, &opts.only) {
         (Some(i), _) if *i >= plan.points.len() => {
-            return Err(RunError::Usage(format!("--point {i}: the study has {} points (0..{})", plan.points.len(), plan.points.len().saturating_sub(1))))
+            return Err(RunError::Usage(format!(
+                "--point {i}: the study has {} points (0..{})",
+                plan.points.len(),
+                plan.points.len().saturating_sub(1)
+            )))
         }
-        (Some(i), Some(only)) => plan.filter(only).map_err(RunError::Usage)?.into_iter().filter(|j| j == i).collect(),
+        (Some(i), Some(only)) => plan
+            .filter(only)
+            .map_err(RunError::Usage)?
+            .into_iter()
+            .filter(|j| j == i)
+            .collect(),
         (Some(i), None) => vec![*i],
         (None, Some(only)) => plan.filter(only).map_err(RunError::Usage)?,
         (None, None) => (0..plan.points.len()).collect(),
     };
     if selected.is_empty() {
-        return Err(RunError::Usage("no point of the study matches the selection".into()));
+        return Err(RunError::Usage(
+            "no point of the study matches the selection".into(),
+        ));
     }
     let rep = Reporter::new(selected.len(), opts.plain, opts.quiet);
-    let ctx = Ctx { cache: &cache, rep: &rep, stop };
+    let ctx = Ctx {
+        cache: &cache,
+        rep: &rep,
+        stop,
+    };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs.max(1))
         .thread_name(|i| format!("granstudy-run-{i}"))
@@ -309,25 +403,42 @@ pub fn run_study(plan: &Plan, opts: &RunOptions, stop: &AtomicBool) -> Result<Ru
                     reused.fetch_add(1, Ordering::SeqCst);
                 }
                 if s || pr {
-                    rep.log(&format!("point {} ({}): computed{}{}", i, p.label(), if s { " sim" } else { "" }, if pr { " profile" } else { "" }));
+                    rep.log(&format!(
+                        "point {} ({}): computed{}{}",
+                        i,
+                        p.label(),
+                        if s { " sim" } else { "" },
+                        if pr { " profile" } else { "" }
+                    ));
                 }
                 done.fetch_add(1, Ordering::SeqCst);
             }
             Err(RunError::Interrupted { .. }) => interrupted.store(true, Ordering::SeqCst),
             Err(e) => {
                 rep.log(&format!("point {} ({}): FAILED: {e}", i, p.label()));
-                failures.lock().unwrap_or_else(|e| e.into_inner()).push(format!("point {i} ({}): {e}", p.label()));
+                failures
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .push(format!("point {i} ({}): {e}", p.label()));
             }
         }
         rep.point_done();
         true
     };
     // First pass: skip points locked by another process; second pass: wait for them.
-    let deferred: Vec<usize> = pool.install(|| selected.par_iter().filter(|&&i| !handle(i, false)).copied().collect());
+    let deferred: Vec<usize> = pool.install(|| {
+        selected
+            .par_iter()
+            .filter(|&&i| !handle(i, false))
+            .copied()
+            .collect()
+    });
     if !deferred.is_empty() {
-        pool.install(|| deferred.par_iter().for_each(|&i| {
-            handle(i, true);
-        }));
+        pool.install(|| {
+            deferred.par_iter().for_each(|&i| {
+                handle(i, true);
+            })
+        });
     }
     rep.finish();
     let failures = failures.into_inner().unwrap_or_default();
@@ -340,29 +451,43 @@ pub fn run_study(plan: &Plan, opts: &RunOptions, stop: &AtomicBool) -> Result<Ru
         missing: Vec::new(),
     };
     if interrupted.load(Ordering::SeqCst) {
-        return Err(RunError::Interrupted { done: done.load(Ordering::SeqCst), total: selected.len() });
+        return Err(RunError::Interrupted {
+            done: done.load(Ordering::SeqCst),
+            total: selected.len(),
+        });
     }
     if let Some(first) = failures.first() {
-        return Err(RunError::Failed { n: failures.len(), first: first.clone() });
+        return Err(RunError::Failed {
+            n: failures.len(),
+            first: first.clone(),
+        });
     }
     if opts.point.is_some() {
         return Ok(outcome);
     }
     let (dir, missing) = report_study(plan, &cache, &opts.reports_dir, false, opts.report)?;
-    Ok(RunOutcome { report_dir: Some(dir), missing, ..outcome })
+    Ok(RunOutcome {
+        report_dir: Some(dir),
+        missing,
+        ..outcome
+    })
 }
 
 /// The loaded results of one point.
 fn load_point(plan: &Plan, p: &Point, cache: &Cache) -> Result<Option<RunResult>, RunError> {
     let sk = cache::sim_key(&p.spec);
     let pk = cache::profile_key(&sk, &p.spec);
-    let (Lookup::Complete(sm), Lookup::Complete(_)) = (cache.lookup(Stage::Sim, &sk), cache.lookup(Stage::Profile, &pk)) else {
+    let (Lookup::Complete(sm), Lookup::Complete(_)) = (
+        cache.lookup(Stage::Sim, &sk),
+        cache.lookup(Stage::Profile, &pk),
+    ) else {
         return Ok(None);
     };
     let pd = cache.entry_dir(Stage::Profile, &pk);
     let prof = store::read_table(&pd.join("profile.parquet"))?;
     let summary: RunSummary = serde_json::from_str(
-        &std::fs::read_to_string(pd.join("summary.json")).map_err(|e| RunError::Data(format!("{}: {e}", pd.display())))?,
+        &std::fs::read_to_string(pd.join("summary.json"))
+            .map_err(|e| RunError::Data(format!("{}: {e}", pd.display())))?,
     )
     .map_err(|e| RunError::Data(format!("{}/summary.json: {e}", pd.display())))?;
     let series = read_series(cache, &sk)?;
@@ -379,10 +504,21 @@ fn load_point(plan: &Plan, p: &Point, cache: &Cache) -> Result<Option<RunResult>
         })
         .collect();
     consts.push(("key".into(), Column::Str(vec![sk.clone()])));
-    let cref: Vec<(&str, Column)> = consts.iter().map(|(n, c)| (n.as_str(), c.clone())).collect();
-    let profile = prof.with_constant_columns(&cref).map_err(|e| RunError::Data(format!("{}: {e}", p.label())))?;
-    let series = series.with_constant_columns(&cref).map_err(|e| RunError::Data(format!("{}: {e}", p.label())))?;
-    let particle_steps = sm.info.get("particle_steps").and_then(|v| v.as_f64()).unwrap_or(0.0);
+    let cref: Vec<(&str, Column)> = consts
+        .iter()
+        .map(|(n, c)| (n.as_str(), c.clone()))
+        .collect();
+    let profile = prof
+        .with_constant_columns(&cref)
+        .map_err(|e| RunError::Data(format!("{}: {e}", p.label())))?;
+    let series = series
+        .with_constant_columns(&cref)
+        .map_err(|e| RunError::Data(format!("{}: {e}", p.label())))?;
+    let particle_steps = sm
+        .info
+        .get("particle_steps")
+        .and_then(|v| v.as_f64())
+        .unwrap_or(0.0);
     Ok(Some(RunResult {
         key: sk,
         theta_deg: p.spec.scene.theta_deg,
@@ -390,7 +526,11 @@ fn load_point(plan: &Plan, p: &Point, cache: &Cache) -> Result<Option<RunResult>
         bc: format!("{:?}", p.spec.scene.bc),
         restitution: p.spec.model.restitution,
         mu: p.spec.model.mu,
-        coords: p.coords.iter().map(|(k, v)| (k.clone(), v.to_string())).collect(),
+        coords: p
+            .coords
+            .iter()
+            .map(|(k, v)| (k.clone(), v.to_string()))
+            .collect(),
         spec_json: p.spec.json(),
         profile,
         series,
@@ -402,7 +542,13 @@ fn load_point(plan: &Plan, p: &Point, cache: &Cache) -> Result<Option<RunResult>
 
 /// Write `reports/<study>/{profiles,series}.parquet` from the cache and (if `report`) the report.
 /// Returns the directory and the labels of points without results. `strict`: missing is an error.
-pub fn report_study(plan: &Plan, cache: &Cache, reports_dir: &Path, strict: bool, report: bool) -> Result<(PathBuf, Vec<String>), RunError> {
+pub fn report_study(
+    plan: &Plan,
+    cache: &Cache,
+    reports_dir: &Path,
+    strict: bool,
+    report: bool,
+) -> Result<(PathBuf, Vec<String>), RunError> {
     let mut runs = Vec::new();
     let mut missing = Vec::new();
     for p in &plan.points {
@@ -412,10 +558,16 @@ pub fn report_study(plan: &Plan, cache: &Cache, reports_dir: &Path, strict: bool
         }
     }
     if strict && !missing.is_empty() {
-        return Err(RunError::Missing { n: missing.len(), list: missing.join(", ") });
+        return Err(RunError::Missing {
+            n: missing.len(),
+            list: missing.join(", "),
+        });
     }
     if runs.is_empty() {
-        return Err(RunError::Missing { n: missing.len(), list: format!("{} (run `granstudy run` first)", missing.join(", ")) });
+        return Err(RunError::Missing {
+            n: missing.len(),
+            list: format!("{} (run `granstudy run` first)", missing.join(", ")),
+        });
     }
     let name = &plan.manifest.study.name;
     let dir = reports_dir.join(name);
@@ -426,20 +578,33 @@ pub fn report_study(plan: &Plan, cache: &Cache, reports_dir: &Path, strict: bool
         .collect();
     let study_meta = |t: &mut Table| {
         t.metadata.clear();
-        t.metadata.insert("granstudy_version".into(), VERSION.into());
+        t.metadata
+            .insert("granstudy_version".into(), VERSION.into());
         t.metadata.insert("study".into(), name.clone());
-        t.metadata.insert("manifest".into(), plan.manifest.text.clone());
-        t.metadata.insert("runs".into(), serde_json::Value::Array(runs_meta.clone()).to_string());
-        t.metadata.insert("keys".into(), runs.iter().map(|r| r.key.as_str()).collect::<Vec<_>>().join(","));
+        t.metadata
+            .insert("manifest".into(), plan.manifest.text.clone());
+        t.metadata.insert(
+            "runs".into(),
+            serde_json::Value::Array(runs_meta.clone()).to_string(),
+        );
+        t.metadata.insert(
+            "keys".into(),
+            runs.iter()
+                .map(|r| r.key.as_str())
+                .collect::<Vec<_>>()
+                .join(","),
+        );
         t.metadata.insert("units".into(), tables::units_json(t));
         t.metadata.insert("missing".into(), missing.join("; "));
     };
     let profiles: Vec<Table> = runs.iter().map(|r| r.profile.clone()).collect();
-    let mut pt = Table::concat(&profiles).map_err(|e| RunError::Data(format!("profiles of different runs do not match: {e}")))?;
+    let mut pt = Table::concat(&profiles)
+        .map_err(|e| RunError::Data(format!("profiles of different runs do not match: {e}")))?;
     study_meta(&mut pt);
     store::write_table(&pt, &dir.join("profiles.parquet"))?;
     let series: Vec<Table> = runs.iter().map(|r| r.series.clone()).collect();
-    let mut st = Table::concat(&series).map_err(|e| RunError::Data(format!("series of different runs do not match: {e}")))?;
+    let mut st = Table::concat(&series)
+        .map_err(|e| RunError::Data(format!("series of different runs do not match: {e}")))?;
     study_meta(&mut st);
     store::write_table(&st, &dir.join("series.parquet"))?;
     if report {
@@ -452,13 +617,21 @@ pub fn report_study(plan: &Plan, cache: &Cache, reports_dir: &Path, strict: bool
             missing: missing.clone(),
         };
         // A bug in the report must not lose the study's data (written above): report it as an error.
-        let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| crate::report::write_report(&study, &dir)));
+        let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            crate::report::write_report(&study, &dir)
+        }));
         match res {
             Ok(Ok(_)) => {}
             Ok(Err(e)) => return Err(RunError::Report(e.to_string())),
             Err(p) => {
-                let msg = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
-                return Err(RunError::Report(format!("the report stage panicked: {msg}")));
+                let msg = p
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| p.downcast_ref::<String>().cloned())
+                    .unwrap_or_default();
+                return Err(RunError::Report(format!(
+                    "the report stage panicked: {msg}"
+                )));
             }
         }
     }
@@ -494,27 +667,46 @@ pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
         .into_iter()
         .filter(|e| e.stage == Stage::Sim)
         .filter_map(|e| e.meta)
-        .filter_map(|m| serde_json::from_value::<RunSpec>(m.spec.clone()).ok().map(|s| (s, m.fingerprint)))
+        .filter_map(|m| {
+            serde_json::from_value::<RunSpec>(m.spec.clone())
+                .ok()
+                .map(|s| (s, m.fingerprint))
+        })
         .collect();
     plan.points
         .iter()
         .map(|p| {
             let sk = cache::sim_key(&p.spec);
             let pk = cache::profile_key(&sk, &p.spec);
-            let status = if cache.is_locked(Stage::Sim, &sk) || cache.is_locked(Stage::Profile, &pk) {
+            let status = if cache.is_locked(Stage::Sim, &sk) || cache.is_locked(Stage::Profile, &pk)
+            {
                 Status::Running
             } else {
-                match (cache.lookup(Stage::Sim, &sk), cache.lookup(Stage::Profile, &pk)) {
+                match (
+                    cache.lookup(Stage::Sim, &sk),
+                    cache.lookup(Stage::Profile, &pk),
+                ) {
                     (Lookup::Complete(_), Lookup::Complete(_)) => Status::Cached,
-                    (Lookup::Complete(_), Lookup::Corrupt(m)) => Status::ProfileOnly(format!("profile entry corrupt ({m})")),
-                    (Lookup::Complete(_), Lookup::Missing) => {
-                        Status::ProfileOnly("measurement settings or measurement code changed, or never profiled".into())
+                    (Lookup::Complete(_), Lookup::Corrupt(m)) => {
+                        Status::ProfileOnly(format!("profile entry corrupt ({m})"))
                     }
-                    (Lookup::Corrupt(m), _) => Status::MustRun(format!("cache entry corrupt ({m})")),
+                    (Lookup::Complete(_), Lookup::Missing) => Status::ProfileOnly(
+                        "measurement settings or measurement code changed, or never profiled"
+                            .into(),
+                    ),
+                    (Lookup::Corrupt(m), _) => {
+                        Status::MustRun(format!("cache entry corrupt ({m})"))
+                    }
                     (Lookup::Missing, _) => Status::MustRun(why_missing(&p.spec, &cached_specs)),
                 }
             };
-            PointStatus { index: p.index, label: p.label(), sim_key: sk, status, particle_steps: p.spec.particle_steps() }
+            PointStatus {
+                index: p.index,
+                label: p.label(),
+                sim_key: sk,
+                status,
+                particle_steps: p.spec.particle_steps(),
+            }
         })
         .collect()
 }
@@ -527,7 +719,10 @@ fn sim_relevant(path: &str) -> bool {
 /// Why a simulation is not cached: compare with the nearest cached spec.
 fn why_missing(spec: &RunSpec, cached: &[(RunSpec, String)]) -> String {
     let sim = spec.sim_json();
-    if cached.iter().any(|(s, fp)| s.sim_json() == sim && *fp != cache::sim_fingerprint()) {
+    if cached
+        .iter()
+        .any(|(s, fp)| s.sim_json() == sim && *fp != cache::sim_fingerprint())
+    {
         return "engine fingerprint changed (same parameters cached with other code)".into();
     }
     let mine = spec.leaves();
@@ -548,7 +743,9 @@ fn why_missing(spec: &RunSpec, cached: &[(RunSpec, String)]) -> String {
         }
     }
     match best {
-        Some((n, d)) if n > 0 && n <= 3 => format!("changed parameter vs nearest cached run: {}", d.join(", ")),
+        Some((n, d)) if n > 0 && n <= 3 => {
+            format!("changed parameter vs nearest cached run: {}", d.join(", "))
+        }
         _ => "new point".into(),
     }
 }

@@ -91,7 +91,9 @@ pub fn engine_inputs(spec: &RunSpec) -> (ChuteSpec, Controls) {
         seed: spec.scene.seed,
         start: match spec.scene.start {
             Start::Random => StartState::Random,
-            Start::Bagnold => StartState::Bagnold { amplitude: spec.scene.bagnold_surface_speed },
+            Start::Bagnold => StartState::Bagnold {
+                amplitude: spec.scene.bagnold_surface_speed,
+            },
         },
         polydispersity: spec.model.polydispersity,
     };
@@ -106,7 +108,10 @@ pub fn engine_inputs(spec: &RunSpec) -> (ChuteSpec, Controls) {
 
 /// Run one spec. `progress` is called at every series sample; returning `false` stops the run
 /// (→ [`SimError::Interrupted`], nothing returned).
-pub fn simulate(spec: &RunSpec, progress: &mut dyn FnMut(&SimProgress) -> bool) -> Result<SimOutput, SimError> {
+pub fn simulate(
+    spec: &RunSpec,
+    progress: &mut dyn FnMut(&SimProgress) -> bool,
+) -> Result<SimOutput, SimError> {
     let (chute, controls) = engine_inputs(spec);
     let (scene, mut particles) = dem::scene::build_chute(&chute)?;
     // I = f m σ², σ the disk's diameter (f = 0.1: κ = 4I/(mσ²) = 0.4, PHYSICS.md).
@@ -126,7 +131,10 @@ pub fn simulate(spec: &RunSpec, progress: &mut dyn FnMut(&SimProgress) -> bool) 
     let samples_per_block = (r.block / r.sample_dt).round().max(1.0) as usize;
 
     let mut series = vec![sim.series_sample()];
-    let mut snapshots = vec![Snapshot { t: sim.time(), particles: sim.particles().clone() }];
+    let mut snapshots = vec![Snapshot {
+        t: sim.time(),
+        particles: sim.particles().clone(),
+    }];
 
     // Advance to `target`, recording series and snapshots on their absolute schedules, and
     // samples at the given steps.
@@ -153,7 +161,9 @@ pub fn simulate(spec: &RunSpec, progress: &mut dyn FnMut(&SimProgress) -> bool) 
                     return Ok(());
                 }
                 let next_mult = |n: u64| (now / n + 1) * n;
-                let mut next = target.min(next_mult(self.n_series)).min(next_mult(self.n_snap));
+                let mut next = target
+                    .min(next_mult(self.n_series))
+                    .min(next_mult(self.n_snap));
                 if let Some((_, start, every)) = &sampler {
                     let k = (now.saturating_sub(*start)) / every + 1;
                     next = next.min(start + k * every);
@@ -161,16 +171,25 @@ pub fn simulate(spec: &RunSpec, progress: &mut dyn FnMut(&SimProgress) -> bool) 
                 self.sim.step(next - now)?;
                 let s = self.sim.steps();
                 if let Some((sm, start, every)) = sampler.as_mut() {
-                    if s > *start && (s - *start) % *every == 0 {
+                    if s > *start && (s - *start).is_multiple_of(*every) {
                         sm.record(&self.sim.frame());
                     }
                 }
-                if s % self.n_snap == 0 {
-                    self.snapshots.push(Snapshot { t: self.sim.time(), particles: self.sim.particles().clone() });
+                if s.is_multiple_of(self.n_snap) {
+                    self.snapshots.push(Snapshot {
+                        t: self.sim.time(),
+                        particles: self.sim.particles().clone(),
+                    });
                 }
-                if s % self.n_series == 0 {
+                if s.is_multiple_of(self.n_series) {
                     self.series.push(self.sim.series_sample());
-                    let p = SimProgress { t: self.sim.time(), t_end, phase, steps: s, n_flow: self.n_flow };
+                    let p = SimProgress {
+                        t: self.sim.time(),
+                        t_end,
+                        phase,
+                        steps: s,
+                        n_flow: self.n_flow,
+                    };
                     if !progress(&p) {
                         return Err(SimError::Interrupted);
                     }
@@ -178,14 +197,27 @@ pub fn simulate(spec: &RunSpec, progress: &mut dyn FnMut(&SimProgress) -> bool) 
             }
         }
     }
-    let mut run = Run { sim, series: &mut series, snapshots: &mut snapshots, n_series, n_snap, n_flow };
+    let mut run = Run {
+        sim,
+        series: &mut series,
+        snapshots: &mut snapshots,
+        n_series,
+        n_snap,
+        n_flow,
+    };
 
     // Transient.
     let transient = match r.transient {
         Transient::Fixed(t) => {
             let n = steps_of(t, dt);
             run.advance(n, t + r.average, Phase::Transient, None, progress)?;
-            TransientRecord { auto: false, length: run.sim.time(), steady_reached: None, verdict: None, checks: 0 }
+            TransientRecord {
+                auto: false,
+                length: run.sim.time(),
+                steady_reached: None,
+                verdict: None,
+                checks: 0,
+            }
         }
         Transient::Auto => {
             let n_check = steps_of(r.steady_check, dt).max(1);
@@ -215,7 +247,13 @@ pub fn simulate(spec: &RunSpec, progress: &mut dyn FnMut(&SimProgress) -> bool) 
                     }
                 }
             }
-            TransientRecord { auto: true, length: run.sim.time(), steady_reached: Some(steady), verdict, checks }
+            TransientRecord {
+                auto: true,
+                length: run.sim.time(),
+                steady_reached: Some(steady),
+                verdict,
+                checks,
+            }
         }
     };
 
@@ -223,11 +261,26 @@ pub fn simulate(spec: &RunSpec, progress: &mut dyn FnMut(&SimProgress) -> bool) 
     let start = run.sim.steps();
     let end = start + n_avg_samples * n_sample;
     let t_end = end as f64 * dt;
-    let mut sampler = Sampler::new(SamplerConfig { dy_fine: spec.measure.dy_fine, samples_per_block }, r.sample_dt);
-    run.advance(end, t_end, Phase::Average, Some((&mut sampler, start, n_sample)), progress)?;
+    let mut sampler = Sampler::new(
+        SamplerConfig {
+            dy_fine: spec.measure.dy_fine,
+            samples_per_block,
+        },
+        r.sample_dt,
+    );
+    run.advance(
+        end,
+        t_end,
+        Phase::Average,
+        Some((&mut sampler, start, n_sample)),
+        progress,
+    )?;
     let last_snap = run.snapshots.last().map(|s| s.t);
     if last_snap != Some(run.sim.time()) {
-        let s = Snapshot { t: run.sim.time(), particles: run.sim.particles().clone() };
+        let s = Snapshot {
+            t: run.sim.time(),
+            particles: run.sim.particles().clone(),
+        };
         run.snapshots.push(s);
     }
     let steps = run.sim.steps();

@@ -1,5 +1,5 @@
 //! Conversions between stage outputs and [`Table`]s, and the units written into file metadata.
-use super::simulate::{Snapshot, SimOutput};
+use super::simulate::{SimOutput, Snapshot};
 use crate::dem::SeriesSample;
 use crate::table::Table;
 use std::collections::BTreeMap;
@@ -60,11 +60,19 @@ pub fn series_table(series: &[SeriesSample], avg_start: f64) -> Table {
     t.push_f64("ke_rot", col(|s| s.ke_rot)).expect("cols");
     t.push_f64("vx_mean", col(|s| s.vx_mean)).expect("cols");
     t.push_f64("surface", col(|s| s.surface)).expect("cols");
-    t.push_f64("max_overlap", col(|s| s.max_overlap)).expect("cols");
+    t.push_f64("max_overlap", col(|s| s.max_overlap))
+        .expect("cols");
     // Half a step of slack: the start time is a whole number of steps.
     let phase = series
         .iter()
-        .map(|s| if s.t >= avg_start - 1e-9 * avg_start.max(1.0) { "average" } else { "transient" }.to_string())
+        .map(|s| {
+            if s.t >= avg_start - 1e-9 * avg_start.max(1.0) {
+                "average"
+            } else {
+                "transient"
+            }
+            .to_string()
+        })
         .collect();
     t.push_str("phase", phase).expect("cols");
     t
@@ -72,13 +80,30 @@ pub fn series_table(series: &[SeriesSample], avg_start: f64) -> Table {
 
 /// Inverse of [`series_table`]; returns (all samples, averaging samples).
 pub fn series_from_table(t: &Table) -> Result<(Vec<SeriesSample>, Vec<SeriesSample>), String> {
-    let get = |n: &str| t.f64(n).ok_or_else(|| format!("series table lacks the f64 column `{n}`"));
-    let (tt, ke, kr, vx, su, mo) = (get("t")?, get("ke")?, get("ke_rot")?, get("vx_mean")?, get("surface")?, get("max_overlap")?);
+    let get = |n: &str| {
+        t.f64(n)
+            .ok_or_else(|| format!("series table lacks the f64 column `{n}`"))
+    };
+    let (tt, ke, kr, vx, su, mo) = (
+        get("t")?,
+        get("ke")?,
+        get("ke_rot")?,
+        get("vx_mean")?,
+        get("surface")?,
+        get("max_overlap")?,
+    );
     let phase = t.str("phase").ok_or("series table lacks `phase`")?;
     let mut all = Vec::with_capacity(tt.len());
     let mut avg = Vec::new();
     for i in 0..tt.len() {
-        let s = SeriesSample { t: tt[i], ke: ke[i], ke_rot: kr[i], vx_mean: vx[i], surface: su[i], max_overlap: mo[i] };
+        let s = SeriesSample {
+            t: tt[i],
+            ke: ke[i],
+            ke_rot: kr[i],
+            vx_mean: vx[i],
+            surface: su[i],
+            max_overlap: mo[i],
+        };
         all.push(s);
         if phase[i] == "average" {
             avg.push(s);
@@ -91,7 +116,14 @@ pub fn series_from_table(t: &Table) -> Result<(Vec<SeriesSample>, Vec<SeriesSamp
 pub fn snapshots_table(snaps: &[Snapshot]) -> Table {
     let mut t = Table::new();
     let (mut si, mut ts, mut id) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut x, mut y, mut vx, mut vy, mut om, mut r) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut x, mut y, mut vx, mut vy, mut om, mut r) = (
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+    );
     for (k, s) in snaps.iter().enumerate() {
         let p = &s.particles;
         for i in 0..p.len() {
