@@ -60,14 +60,32 @@ fn salt() -> String {
     std::env::var("GRANSTUDY_FINGERPRINT_SALT").unwrap_or_default()
 }
 
-/// Fingerprint of the simulation stage's sources (plus the test salt).
+/// Version of what the simulation stage stores (files, columns); bump when that changes shape.
+pub const SIM_FORMAT: &str = "granstudy-sim-format-1";
+/// Version of what the profile stage stores.
+pub const PROFILE_FORMAT: &str = "granstudy-profile-format-1";
+
+/// Fingerprint of the simulation stage: build.rs's hash of the engine, sampler and
+/// `study/simulate.rs` sources, plus `measure/steady.rs` (it decides where an `"auto"` transient
+/// ends, so it changes simulation results; build.rs does not list it), the stored format, and the
+/// test salt.
 pub fn sim_fingerprint() -> String {
-    format!("{}{}", env!("GRANSTUDY_SIM_FINGERPRINT"), salt())
+    sha256_parts(&[
+        env!("GRANSTUDY_SIM_FINGERPRINT"),
+        include_str!("../measure/steady.rs"),
+        SIM_FORMAT,
+        &salt(),
+    ])
 }
 
-/// Fingerprint of the profile stage's sources (plus the test salt).
+/// Fingerprint of the profile stage: build.rs's hash of the measurement sources, the stored
+/// format, and the test salt.
 pub fn profile_fingerprint() -> String {
-    format!("{}{}", env!("GRANSTUDY_PROFILE_FINGERPRINT"), salt())
+    sha256_parts(&[
+        env!("GRANSTUDY_PROFILE_FINGERPRINT"),
+        PROFILE_FORMAT,
+        &salt(),
+    ])
 }
 
 /// Simulation-stage key of a spec.
