@@ -1,6 +1,8 @@
 //! Time integration (velocity Verlet, translation and rotation), force loop, observation.
 //!
-//! SKELETON: the public signatures below are the contract other modules code against.
+//! Integrator (LAMMPS nve/sphere): v += ½dt F/m, x += dt v, ω += ½dt T/I; forces at the new
+//! positions with these half-step velocities; v += ½dt F/m, ω += ½dt T/I.
+use super::neighbor::NeighborList;
 use super::{ContactLaw, Controls, DemError, Particles, Scene};
 use serde::{Deserialize, Serialize};
 
@@ -56,54 +58,1188 @@ pub struct Checkpoint {
     pub data: Vec<u8>,
 }
 
+/// Constants of the force kernel for one run.
+#[derive(Debug, Clone, Copy)]
+struct Kernel {
+    l: f64,
+    hl: f64,
+    kn: f64,
+    kt: f64,
+    gn: f64,
+    gt: f64,
+    mu: f64,
+    dt: f64,
+    /// Overlap limit as a fraction of r_i + r_j (= the pair's mean diameter).
+    lim: f64,
+    /// Monodisperse shortcuts: r_i + r_j and m_eff of a pair.
+    rs_c: f64,
+    meff_c: f64,
+}
+
 /// A running simulation.
+///
+/// State is structure-of-arrays ([`Particles`], indexed by stable particle id) plus the forces of
+/// the last evaluation and the neighbour list with its tangential history. Everything runs on one
+/// thread in a fixed order, so a run is bit-reproducible.
+#[derive(Debug, Clone)]
 pub struct Simulation {
-    _private: (),
+    scene: Scene,
+    law: ContactLaw,
+    controls: Controls,
+    p: Particles,
+    fx: Vec<f64>,
+    fy: Vec<f64>,
+    tq: Vec<f64>,
+    inv_m: Vec<f64>,
+    inv_i: Vec<f64>,
+    gxm: Vec<f64>,
+    gym: Vec<f64>,
+    base_x: Vec<f64>,
+    base_y: Vec<f64>,
+    base_r: Vec<f64>,
+    nl: NeighborList,
+    steps: u64,
+    /// Upper bound on any disk's displacement since the last list build (Σ max|v| dt).
+    disp: f64,
+    rebuild_every: u64,
+    since_rebuild: u64,
+    n_rebuilds: u64,
+    rmax: f64,
+    mono: bool,
+    /// Tangential forces exist (μ > 0 and k_t > 0 or γ_t > 0); without them nothing exerts a
+    /// torque, so neither history nor rotation is integrated (ω stays constant, exactly).
+    fric: bool,
+    kern: Kernel,
+    error: Option<DemError>,
+    contacts: Vec<ContactView>,
+}
+
+fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> DemError {
+    DemError::InvalidParameter {
+        name,
+        value,
+        reason: reason.into(),
+    }
+}
+
+fn check_finite_pos(name: &'static str, v: f64, positive: bool) -> Result<(), DemError> {
+    if !v.is_finite() || (positive && v <= 0.0) || v < 0.0 {
+        return Err(invalid(
+            name,
+            v,
+            if positive {
+                "must be finite and > 0"
+            } else {
+                "must be finite and ≥ 0"
+            },
+        ));
+    }
+    Ok(())
 }
 
 impl Simulation {
     /// Validate parameters (physical ranges, steps per collision) and set up lists.
+    ///
+    /// Refuses: non-finite or non-positive geometry, masses, radii, inertia; k_n ≤ 0, k_t, γ_n,
+    /// γ_t, μ < 0; an overdamped normal dashpot (γ_n ≥ 2√(k_n/m_eff), no rebound); a strip too
+    /// short for the cell list (L ≥ 3(2 r_max + skin)); and a dt resolving the shortest contact
+    /// (normal: t_c = π/√(k_n/m_eff − γ_n²/4) at the smallest m_eff of any disk–disk or disk–base
+    /// pair; tangential with rotation: π/√(k_t/m_t), 1/m_t = Σ(1/m + R²/I)) with fewer than
+    /// `min_steps_per_collision` steps.
     pub fn new(
         scene: Scene,
         law: ContactLaw,
-        particles: Particles,
+        mut particles: Particles,
         controls: Controls,
     ) -> Result<Self, DemError> {
-        let _ = (scene, law, particles, controls);
-        todo!("engine owner")
+        let mut sim = Self::assemble(scene, law, &mut particles, controls)?;
+        sim.p = particles;
+        sim.nl
+            .build(&sim.p, &sim.scene, sim.controls.skin, sim.rmax, false);
+        let over = sim.compute_forces();
+        if over {
+            return Err(sim.overlap_error(0.0, 0));
+        }
+        Ok(sim)
     }
-    /// Advance `n` steps, checking safety; the state stays at the last good step on error.
+
+    fn assemble(
+        scene: Scene,
+        law: ContactLaw,
+        p: &mut Particles,
+        controls: Controls,
+    ) -> Result<Self, DemError> {
+        check_finite_pos("length", scene.length, true)?;
+        for g in scene.gravity {
+            if !g.is_finite() {
+                return Err(invalid("gravity", g, "must be finite"));
+            }
+        }
+        for b in &scene.base {
+            if !(b.x.is_finite() && b.y.is_finite()) {
+                return Err(invalid(
+                    "base.x/y",
+                    if b.x.is_finite() { b.y } else { b.x },
+                    "base disk position must be finite",
+                ));
+            }
+            check_finite_pos("base.radius", b.radius, true)?;
+        }
+        if let Some(f) = scene.floor {
+            if f.is_nan() {
+                return Err(invalid("floor", f, "must not be NaN"));
+            }
+        }
+        check_finite_pos("kn", law.kn, true)?;
+        check_finite_pos("kt", law.kt, false)?;
+        check_finite_pos("gamma_n", law.gamma_n, false)?;
+        check_finite_pos("gamma_t", law.gamma_t, false)?;
+        check_finite_pos("mu", law.mu, false)?;
+        check_finite_pos("dt", controls.dt, true)?;
+        check_finite_pos("skin", controls.skin, true)?;
+        check_finite_pos(
+            "min_steps_per_collision",
+            controls.min_steps_per_collision,
+            true,
+        )?;
+        if !(controls.max_overlap > 0.0 && controls.max_overlap < 1.0) {
+            return Err(invalid(
+                "max_overlap",
+                controls.max_overlap,
+                "must be in (0, 1)",
+            ));
+        }
+        let n = p.len();
+        if n == 0 {
+            return Err(invalid(
+                "particles",
+                0.0,
+                "at least one flowing disk is needed",
+            ));
+        }
+        if n >= u32::MAX as usize / 2 {
+            return Err(invalid("particles", n as f64, "too many disks"));
+        }
+        let lens = [
+            p.y.len(),
+            p.vx.len(),
+            p.vy.len(),
+            p.omega.len(),
+            p.radius.len(),
+            p.mass.len(),
+            p.inertia.len(),
+        ];
+        if lens.iter().any(|&k| k != n) {
+            return Err(invalid(
+                "particles",
+                n as f64,
+                format!("arrays have different lengths {lens:?} (x has {n})"),
+            ));
+        }
+        let l = scene.length;
+        for i in 0..n {
+            for (name, v) in [
+                ("x", p.x[i]),
+                ("y", p.y[i]),
+                ("vx", p.vx[i]),
+                ("vy", p.vy[i]),
+                ("omega", p.omega[i]),
+            ] {
+                if !v.is_finite() {
+                    return Err(invalid(name, v, format!("particle {i}: must be finite")));
+                }
+            }
+            for (name, v) in [
+                ("radius", p.radius[i]),
+                ("mass", p.mass[i]),
+                ("inertia", p.inertia[i]),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(invalid(
+                        name,
+                        v,
+                        format!("particle {i}: must be finite and > 0"),
+                    ));
+                }
+            }
+            p.x[i] = p.x[i].rem_euclid(l);
+            if p.x[i] >= l {
+                p.x[i] = 0.0;
+            }
+        }
+        let rmax = p.radius.iter().cloned().fold(0.0, f64::max);
+        let rbmax = scene.base.iter().map(|b| b.radius).fold(0.0, f64::max);
+        let cell = NeighborList::cell_size(rmax, controls.skin);
+        if l < 3.0 * cell || l <= 2.0 * (rmax + rbmax + controls.skin) {
+            return Err(invalid(
+                "length",
+                l,
+                format!(
+                    "the periodic strip must be at least 3 neighbour cells long, L ≥ 3(2 r_max + skin) = {:.4} σ, and longer than 2(r_max + R_base + skin) = {:.4} σ",
+                    3.0 * cell,
+                    2.0 * (rmax + rbmax + controls.skin)
+                ),
+            ));
+        }
+        // Shortest contact time over all pair kinds.
+        let mut ms: Vec<f64> = p.mass.clone();
+        ms.sort_by(f64::total_cmp);
+        let mut meff_min = f64::INFINITY;
+        if n >= 2 {
+            meff_min = ms[0] * ms[1] / (ms[0] + ms[1]);
+        }
+        if !scene.base.is_empty() {
+            meff_min = meff_min.min(ms[0]);
+        }
+        let fric = law.mu > 0.0 && (law.kt > 0.0 || law.gamma_t > 0.0);
+        if meff_min.is_finite() {
+            let w2 = law.kn / meff_min;
+            if law.gamma_n * law.gamma_n >= 4.0 * w2 {
+                return Err(invalid(
+                    "gamma_n",
+                    law.gamma_n,
+                    format!("overdamped contact: γ_n must be < 2√(k_n/m_eff) = {:.6e} for the lightest pair", 2.0 * w2.sqrt()),
+                ));
+            }
+            let mut t_c = law.collision_time(meff_min);
+            if fric && law.kt > 0.0 {
+                let s = (0..n)
+                    .map(|i| 1.0 / p.mass[i] + p.radius[i].powi(2) / p.inertia[i])
+                    .fold(0.0, f64::max);
+                let s_pair = if n >= 2 { 2.0 * s } else { 0.0 };
+                let s_base = if scene.base.is_empty() { 0.0 } else { s };
+                let t_t = std::f64::consts::PI / (law.kt * s_pair.max(s_base)).sqrt();
+                t_c = t_c.min(t_t);
+            }
+            let steps = t_c / controls.dt;
+            if steps < controls.min_steps_per_collision {
+                return Err(DemError::UnresolvedCollision {
+                    dt: controls.dt,
+                    t_c,
+                    steps,
+                    min_steps: controls.min_steps_per_collision,
+                    dt_max: t_c / controls.min_steps_per_collision,
+                });
+            }
+        }
+        let mono =
+            p.radius.iter().all(|&r| r == p.radius[0]) && p.mass.iter().all(|&m| m == p.mass[0]);
+        let kern = Kernel {
+            l,
+            hl: 0.5 * l,
+            kn: law.kn,
+            kt: law.kt,
+            gn: law.gamma_n,
+            gt: law.gamma_t,
+            mu: law.mu,
+            dt: controls.dt,
+            lim: controls.max_overlap,
+            rs_c: 2.0 * p.radius[0],
+            meff_c: 0.5 * p.mass[0],
+        };
+        let [gx, gy] = scene.gravity;
+        Ok(Simulation {
+            inv_m: p.mass.iter().map(|m| 1.0 / m).collect(),
+            inv_i: p.inertia.iter().map(|m| 1.0 / m).collect(),
+            gxm: p.mass.iter().map(|m| m * gx).collect(),
+            gym: p.mass.iter().map(|m| m * gy).collect(),
+            fx: vec![0.0; n],
+            fy: vec![0.0; n],
+            tq: vec![0.0; n],
+            base_x: scene.base.iter().map(|b| b.x).collect(),
+            base_y: scene.base.iter().map(|b| b.y).collect(),
+            base_r: scene.base.iter().map(|b| b.radius).collect(),
+            scene,
+            law,
+            controls,
+            p: Particles::default(),
+            nl: NeighborList::default(),
+            steps: 0,
+            disp: 0.0,
+            rebuild_every: 0,
+            since_rebuild: 0,
+            n_rebuilds: 0,
+            rmax,
+            mono,
+            fric,
+            kern,
+            error: None,
+            contacts: Vec::new(),
+        })
+    }
+
+    /// For tests: additionally rebuild the neighbour list every `n` steps (0 = only when needed).
+    /// The trajectory must not depend on it beyond round-off in the force summation order.
+    pub fn force_rebuild_every(&mut self, n: u64) {
+        self.rebuild_every = n;
+    }
+    /// Number of neighbour-list rebuilds so far (diagnostics).
+    pub fn rebuilds(&self) -> u64 {
+        self.n_rebuilds
+    }
+    pub fn law(&self) -> &ContactLaw {
+        &self.law
+    }
+    pub fn controls(&self) -> &Controls {
+        &self.controls
+    }
+    /// Number of disk–disk pairs in the Verlet list (diagnostics).
+    pub fn listed_pairs(&self) -> usize {
+        self.nl.pj.len()
+    }
+
+    /// Advance `n` steps, checking safety.
+    ///
+    /// On error the state is left at the failing step (for inspection: it is the state that
+    /// violated the check) and every later call returns the same error; the run cannot continue.
     pub fn step(&mut self, n: u64) -> Result<(), DemError> {
-        let _ = n;
-        todo!("engine owner")
+        if let Some(e) = &self.error {
+            return Err(e.clone());
+        }
+        let r = match (self.mono, self.fric) {
+            (true, true) => self.run::<true, true>(n),
+            (true, false) => self.run::<true, false>(n),
+            (false, true) => self.run::<false, true>(n),
+            (false, false) => self.run::<false, false>(n),
+        };
+        if let Err(e) = &r {
+            self.error = Some(e.clone());
+        }
+        r
     }
+
+    fn run<const M: bool, const F: bool>(&mut self, n: u64) -> Result<(), DemError> {
+        let dt = self.controls.dt;
+        let hdt = 0.5 * dt;
+        let l = self.scene.length;
+        let floor = self.scene.floor.unwrap_or(f64::NEG_INFINITY);
+        let half_skin = 0.5 * self.controls.skin;
+        let np = self.p.len();
+        for _ in 0..n {
+            // First half kick and drift. `bad` collects non-finite positions and disks below the
+            // floor without a branch per disk: s − s is 0 only for finite s.
+            let mut vmax2: f64 = 0.0;
+            let mut bad = false;
+            {
+                let p = &mut self.p;
+                let (x, y, vx, vy, w) = (
+                    &mut p.x[..np],
+                    &mut p.y[..np],
+                    &mut p.vx[..np],
+                    &mut p.vy[..np],
+                    &mut p.omega[..np],
+                );
+                let (fx, fy, tq, im, ii) = (
+                    &self.fx[..np],
+                    &self.fy[..np],
+                    &self.tq[..np],
+                    &self.inv_m[..np],
+                    &self.inv_i[..np],
+                );
+                for i in 0..np {
+                    let a = vx[i] + hdt * fx[i] * im[i];
+                    let b = vy[i] + hdt * fy[i] * im[i];
+                    vx[i] = a;
+                    vy[i] = b;
+                    let mut xn = x[i] + dt * a;
+                    if xn >= l {
+                        xn -= l;
+                    } else if xn < 0.0 {
+                        xn += l;
+                    }
+                    x[i] = xn;
+                    let yn = y[i] + dt * b;
+                    y[i] = yn;
+                    if F {
+                        w[i] += hdt * tq[i] * ii[i];
+                    }
+                    vmax2 = vmax2.max(a * a + b * b);
+                    let s = xn + yn;
+                    bad |= (s - s != 0.0) | (yn < floor);
+                }
+            }
+            if bad {
+                return Err(self.position_error());
+            }
+            self.disp += vmax2.sqrt() * dt;
+            self.since_rebuild += 1;
+            if self.disp > half_skin
+                || (self.rebuild_every > 0 && self.since_rebuild >= self.rebuild_every)
+            {
+                self.nl
+                    .build(&self.p, &self.scene, self.controls.skin, self.rmax, F);
+                self.disp = 0.0;
+                self.since_rebuild = 0;
+                self.n_rebuilds += 1;
+            }
+            let over = self.forces::<M, F>();
+            if over {
+                return Err(self.overlap_error((self.steps + 1) as f64 * dt, self.steps + 1));
+            }
+            let mut bad = false;
+            {
+                let p = &mut self.p;
+                let (vx, vy, w) = (&mut p.vx[..np], &mut p.vy[..np], &mut p.omega[..np]);
+                let (fx, fy, tq, im, ii) = (
+                    &self.fx[..np],
+                    &self.fy[..np],
+                    &self.tq[..np],
+                    &self.inv_m[..np],
+                    &self.inv_i[..np],
+                );
+                for i in 0..np {
+                    let a = vx[i] + hdt * fx[i] * im[i];
+                    let b = vy[i] + hdt * fy[i] * im[i];
+                    vx[i] = a;
+                    vy[i] = b;
+                    let mut s = a + b;
+                    if F {
+                        let c = w[i] + hdt * tq[i] * ii[i];
+                        w[i] = c;
+                        s += c;
+                    }
+                    bad |= s - s != 0.0;
+                }
+            }
+            self.steps += 1;
+            if bad {
+                return Err(self.velocity_error());
+            }
+        }
+        Ok(())
+    }
+
+    fn position_error(&self) -> DemError {
+        let (t, step) = ((self.steps + 1) as f64 * self.controls.dt, self.steps + 1);
+        let floor = self.scene.floor.unwrap_or(f64::NEG_INFINITY);
+        for i in 0..self.p.len() {
+            if !self.p.x[i].is_finite() {
+                return DemError::NonFinite {
+                    t,
+                    step,
+                    particle: i,
+                    quantity: "x position",
+                };
+            }
+            if !self.p.y[i].is_finite() {
+                return DemError::NonFinite {
+                    t,
+                    step,
+                    particle: i,
+                    quantity: "y position",
+                };
+            }
+            if self.p.y[i] < floor {
+                return DemError::ThroughBase {
+                    t,
+                    step,
+                    particle: i,
+                    y: self.p.y[i],
+                };
+            }
+        }
+        DemError::NonFinite {
+            t,
+            step,
+            particle: 0,
+            quantity: "position (sum overflowed)",
+        }
+    }
+
+    fn velocity_error(&self) -> DemError {
+        let (t, step) = (self.steps as f64 * self.controls.dt, self.steps);
+        for i in 0..self.p.len() {
+            for (q, v) in [
+                ("x velocity", self.p.vx[i]),
+                ("y velocity", self.p.vy[i]),
+                ("spin", self.p.omega[i]),
+            ] {
+                if !v.is_finite() {
+                    return DemError::NonFinite {
+                        t,
+                        step,
+                        particle: i,
+                        quantity: q,
+                    };
+                }
+            }
+        }
+        DemError::NonFinite {
+            t,
+            step,
+            particle: 0,
+            quantity: "velocity (sum overflowed)",
+        }
+    }
+
+    /// The largest overlap beyond the limit (slow path, only after the force loop flagged one).
+    fn overlap_error(&self, t: f64, step: u64) -> DemError {
+        let mut worst: Option<(f64, usize, String, f64)> = None;
+        let lim = self.controls.max_overlap;
+        let mut consider = |d: f64, rs: f64, i: usize, who: String| {
+            if d > lim * rs && worst.as_ref().is_none_or(|w| d > w.0) {
+                worst = Some((d, i, who, lim * rs));
+            }
+        };
+        let nl = &self.nl;
+        for r in 0..nl.rows.len() {
+            let i = nl.rows[r] as usize;
+            for k in nl.start[r] as usize..nl.start[r + 1] as usize {
+                let j = nl.pj[k] as usize;
+                let (dx, dy) = self.min_image(self.p.x[i] - self.p.x[j], self.p.y[i] - self.p.y[j]);
+                let rs = self.p.radius[i] + self.p.radius[j];
+                consider(
+                    rs - (dx * dx + dy * dy).sqrt(),
+                    rs,
+                    i,
+                    format!("particle {j}"),
+                );
+            }
+        }
+        for k in 0..nl.bi.len() {
+            let (i, b) = (nl.bi[k] as usize, nl.bk[k] as usize);
+            let (dx, dy) =
+                self.min_image(self.p.x[i] - self.base_x[b], self.p.y[i] - self.base_y[b]);
+            let rs = self.p.radius[i] + self.base_r[b];
+            consider(
+                rs - (dx * dx + dy * dy).sqrt(),
+                rs,
+                i,
+                format!("base disk {b}"),
+            );
+        }
+        match worst {
+            Some((overlap, particle, partner, limit)) => DemError::Overlap {
+                t,
+                step,
+                particle,
+                partner,
+                overlap,
+                limit,
+            },
+            None => DemError::NonFinite {
+                t,
+                step,
+                particle: 0,
+                quantity: "overlap (non-finite distance)",
+            },
+        }
+    }
+
+    #[inline]
+    fn min_image(&self, dx: f64, dy: f64) -> (f64, f64) {
+        let (l, hl) = (self.kern.l, self.kern.hl);
+        let dx = if dx > hl {
+            dx - l
+        } else if dx < -hl {
+            dx + l
+        } else {
+            dx
+        };
+        (dx, dy)
+    }
+
+    /// Initial force evaluation (no history yet to update: ξ stays 0 except for the first increment).
+    fn compute_forces(&mut self) -> bool {
+        match (self.mono, self.fric) {
+            (true, true) => self.forces::<true, true>(),
+            (true, false) => self.forces::<true, false>(),
+            (false, true) => self.forces::<false, true>(),
+            (false, false) => self.forces::<false, false>(),
+        }
+    }
+
+    /// Gravity plus all contact forces at the current positions and (half-step) velocities.
+    /// Updates the tangential history. Returns true when an overlap exceeds the safe limit.
+    fn forces<const M: bool, const F: bool>(&mut self) -> bool {
+        let np = self.p.len();
+        self.fx[..np].copy_from_slice(&self.gxm[..np]);
+        self.fy[..np].copy_from_slice(&self.gym[..np]);
+        if F {
+            self.tq[..np].fill(0.0);
+        }
+        let k = self.kern;
+        let p = &self.p;
+        let nl = &mut self.nl;
+        // SAFETY: every index read below is < np: the list was built from (or validated against)
+        // these particles (`NeighborList::build` only stores ids < np, `validate` checks restored
+        // lists), `start` is monotone with last entry = pj.len() = hist.len(), and base indices
+        // are < base_x.len() = base_y.len() = base_r.len(). fx/fy/tq/inv arrays have length np.
+        let mut over = false;
+        unsafe {
+            let (x, y, vx, vy, w, r, m) = (
+                p.x.as_ptr(),
+                p.y.as_ptr(),
+                p.vx.as_ptr(),
+                p.vy.as_ptr(),
+                p.omega.as_ptr(),
+                p.radius.as_ptr(),
+                p.mass.as_ptr(),
+            );
+            let (fx, fy, tq) = (
+                self.fx.as_mut_ptr(),
+                self.fy.as_mut_ptr(),
+                self.tq.as_mut_ptr(),
+            );
+            let rows = &nl.rows;
+            let start = nl.start.as_ptr();
+            let pj = nl.pj.as_ptr();
+            let hist = nl.hist.as_mut_ptr();
+            for row in 0..rows.len() {
+                let i = *rows.get_unchecked(row) as usize;
+                let (xi, yi, vxi, vyi, wi, ri) = (
+                    *x.add(i),
+                    *y.add(i),
+                    *vx.add(i),
+                    *vy.add(i),
+                    *w.add(i),
+                    *r.add(i),
+                );
+                let mi = if M { 0.0 } else { *m.add(i) };
+                let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
+                let (k0, k1) = (*start.add(row) as usize, *start.add(row + 1) as usize);
+                for kk in k0..k1 {
+                    let j = *pj.add(kk) as usize;
+                    let mut dx = xi - *x.add(j);
+                    if dx > k.hl {
+                        dx -= k.l;
+                    } else if dx < -k.hl {
+                        dx += k.l;
+                    }
+                    let dy = yi - *y.add(j);
+                    let r2 = dx * dx + dy * dy;
+                    let rj = if M { 0.0 } else { *r.add(j) };
+                    let rs = if M { k.rs_c } else { ri + rj };
+                    if r2 >= rs * rs {
+                        if F {
+                            *hist.add(kk) = 0.0;
+                        }
+                        continue;
+                    }
+                    let rr = r2.sqrt();
+                    let inv = 1.0 / rr;
+                    let (nx, ny) = (dx * inv, dy * inv);
+                    let delta = rs - rr;
+                    over |= delta > k.lim * rs;
+                    let meff = if M {
+                        k.meff_c
+                    } else {
+                        let mj = *m.add(j);
+                        mi * mj / (mi + mj)
+                    };
+                    let vrx = vxi - *vx.add(j);
+                    let vry = vyi - *vy.add(j);
+                    let vn = vrx * nx + vry * ny;
+                    let fn_ = k.kn * delta - meff * k.gn * vn;
+                    let (cfx, cfy);
+                    if F {
+                        let (ri_, rj_) = if M {
+                            (0.5 * k.rs_c, 0.5 * k.rs_c)
+                        } else {
+                            (ri, rj)
+                        };
+                        let vt = vry * nx - vrx * ny - (ri_ * wi + rj_ * *w.add(j));
+                        let (xi_new, ft) = tangential(&k, *hist.add(kk), vt, meff, fn_);
+                        *hist.add(kk) = xi_new;
+                        cfx = fn_ * nx - ft * ny;
+                        cfy = fn_ * ny + ft * nx;
+                        ti -= ri_ * ft;
+                        *tq.add(j) -= rj_ * ft;
+                    } else {
+                        cfx = fn_ * nx;
+                        cfy = fn_ * ny;
+                    }
+                    fxi += cfx;
+                    fyi += cfy;
+                    *fx.add(j) -= cfx;
+                    *fy.add(j) -= cfy;
+                }
+                *fx.add(i) += fxi;
+                *fy.add(i) += fyi;
+                if F {
+                    *tq.add(i) += ti;
+                }
+            }
+            // Base pairs: the partner is fixed (v = 0, ω = 0) and m_eff = m_i.
+            let (bx, by, br) = (
+                self.base_x.as_ptr(),
+                self.base_y.as_ptr(),
+                self.base_r.as_ptr(),
+            );
+            let (bi, bk, bh) = (nl.bi.as_ptr(), nl.bk.as_ptr(), nl.bhist.as_mut_ptr());
+            for kk in 0..nl.bi.len() {
+                let i = *bi.add(kk) as usize;
+                let b = *bk.add(kk) as usize;
+                let mut dx = *x.add(i) - *bx.add(b);
+                if dx > k.hl {
+                    dx -= k.l;
+                } else if dx < -k.hl {
+                    dx += k.l;
+                }
+                let dy = *y.add(i) - *by.add(b);
+                let r2 = dx * dx + dy * dy;
+                let ri = *r.add(i);
+                let rs = ri + *br.add(b);
+                if r2 >= rs * rs {
+                    if F {
+                        *bh.add(kk) = 0.0;
+                    }
+                    continue;
+                }
+                let rr = r2.sqrt();
+                let inv = 1.0 / rr;
+                let (nx, ny) = (dx * inv, dy * inv);
+                let delta = rs - rr;
+                over |= delta > k.lim * rs;
+                let meff = *m.add(i);
+                let (vrx, vry) = (*vx.add(i), *vy.add(i));
+                let vn = vrx * nx + vry * ny;
+                let fn_ = k.kn * delta - meff * k.gn * vn;
+                if F {
+                    let vt = vry * nx - vrx * ny - ri * *w.add(i);
+                    let (xi_new, ft) = tangential(&k, *bh.add(kk), vt, meff, fn_);
+                    *bh.add(kk) = xi_new;
+                    *fx.add(i) += fn_ * nx - ft * ny;
+                    *fy.add(i) += fn_ * ny + ft * nx;
+                    *tq.add(i) -= ri * ft;
+                } else {
+                    *fx.add(i) += fn_ * nx;
+                    *fy.add(i) += fn_ * ny;
+                }
+            }
+        }
+        over
+    }
+
     pub fn time(&self) -> f64 {
-        todo!("engine owner")
+        self.steps as f64 * self.controls.dt
     }
     pub fn steps(&self) -> u64 {
-        todo!("engine owner")
+        self.steps
     }
     pub fn dt(&self) -> f64 {
-        todo!("engine owner")
+        self.controls.dt
     }
     pub fn particles(&self) -> &Particles {
-        todo!("engine owner")
+        &self.p
     }
     pub fn scene(&self) -> &Scene {
-        todo!("engine owner")
+        &self.scene
     }
+
+    /// Evaluate one contact for observation from the current state (positions, full-step
+    /// velocities and spins, stored history ξ). Returns (force on i, overlap, dissipated power).
+    #[allow(clippy::too_many_arguments)]
+    fn observe(
+        &self,
+        dx: f64,
+        dy: f64,
+        vrx: f64,
+        vry: f64,
+        w: f64,
+        rs: f64,
+        meff: f64,
+        xi: f64,
+    ) -> Option<([f64; 2], [f64; 2], f64, f64)> {
+        let r2 = dx * dx + dy * dy;
+        if r2 >= rs * rs {
+            return None;
+        }
+        let rr = r2.sqrt();
+        let (nx, ny) = (dx / rr, dy / rr);
+        let delta = rs - rr;
+        let vn = vrx * nx + vry * ny;
+        let fn_ = self.kern.kn * delta - meff * self.kern.gn * vn;
+        let mut power = meff * self.kern.gn * vn * vn;
+        let mut ft = 0.0;
+        if self.fric {
+            let vt = vry * nx - vrx * ny - w;
+            ft = -self.kern.kt * xi - meff * self.kern.gt * vt;
+            power += meff * self.kern.gt * vt * vt;
+            // Sliding: the spring sits at the Coulomb cap (stored ξ was rescaled in the last
+            // force evaluation, whose half-step velocities differ from these by O(dt), hence the
+            // 0.1 % tolerance); while pinned there the tangential work −F_t v_t is all dissipated.
+            let spring = -self.kern.kt * xi;
+            if spring.abs() >= (1.0 - 1e-3) * self.kern.mu * fn_.abs() && spring.abs() > 0.0 {
+                power += (-spring * vt).max(0.0);
+            }
+        }
+        Some((
+            [nx, ny],
+            [fn_ * nx - ft * ny, fn_ * ny + ft * nx],
+            delta,
+            power,
+        ))
+    }
+
     /// The current state with all contacts and their forces. `&mut self` only to reuse buffers.
+    ///
+    /// Contact forces are evaluated from the current positions, full-step velocities and spins
+    /// and the stored tangential history; the integrator's own force evaluation used half-step
+    /// velocities, so the dashpot parts differ by O(dt) (relative ≈ γ_n dt/2). Nothing in the
+    /// simulation state is written.
     pub fn frame(&mut self) -> Frame<'_> {
-        todo!("engine owner")
+        let mut contacts = std::mem::take(&mut self.contacts);
+        contacts.clear();
+        let p = &self.p;
+        let nl = &self.nl;
+        for row in 0..nl.rows.len() {
+            let i = nl.rows[row] as usize;
+            for kk in nl.start[row] as usize..nl.start[row + 1] as usize {
+                let j = nl.pj[kk] as usize;
+                let (dx, dy) = self.min_image(p.x[i] - p.x[j], p.y[i] - p.y[j]);
+                let (mi, mj) = (p.mass[i], p.mass[j]);
+                let meff = if self.mono {
+                    self.kern.meff_c
+                } else {
+                    mi * mj / (mi + mj)
+                };
+                let w = p.radius[i] * p.omega[i] + p.radius[j] * p.omega[j];
+                let xi = if self.fric { nl.hist[kk] } else { 0.0 };
+                if let Some((normal, force, overlap, power)) = self.observe(
+                    dx,
+                    dy,
+                    p.vx[i] - p.vx[j],
+                    p.vy[i] - p.vy[j],
+                    w,
+                    p.radius[i] + p.radius[j],
+                    meff,
+                    xi,
+                ) {
+                    contacts.push(ContactView {
+                        i: i as u32,
+                        j: j as u32,
+                        base: false,
+                        normal,
+                        branch: [dx, dy],
+                        force,
+                        overlap,
+                        power,
+                    });
+                }
+            }
+        }
+        for kk in 0..nl.bi.len() {
+            let (i, b) = (nl.bi[kk] as usize, nl.bk[kk] as usize);
+            let (dx, dy) = self.min_image(p.x[i] - self.base_x[b], p.y[i] - self.base_y[b]);
+            let xi = if self.fric { nl.bhist[kk] } else { 0.0 };
+            if let Some((normal, force, overlap, power)) = self.observe(
+                dx,
+                dy,
+                p.vx[i],
+                p.vy[i],
+                p.radius[i] * p.omega[i],
+                p.radius[i] + self.base_r[b],
+                p.mass[i],
+                xi,
+            ) {
+                contacts.push(ContactView {
+                    i: i as u32,
+                    j: b as u32,
+                    base: true,
+                    normal,
+                    branch: [dx, dy],
+                    force,
+                    overlap,
+                    power,
+                });
+            }
+        }
+        self.contacts = contacts;
+        Frame {
+            t: self.time(),
+            step: self.steps,
+            scene: &self.scene,
+            particles: &self.p,
+            contacts: &self.contacts,
+        }
     }
+
+    /// Time-series row at the current state (see [`SeriesSample`]).
     pub fn series_sample(&self) -> SeriesSample {
-        todo!("engine owner")
+        let p = &self.p;
+        let n = p.len();
+        let (mut ke, mut ke_rot, mut vx) = (0.0, 0.0, 0.0);
+        let mut tops = Vec::with_capacity(n);
+        for i in 0..n {
+            ke += 0.5 * p.mass[i] * (p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i]);
+            ke_rot += 0.5 * p.inertia[i] * p.omega[i] * p.omega[i];
+            vx += p.vx[i];
+            tops.push(p.y[i] + p.radius[i]);
+        }
+        // 99th percentile (nearest rank).
+        let rank = ((0.99 * n as f64).ceil() as usize).clamp(1, n) - 1;
+        let (_, s, _) = tops.select_nth_unstable_by(rank, f64::total_cmp);
+        let surface = *s;
+        let mut max_ov: f64 = 0.0;
+        let nl = &self.nl;
+        for row in 0..nl.rows.len() {
+            let i = nl.rows[row] as usize;
+            for kk in nl.start[row] as usize..nl.start[row + 1] as usize {
+                let j = nl.pj[kk] as usize;
+                let (dx, dy) = self.min_image(p.x[i] - p.x[j], p.y[i] - p.y[j]);
+                max_ov = max_ov.max(p.radius[i] + p.radius[j] - (dx * dx + dy * dy).sqrt());
+            }
+        }
+        for kk in 0..nl.bi.len() {
+            let (i, b) = (nl.bi[kk] as usize, nl.bk[kk] as usize);
+            let (dx, dy) = self.min_image(p.x[i] - self.base_x[b], p.y[i] - self.base_y[b]);
+            max_ov = max_ov.max(p.radius[i] + self.base_r[b] - (dx * dx + dy * dy).sqrt());
+        }
+        let nf = n as f64;
+        SeriesSample {
+            t: self.time(),
+            ke: ke / nf,
+            ke_rot: ke_rot / nf,
+            vx_mean: vx / nf,
+            surface,
+            max_overlap: max_ov,
+        }
     }
+
+    /// Complete state (binary, f64 by bit pattern) so that a restored run continues bit-identically.
     pub fn checkpoint(&self) -> Checkpoint {
-        todo!("engine owner")
+        let mut w = Writer(Vec::new());
+        w.bytes(CK_MAGIC);
+        let s = &self.scene;
+        w.f(s.length);
+        w.f(s.gravity[0]);
+        w.f(s.gravity[1]);
+        w.u(s.base.len() as u64);
+        for b in &s.base {
+            w.f(b.x);
+            w.f(b.y);
+            w.f(b.radius);
+        }
+        w.u(s.floor.is_some() as u64);
+        w.f(s.floor.unwrap_or(0.0));
+        let l = &self.law;
+        for v in [l.kn, l.kt, l.gamma_n, l.gamma_t, l.mu] {
+            w.f(v);
+        }
+        let c = &self.controls;
+        for v in [c.dt, c.skin, c.min_steps_per_collision, c.max_overlap] {
+            w.f(v);
+        }
+        let p = &self.p;
+        for v in [
+            &p.x, &p.y, &p.vx, &p.vy, &p.omega, &p.radius, &p.mass, &p.inertia, &self.fx, &self.fy,
+            &self.tq,
+        ] {
+            w.fs(v);
+        }
+        let nl = &self.nl;
+        for v in [&nl.rows, &nl.start, &nl.pj, &nl.bi, &nl.bk] {
+            w.us(v);
+        }
+        w.fs(&nl.hist);
+        w.fs(&nl.bhist);
+        w.u(self.steps);
+        w.f(self.disp);
+        w.u(self.rebuild_every);
+        w.u(self.since_rebuild);
+        w.u(self.n_rebuilds);
+        Checkpoint { data: w.0 }
     }
+
+    /// Rebuild a simulation from [`Simulation::checkpoint`]; continuing it is bit-identical.
     pub fn restore(ck: &Checkpoint) -> Result<Self, DemError> {
-        let _ = ck;
-        todo!("engine owner")
+        let bad = |m: &str| DemError::Checkpoint(m.to_string());
+        let mut r = Reader {
+            d: &ck.data,
+            pos: 0,
+        };
+        if r.take(CK_MAGIC.len()).ok_or_else(|| bad("truncated"))? != CK_MAGIC {
+            return Err(bad(
+                "not a granstudy engine checkpoint (wrong magic or version)",
+            ));
+        }
+        let e = || bad("truncated or corrupt data");
+        let length = r.f().ok_or_else(e)?;
+        let gravity = [r.f().ok_or_else(e)?, r.f().ok_or_else(e)?];
+        let nb = r.u().ok_or_else(e)? as usize;
+        if nb > ck.data.len() {
+            return Err(e());
+        }
+        let mut base = Vec::with_capacity(nb);
+        for _ in 0..nb {
+            base.push(super::FixedDisk {
+                x: r.f().ok_or_else(e)?,
+                y: r.f().ok_or_else(e)?,
+                radius: r.f().ok_or_else(e)?,
+            });
+        }
+        let has_floor = r.u().ok_or_else(e)? != 0;
+        let fl = r.f().ok_or_else(e)?;
+        let scene = Scene {
+            length,
+            gravity,
+            base,
+            floor: has_floor.then_some(fl),
+        };
+        let mut lv = [0.0; 5];
+        for v in &mut lv {
+            *v = r.f().ok_or_else(e)?;
+        }
+        let law = ContactLaw {
+            kn: lv[0],
+            kt: lv[1],
+            gamma_n: lv[2],
+            gamma_t: lv[3],
+            mu: lv[4],
+        };
+        let mut cv = [0.0; 4];
+        for v in &mut cv {
+            *v = r.f().ok_or_else(e)?;
+        }
+        let controls = Controls {
+            dt: cv[0],
+            skin: cv[1],
+            min_steps_per_collision: cv[2],
+            max_overlap: cv[3],
+        };
+        let mut arrs: Vec<Vec<f64>> = Vec::new();
+        for _ in 0..11 {
+            arrs.push(r.fs().ok_or_else(e)?);
+        }
+        let mut it = arrs.into_iter();
+        let mut nx = || it.next().unwrap();
+        let mut p = Particles {
+            x: nx(),
+            y: nx(),
+            vx: nx(),
+            vy: nx(),
+            omega: nx(),
+            radius: nx(),
+            mass: nx(),
+            inertia: nx(),
+        };
+        let (fx, fy, tq) = (nx(), nx(), nx());
+        let x_saved = p.x.clone();
+        let mut sim = Self::assemble(scene, law, &mut p, controls)?;
+        // assemble wraps x into [0, L); a checkpoint is always wrapped already.
+        if x_saved
+            .iter()
+            .zip(&p.x)
+            .any(|(a, b)| a.to_bits() != b.to_bits())
+        {
+            return Err(bad("positions outside the periodic strip"));
+        }
+        let n = p.len();
+        if fx.len() != n || fy.len() != n || tq.len() != n {
+            return Err(bad("force arrays do not match the particles"));
+        }
+        sim.p = p;
+        sim.fx = fx;
+        sim.fy = fy;
+        sim.tq = tq;
+        let mut nl = NeighborList::default();
+        nl.rows = r.us().ok_or_else(e)?;
+        nl.start = r.us().ok_or_else(e)?;
+        nl.pj = r.us().ok_or_else(e)?;
+        nl.bi = r.us().ok_or_else(e)?;
+        nl.bk = r.us().ok_or_else(e)?;
+        nl.hist = r.fs().ok_or_else(e)?;
+        nl.bhist = r.fs().ok_or_else(e)?;
+        nl.validate(n, sim.base_x.len())
+            .map_err(DemError::Checkpoint)?;
+        sim.nl = nl;
+        sim.steps = r.u().ok_or_else(e)?;
+        sim.disp = r.f().ok_or_else(e)?;
+        sim.rebuild_every = r.u().ok_or_else(e)?;
+        sim.since_rebuild = r.u().ok_or_else(e)?;
+        sim.n_rebuilds = r.u().ok_or_else(e)?;
+        if r.pos != ck.data.len() {
+            return Err(bad("trailing data"));
+        }
+        Ok(sim)
+    }
+}
+
+/// The tangential law (PHYSICS.md L2, LAMMPS gran/hooke/history convention).
+///
+/// ξ += v_t dt; F_t = −k_t ξ − m_eff γ_t v_t; if |F_t| > μ|F_n| (|F_n| = |k_n δ − m_eff γ_n v_n|, the
+/// total normal force, not clamped at 0, as LAMMPS does) then F_t is scaled to ±μ|F_n| and ξ is
+/// rescaled so that spring plus dashpot give exactly the capped force:
+/// ξ ← s(ξ + m_eff γ_t v_t/k_t) − m_eff γ_t v_t/k_t, s = μ|F_n|/|F_t| (with γ_t = 0: the spring
+/// alone carries μ|F_n|). Returns (new ξ, F_t along t = ẑ × n).
+#[inline(always)]
+fn tangential(k: &Kernel, xi: f64, vt: f64, meff: f64, fn_: f64) -> (f64, f64) {
+    let mut xi = xi + vt * k.dt;
+    let damp = meff * k.gt * vt;
+    let mut ft = -k.kt * xi - damp;
+    let cap = k.mu * fn_.abs();
+    if ft.abs() > cap {
+        let s = cap / ft.abs();
+        ft *= s;
+        xi = if k.kt > 0.0 {
+            s * (xi + damp / k.kt) - damp / k.kt
+        } else {
+            0.0
+        };
+    }
+    (xi, ft)
+}
+
+const CK_MAGIC: &[u8] = b"granstudy-dem-ck-v1\0";
+
+struct Writer(Vec<u8>);
+impl Writer {
+    fn bytes(&mut self, b: &[u8]) {
+        self.0.extend_from_slice(b);
+    }
+    fn u(&mut self, v: u64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn f(&mut self, v: f64) {
+        self.u(v.to_bits());
+    }
+    fn fs(&mut self, v: &[f64]) {
+        self.u(v.len() as u64);
+        for &x in v {
+            self.f(x);
+        }
+    }
+    fn us(&mut self, v: &[u32]) {
+        self.u(v.len() as u64);
+        for &x in v {
+            self.0.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+}
+
+struct Reader<'a> {
+    d: &'a [u8],
+    pos: usize,
+}
+impl Reader<'_> {
+    fn take(&mut self, n: usize) -> Option<&[u8]> {
+        let s = self.d.get(self.pos..self.pos.checked_add(n)?)?;
+        self.pos += n;
+        Some(s)
+    }
+    fn u(&mut self) -> Option<u64> {
+        Some(u64::from_le_bytes(self.take(8)?.try_into().ok()?))
+    }
+    fn f(&mut self) -> Option<f64> {
+        self.u().map(f64::from_bits)
+    }
+    fn fs(&mut self) -> Option<Vec<f64>> {
+        let n = self.u()? as usize;
+        let b = self.take(n.checked_mul(8)?)?;
+        Some(
+            b.chunks_exact(8)
+                .map(|c| f64::from_bits(u64::from_le_bytes(c.try_into().unwrap())))
+                .collect(),
+        )
+    }
+    fn us(&mut self) -> Option<Vec<u32>> {
+        let n = self.u()? as usize;
+        let b = self.take(n.checked_mul(4)?)?;
+        Some(
+            b.chunks_exact(4)
+                .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+                .collect(),
+        )
     }
 }

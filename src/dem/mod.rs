@@ -15,4 +15,6 @@ pub mod scene;
 pub use contact::ContactLaw;
 pub use engine::{Checkpoint, ContactView, Frame, SeriesSample, Simulation};
 pub use error::DemError;
-pub use scene::{BaseKind, ChuteSpec, Controls, FixedDisk, Particles, Scene, StartState};
+pub use scene::{
+    build_chute, BaseKind, ChuteSpec, Controls, FixedDisk, Particles, Scene, SplitMix64, StartState,
+};

@@ -1,1 +1,342 @@
-//! Neighbour search: cell list + Verlet list with a skin, O(N). SKELETON.
+//! Neighbour search: cell list + Verlet list with a skin, O(N).
+//!
+//! The Verlet list is a half list (each pair once) stored as CSR: row `r` belongs to particle
+//! `rows[r]` (rows follow the cell order, so consecutive rows are spatial neighbours) and its
+//! partners are `pj[start[r]..start[r+1]]`, with the tangential history `hist` inline. Pairs with
+//! the fixed base disks are a separate flat list (`bi`, `bk`, `bhist`).
+//!
+//! A pair is listed when its gap is below `skin`; the list stays valid while no disk has moved by
+//! more than skin/2 since the build (the engine tracks a bound on that). Rebuilds are
+//! allocation-free once the buffers have grown: a counting sort bins the disks into cells.
+//!
+//! History is a scalar ξ: the tangential spring elongation along t = ẑ × n. It is invariant under
+//! swapping i and j (both u_t and t change sign), so it is keyed by the unordered id pair
+//! {i, j} (base partner k keyed as N + k) and carried across rebuilds and periodic wraps.
+use super::{Particles, Scene};
+
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NeighborList {
+    /// Particle id of each CSR row.
+    pub rows: Vec<u32>,
+    /// Row start offsets into `pj`/`hist` (len rows + 1).
+    pub start: Vec<u32>,
+    /// Partner id of each pair.
+    pub pj: Vec<u32>,
+    /// Tangential spring elongation ξ of each pair (0 when not in contact).
+    pub hist: Vec<f64>,
+    /// Base pairs: particle, base disk, history.
+    pub bi: Vec<u32>,
+    pub bk: Vec<u32>,
+    pub bhist: Vec<f64>,
+    // Scratch (not state).
+    cell_start: Vec<u32>,
+    cell_items: Vec<u32>,
+    pcell: Vec<u32>,
+    old_start: Vec<u32>,
+    old_other: Vec<u32>,
+    old_hist: Vec<f64>,
+}
+
+/// Geometry of the cell grid for one build.
+#[derive(Debug, Clone, Copy)]
+struct Grid {
+    ncx: usize,
+    ncy: usize,
+    cw: f64,
+    ch: f64,
+    ymin: f64,
+}
+
+impl Grid {
+    #[inline]
+    fn col(&self, x: f64) -> usize {
+        // x ∈ [0, L]; the clamp catches x == L after rounding.
+        ((x / self.cw) as usize).min(self.ncx - 1)
+    }
+    #[inline]
+    fn row(&self, y: f64) -> usize {
+        // Rows are clamped: a disk thrown far above the pile shares the top row (still correct,
+        // cells only need to be supersets of the neighbourhoods).
+        let r = (y - self.ymin) / self.ch;
+        if r <= 0.0 {
+            0
+        } else {
+            (r as usize).min(self.ncy - 1)
+        }
+    }
+}
+
+impl NeighborList {
+    /// Smallest cell edge for a largest disk radius `rmax` and skin.
+    pub fn cell_size(rmax: f64, skin: f64) -> f64 {
+        2.0 * rmax + skin
+    }
+
+    /// Rebuild the lists for the current positions. When `keep_history`, the tangential history
+    /// of the pairs in contact is carried over (keyed by ids).
+    pub fn build(
+        &mut self,
+        p: &Particles,
+        scene: &Scene,
+        skin: f64,
+        rmax: f64,
+        keep_history: bool,
+    ) {
+        let n = p.len();
+        let l = scene.length;
+        let hl = 0.5 * l;
+        if keep_history {
+            self.save_history(n);
+        }
+        let c = Self::cell_size(rmax, skin);
+        let ncx = ((l / c).floor() as usize).max(1);
+        let (mut ymin, mut ymax) = (f64::INFINITY, f64::NEG_INFINITY);
+        for &y in &p.y {
+            ymin = ymin.min(y);
+            ymax = ymax.max(y);
+        }
+        let max_rows = 4 * n / ncx + 4;
+        let ncy = ((((ymax - ymin) / c).floor() as usize).saturating_add(1)).min(max_rows);
+        let g = Grid {
+            ncx,
+            ncy,
+            cw: l / ncx as f64,
+            ch: c,
+            ymin,
+        };
+        let ncell = ncx * ncy;
+        // Counting sort into cells (ids ascending within a cell).
+        self.cell_start.clear();
+        self.cell_start.resize(ncell + 1, 0);
+        self.pcell.clear();
+        for i in 0..n {
+            let cell = g.row(p.y[i]) * ncx + g.col(p.x[i]);
+            self.pcell.push(cell as u32);
+            self.cell_start[cell + 1] += 1;
+        }
+        for k in 0..ncell {
+            self.cell_start[k + 1] += self.cell_start[k];
+        }
+        self.cell_items.clear();
+        self.cell_items.resize(n, 0);
+        // Use cell_start[c] as a cursor, then restore.
+        for i in 0..n {
+            let cell = self.pcell[i] as usize;
+            let pos = self.cell_start[cell] as usize;
+            self.cell_items[pos] = i as u32;
+            self.cell_start[cell] += 1;
+        }
+        for k in (1..=ncell).rev() {
+            self.cell_start[k] = self.cell_start[k - 1];
+        }
+        self.cell_start[0] = 0;
+
+        self.rows.clear();
+        self.start.clear();
+        self.pj.clear();
+        self.hist.clear();
+        self.start.push(0);
+        let (x, y, r) = (&p.x, &p.y, &p.radius);
+        for cy in 0..ncy {
+            for cx in 0..ncx {
+                let cell = cy * ncx + cx;
+                let (a0, a1) = (
+                    self.cell_start[cell] as usize,
+                    self.cell_start[cell + 1] as usize,
+                );
+                let right = cy * ncx + (cx + 1) % ncx;
+                let up = if cy + 1 < ncy {
+                    let u = (cy + 1) * ncx;
+                    [u + (cx + ncx - 1) % ncx, u + cx, u + (cx + 1) % ncx]
+                } else {
+                    [usize::MAX; 3]
+                };
+                for a in a0..a1 {
+                    let i = self.cell_items[a] as usize;
+                    let (xi, yi, ri) = (x[i], y[i], r[i]);
+                    self.rows.push(i as u32);
+                    let test = |j: usize, pj: &mut Vec<u32>| {
+                        let mut dx = xi - x[j];
+                        if dx > hl {
+                            dx -= l;
+                        } else if dx < -hl {
+                            dx += l;
+                        }
+                        let dy = yi - y[j];
+                        let rc = ri + r[j] + skin;
+                        if dx * dx + dy * dy < rc * rc {
+                            pj.push(j as u32);
+                        }
+                    };
+                    for b in a + 1..a1 {
+                        test(self.cell_items[b] as usize, &mut self.pj);
+                    }
+                    let others = [right, up[0], up[1], up[2]];
+                    for &oc in &others {
+                        if oc == usize::MAX {
+                            continue;
+                        }
+                        let (b0, b1) = (
+                            self.cell_start[oc] as usize,
+                            self.cell_start[oc + 1] as usize,
+                        );
+                        for b in b0..b1 {
+                            test(self.cell_items[b] as usize, &mut self.pj);
+                        }
+                    }
+                    self.start.push(self.pj.len() as u32);
+                }
+            }
+        }
+        // Base pairs.
+        self.bi.clear();
+        self.bk.clear();
+        for (k, b) in scene.base.iter().enumerate() {
+            let reach = rmax + b.radius + skin;
+            let mx = (reach / g.cw).ceil() as usize;
+            let bc = g.col(b.x.rem_euclid(l));
+            let cols: Box<dyn Iterator<Item = usize>> = if 2 * mx + 1 >= ncx {
+                Box::new(0..ncx)
+            } else {
+                Box::new((0..=2 * mx).map(move |o| (bc + ncx + o - mx) % ncx))
+            };
+            if b.y + reach < ymin {
+                continue;
+            }
+            let (r0, r1) = (g.row(b.y - reach), g.row(b.y + reach));
+            for cx in cols {
+                for cy in r0..=r1 {
+                    let cell = cy * ncx + cx;
+                    for a in self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize {
+                        let i = self.cell_items[a] as usize;
+                        let mut dx = x[i] - b.x;
+                        dx -= l * (dx / l).round();
+                        let dy = y[i] - b.y;
+                        let rc = r[i] + b.radius + skin;
+                        if dx * dx + dy * dy < rc * rc {
+                            self.bi.push(i as u32);
+                            self.bk.push(k as u32);
+                        }
+                    }
+                }
+            }
+        }
+        self.hist.clear();
+        self.hist.resize(self.pj.len(), 0.0);
+        self.bhist.clear();
+        self.bhist.resize(self.bi.len(), 0.0);
+        if keep_history && !self.old_other.is_empty() {
+            self.restore_history(n);
+        }
+    }
+
+    /// Collect the non-zero history, keyed by the smaller id (counting sort, allocation-free).
+    fn save_history(&mut self, n: usize) {
+        self.old_start.clear();
+        self.old_start.resize(n + 2, 0);
+        let mut count = 0usize;
+        for r in 0..self.rows.len() {
+            let i = self.rows[r] as usize;
+            for k in self.start[r] as usize..self.start[r + 1] as usize {
+                if self.hist[k] != 0.0 {
+                    let j = self.pj[k] as usize;
+                    self.old_start[i.min(j) + 1] += 1;
+                    count += 1;
+                }
+            }
+        }
+        for k in 0..self.bi.len() {
+            if self.bhist[k] != 0.0 {
+                self.old_start[self.bi[k] as usize + 1] += 1;
+                count += 1;
+            }
+        }
+        for k in 0..=n {
+            self.old_start[k + 1] += self.old_start[k];
+        }
+        self.old_other.clear();
+        self.old_other.resize(count, 0);
+        self.old_hist.clear();
+        self.old_hist.resize(count, 0.0);
+        // Fill using old_start[a] as cursor (then shift back).
+        for r in 0..self.rows.len() {
+            let i = self.rows[r] as usize;
+            for k in self.start[r] as usize..self.start[r + 1] as usize {
+                if self.hist[k] != 0.0 {
+                    let j = self.pj[k] as usize;
+                    let (a, b) = (i.min(j), i.max(j));
+                    let pos = self.old_start[a] as usize;
+                    self.old_other[pos] = b as u32;
+                    self.old_hist[pos] = self.hist[k];
+                    self.old_start[a] += 1;
+                }
+            }
+        }
+        for k in 0..self.bi.len() {
+            if self.bhist[k] != 0.0 {
+                let a = self.bi[k] as usize;
+                let pos = self.old_start[a] as usize;
+                self.old_other[pos] = (n + self.bk[k] as usize) as u32;
+                self.old_hist[pos] = self.bhist[k];
+                self.old_start[a] += 1;
+            }
+        }
+        for k in (1..=n).rev() {
+            self.old_start[k] = self.old_start[k - 1];
+        }
+        self.old_start[0] = 0;
+    }
+
+    fn lookup(&self, a: usize, b: usize) -> f64 {
+        for k in self.old_start[a] as usize..self.old_start[a + 1] as usize {
+            if self.old_other[k] as usize == b {
+                return self.old_hist[k];
+            }
+        }
+        0.0
+    }
+
+    fn restore_history(&mut self, n: usize) {
+        for r in 0..self.rows.len() {
+            let i = self.rows[r] as usize;
+            for k in self.start[r] as usize..self.start[r + 1] as usize {
+                let j = self.pj[k] as usize;
+                self.hist[k] = self.lookup(i.min(j), i.max(j));
+            }
+        }
+        for k in 0..self.bi.len() {
+            self.bhist[k] = self.lookup(self.bi[k] as usize, n + self.bk[k] as usize);
+        }
+    }
+
+    /// Check the invariants a restored list must satisfy (indices in range, offsets monotone).
+    pub fn validate(&self, n: usize, n_base: usize) -> Result<(), String> {
+        if self.start.len() != self.rows.len() + 1 || self.start.first() != Some(&0) {
+            return Err("neighbour list row offsets are inconsistent".into());
+        }
+        if self.start.windows(2).any(|w| w[0] > w[1])
+            || *self.start.last().unwrap() as usize != self.pj.len()
+        {
+            return Err("neighbour list row offsets are not monotone".into());
+        }
+        if self.hist.len() != self.pj.len()
+            || self.bk.len() != self.bi.len()
+            || self.bhist.len() != self.bi.len()
+        {
+            return Err("neighbour list arrays have different lengths".into());
+        }
+        if self
+            .rows
+            .iter()
+            .chain(&self.pj)
+            .chain(&self.bi)
+            .any(|&i| i as usize >= n)
+            || self.bk.iter().any(|&k| k as usize >= n_base)
+        {
+            return Err(
+                "neighbour list refers to a particle or base disk that does not exist".into(),
+            );
+        }
+        Ok(())
+    }
+}

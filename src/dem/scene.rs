@@ -96,13 +96,245 @@ pub struct Controls {
 
 impl Default for Controls {
     fn default() -> Self {
-        Controls { dt: 1e-4, skin: 0.3, min_steps_per_collision: 20.0, max_overlap: 0.1 }
+        Controls {
+            dt: 1e-4,
+            skin: 0.3,
+            min_steps_per_collision: 20.0,
+            max_overlap: 0.1,
+        }
+    }
+}
+
+/// SplitMix64 (Steele, Lea & Flood 2014): a tiny, fast, fully deterministic generator. Used only to
+/// build reproducible initial states, so statistical quality beyond SplitMix64's is not needed.
+#[derive(Debug, Clone)]
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    pub fn new(seed: u64) -> Self {
+        SplitMix64(seed)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1) with 53 random bits.
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+    /// Uniform in [a, b).
+    pub fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.uniform()
+    }
+}
+
+fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> crate::dem::DemError {
+    crate::dem::DemError::InvalidParameter {
+        name,
+        value,
+        reason: reason.into(),
+    }
+}
+
+/// Area fraction of the random loose packing the disks are deposited from. Random sequential
+/// addition in 2D jams at ≈ 0.547; 0.45 is reached quickly and leaves no lattice order.
+const START_AREA_FRACTION: f64 = 0.45;
+/// Area fraction of the settled pile, used only to map a deposition height onto the depth the disk
+/// will have after settling, for the Bagnold start profile.
+const SETTLED_AREA_FRACTION: f64 = 0.8;
+/// Amplitude of the random initial velocity components [σ/τ].
+const START_VELOCITY: f64 = 0.1;
+
+impl BaseKind {
+    /// Diameter of the base disks [σ]: BC1 = 2, BC2 = 1.
+    pub fn diameter(self) -> f64 {
+        match self {
+            BaseKind::BC1 => 2.0,
+            BaseKind::BC2 => 1.0,
+        }
     }
 }
 
 /// Build the paper's chute: base disks (BC1/BC2, touching, centres on y = 0), gravity
 /// (sin θ, −cos θ), and N = round(H·L) flowing disks in a disordered, seeded start state.
+///
+/// Start state: disks (diameters uniform in [1 − p, 1 + p]σ, m = d², I = m d²/10) are placed by
+/// random sequential addition (no overlaps, no lattice, PHYSICS.md "Hazards") at area fraction
+/// 0.45 in a box starting just above the base; ids are then sorted by height (memory locality
+/// of the force loop). Velocities are uniform in ±0.1 σ/τ, spins zero. `Bagnold{amplitude}` adds
+/// v_x = A·[H^{3/2} − (H − y′)^{3/2}]/H^{3/2}, where y′ ∈ [0, H] is the height the disk will have
+/// after the loose box has settled to ν ≈ 0.8 (y′ = (y − y_0)·0.45/0.8, clipped).
 pub fn build_chute(spec: &ChuteSpec) -> Result<(Scene, Particles), crate::dem::DemError> {
-    let _ = spec;
-    todo!("engine owner")
+    let th = spec.theta_deg;
+    if !(th.is_finite() && th > 0.0 && th < 90.0) {
+        return Err(invalid(
+            "theta_deg",
+            th,
+            "the slope angle must be in (0°, 90°)",
+        ));
+    }
+    let d_base = spec.base.diameter();
+    let l = spec.length;
+    if !(l.is_finite() && l >= 4.0) {
+        return Err(invalid(
+            "length",
+            l,
+            "the slope length L must be finite and at least 4 σ",
+        ));
+    }
+    let n_base_f = l / d_base;
+    let n_base = n_base_f.round();
+    if (n_base_f - n_base).abs() > 1e-9 * n_base_f {
+        return Err(invalid(
+            "length",
+            l,
+            format!(
+                "L must be a whole multiple of the base disk diameter {d_base} σ ({:?}) so that \
+                 the touching base disks fit the periodic strip",
+                spec.base
+            ),
+        ));
+    }
+    let h = spec.depth;
+    if !(h.is_finite() && h > 0.0) {
+        return Err(invalid("depth", h, "the depth H must be positive"));
+    }
+    let n = (h * l).round();
+    if n < 1.0 || n > 1e8 {
+        return Err(invalid(
+            "depth",
+            h,
+            format!("N = round(H·L) = {n} flowing disks is out of range [1, 1e8]"),
+        ));
+    }
+    let n = n as usize;
+    let p = spec.polydispersity;
+    if !(p.is_finite() && (0.0..=0.5).contains(&p)) {
+        return Err(invalid("polydispersity", p, "must be in [0, 0.5]"));
+    }
+    let mut amp = 0.0;
+    if let StartState::Bagnold { amplitude } = spec.start {
+        if !amplitude.is_finite() {
+            return Err(invalid(
+                "amplitude",
+                amplitude,
+                "the Bagnold amplitude must be finite",
+            ));
+        }
+        amp = amplitude;
+    }
+
+    let rb = 0.5 * d_base;
+    let base: Vec<FixedDisk> = (0..n_base as usize)
+        .map(|k| FixedDisk {
+            x: (k as f64 + 0.5) * d_base,
+            y: 0.0,
+            radius: rb,
+        })
+        .collect();
+    let t = th.to_radians();
+    let scene = Scene {
+        length: l,
+        gravity: [t.sin(), -t.cos()],
+        base,
+        floor: Some(0.0),
+    };
+
+    let mut rng = SplitMix64::new(spec.seed ^ 0x6772_616E_7374_7564);
+    let diam: Vec<f64> = (0..n)
+        .map(|_| {
+            if p > 0.0 {
+                rng.range(1.0 - p, 1.0 + p)
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let area: f64 = diam
+        .iter()
+        .map(|d| 0.25 * std::f64::consts::PI * d * d)
+        .sum();
+    let rmax = 0.5 * (1.0 + p);
+    let y0 = rb + rmax + 0.01;
+    let mut height = area / (START_AREA_FRACTION * l);
+    // Random sequential addition with a cell grid (cell ≥ largest diameter) for overlap tests.
+    let cell = 2.0 * rmax;
+    let ncx = ((l / cell).floor() as usize).max(1);
+    let cw = l / ncx as f64;
+    let mut grid: Vec<Vec<u32>> = Vec::new();
+    let mut xs: Vec<f64> = Vec::with_capacity(n);
+    let mut ys: Vec<f64> = Vec::with_capacity(n);
+    for (i, &d) in diam.iter().enumerate() {
+        let r = 0.5 * d;
+        let mut tries = 0usize;
+        loop {
+            tries += 1;
+            if tries > 2000 {
+                // Too crowded: grow the box (deterministically) instead of failing.
+                height *= 1.1;
+                tries = 0;
+            }
+            let x = rng.range(0.0, l);
+            let y = y0 + rng.range(0.0, height);
+            let cx = ((x / cw) as usize).min(ncx - 1);
+            let cy = ((y - y0) / cell) as usize;
+            let mut ok = true;
+            'scan: for ddy in -1i64..=1 {
+                let yy = cy as i64 + ddy;
+                if yy < 0 || yy as usize >= grid.len() / ncx {
+                    continue;
+                }
+                for ddx in -1i64..=1 {
+                    let xx = (cx as i64 + ddx).rem_euclid(ncx as i64) as usize;
+                    for &j in &grid[yy as usize * ncx + xx] {
+                        let j = j as usize;
+                        let mut dx = x - xs[j];
+                        dx -= l * (dx / l).round();
+                        let dy = y - ys[j];
+                        let rr = r + 0.5 * diam[j];
+                        if dx * dx + dy * dy < rr * rr {
+                            ok = false;
+                            break 'scan;
+                        }
+                    }
+                }
+            }
+            if !ok {
+                continue;
+            }
+            let rows_needed = cy + 1;
+            if grid.len() < rows_needed * ncx {
+                grid.resize(rows_needed * ncx, Vec::new());
+            }
+            grid[cy * ncx + cx].push(i as u32);
+            xs.push(x);
+            ys.push(y);
+            break;
+        }
+    }
+    // Sort ids by height: neighbours then have nearby ids, which keeps the force loop in cache.
+    let mut idx: Vec<usize> = (0..n).collect();
+    idx.sort_by(|&a, &b| ys[a].total_cmp(&ys[b]).then(xs[a].total_cmp(&xs[b])));
+    let mut parts = Particles::default();
+    let h32 = h.powf(1.5);
+    for &k in &idx {
+        let d = diam[k];
+        let m = d * d;
+        let yy = ((ys[k] - y0) * START_AREA_FRACTION / SETTLED_AREA_FRACTION).clamp(0.0, h);
+        let bag = amp * (h32 - (h - yy).powf(1.5)) / h32;
+        parts.x.push(xs[k]);
+        parts.y.push(ys[k]);
+        parts
+            .vx
+            .push(rng.range(-START_VELOCITY, START_VELOCITY) + bag);
+        parts.vy.push(rng.range(-START_VELOCITY, START_VELOCITY));
+        parts.omega.push(0.0);
+        parts.radius.push(0.5 * d);
+        parts.mass.push(m);
+        parts.inertia.push(0.1 * m * d * d);
+    }
+    Ok((scene, parts))
 }
