@@ -9,8 +9,9 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-/// Throughput assumed for cost estimates when the cache holds no measured run [particle-steps/s].
-const ASSUMED_THROUGHPUT: f64 = 2.0e6;
+/// Throughput assumed for cost estimates when the cache holds no measured run [particle-steps/s]:
+/// `granstudy bench` measured 5.7e7 on the paper scene on this 2-core machine (one thread, busy).
+const ASSUMED_THROUGHPUT: f64 = 4.0e7;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -94,8 +95,25 @@ each point is computed once, the others wait and reuse it.",
         #[command(subcommand)]
         action: CacheAction,
     },
-    /// Engine throughput benchmark (particle-steps per second).
-    Bench,
+    /// Engine throughput on the steady paper scene (θ = 22°, H = 50, BC1, e = 0.92), one thread:
+    /// particle-steps per second after a warm-up into the flowing state.
+    Bench {
+        /// Slope lengths L to benchmark (N = 50·L disks each).
+        #[arg(long = "length", default_values_t = vec![20.0])]
+        lengths: Vec<f64>,
+        /// Steps per timed repeat.
+        #[arg(long, default_value_t = 20_000)]
+        steps: u64,
+        /// Timed repeats (best and median reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// Warm-up before timing [τ].
+        #[arg(long, default_value_t = 20.0)]
+        warmup: f64,
+        /// JSON output.
+        #[arg(long)]
+        json: bool,
+    },
     /// Kinetic-theory functions at one area fraction: g0, f1–f4 and √(f2 f3)/f1 (= tan θ in the bulk).
     Theory {
         /// Area fraction ν.
@@ -320,9 +338,32 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Cache { action } => cache_cmd(&cache, action),
-        Command::Bench => {
-            // TODO(engine helper): call crate::bench's benchmark entry point once it exists.
-            Err(Failure { code: 1, msg: "`granstudy bench` is not available in this build yet (engine benchmark pending); use `cargo bench`".into() })
+        Command::Bench {
+            lengths,
+            steps,
+            repeats,
+            warmup,
+            json,
+        } => {
+            let cfg = crate::bench::BenchConfig {
+                lengths,
+                measure_steps: steps,
+                repeats: repeats.max(1),
+                warmup_tau: warmup,
+                ..Default::default()
+            };
+            let res = crate::bench::run_bench(&cfg, &mut |line| eprintln!("{line}"))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&res)?);
+            } else {
+                for r in &res {
+                    println!(
+                        "{}: N = {}, {:.3e} particle-steps/s (median {:.3e}), {:.1} ns per particle-step",
+                        r.name, r.n_particles, r.particle_steps_per_s, r.median_particle_steps_per_s, r.ns_per_particle_step
+                    );
+                }
+            }
+            Ok(())
         }
         Command::Theory { nu, t, e, json } => {
             // TODO(report helper): print crate::theory::kinetic::cli_report(nu, t, e, json) once merged.

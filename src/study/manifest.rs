@@ -107,7 +107,7 @@ impl Default for SceneSection {
             bc: crate::dem::BaseKind::BC1,
             seed: 1,
             start: Start::Random,
-            bagnold_amplitude: 0.1,
+            bagnold_amplitude: 0.07,
         }
     }
 }
@@ -519,9 +519,9 @@ fn range_issues(p: &PointSections) -> Vec<Issue> {
         &mut v,
         "scene.L",
         s.l,
-        s.l >= 2.0 && is_multiple(s.l, unit),
+        s.l >= 4.0 && is_multiple(s.l, unit),
         &format!(
-            "must be ≥ 2 and a multiple of the base disk diameter {unit} for {:?}",
+            "must be ≥ 4 and a multiple of the base disk diameter {unit} for {:?}",
             s.bc
         ),
     );
