@@ -267,7 +267,7 @@ fn corrupt_entry_is_detected_and_recomputed() {
 fn interrupted_run_leaves_no_partial_entry() {
     // A longer single point so that the signal arrives mid-run.
     let text = smoke_text()
-        .replace("average = 4.0", "average = 400.0")
+        .replace("average = 10.0", "average = 1000.0")
         .replace("[22.0, 24.0]", "[22.0]");
     let env = Env::new(&text);
     let child = env
