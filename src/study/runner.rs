@@ -288,8 +288,9 @@ fn compute_profile(
     file_meta(&mut prof, spec, sim_key, "profile");
     prof.metadata.insert("profile_key".into(), key.into());
     store::write_table(&prof, &dir.join("profile.parquet"))?;
-    let sj = serde_json::to_string_pretty(&summary).map_err(|e| RunError::Data(e.to_string()))?;
-    std::fs::write(dir.join("summary.json"), sj).map_err(|e| cache::CacheError::Io {
+    // TOML, not JSON: the summary may hold NaN (JSON would turn it into null and fail to read back).
+    let sj = tables::to_toml(&summary).map_err(RunError::Data)?;
+    std::fs::write(dir.join("summary.toml"), sj).map_err(|e| cache::CacheError::Io {
         path: dir.display().to_string(),
         source: e,
     })?;
@@ -485,11 +486,11 @@ fn load_point(plan: &Plan, p: &Point, cache: &Cache) -> Result<Option<RunResult>
     };
     let pd = cache.entry_dir(Stage::Profile, &pk);
     let prof = store::read_table(&pd.join("profile.parquet"))?;
-    let summary: RunSummary = serde_json::from_str(
-        &std::fs::read_to_string(pd.join("summary.json"))
-            .map_err(|e| RunError::Data(format!("{}: {e}", pd.display())))?,
-    )
-    .map_err(|e| RunError::Data(format!("{}/summary.json: {e}", pd.display())))?;
+    let sp = pd.join("summary.toml");
+    let text = std::fs::read_to_string(&sp)
+        .map_err(|e| RunError::Data(format!("{}: {e}", sp.display())))?;
+    let summary: RunSummary =
+        tables::from_toml(&text).map_err(|e| RunError::Data(format!("{}: {e}", sp.display())))?;
     let series = read_series(cache, &sk)?;
     let mut consts: Vec<(String, Column)> = p
         .coords

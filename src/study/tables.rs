@@ -161,3 +161,58 @@ pub fn sim_info(out: &SimOutput) -> serde_json::Value {
         "n_snapshots": out.snapshots.len(),
     })
 }
+
+/// Write a value as TOML: unlike JSON, TOML keeps NaN and ±inf (a summary may hold NaN, e.g.
+/// the drift of a window too short to judge), so the record reads back exactly.
+pub fn to_toml<T: serde::Serialize>(v: &T) -> Result<String, String> {
+    toml::to_string(v).map_err(|e| e.to_string())
+}
+
+/// Inverse of [`to_toml`].
+pub fn from_toml<T: serde::de::DeserializeOwned>(s: &str) -> Result<T, String> {
+    toml::from_str(s).map_err(|e| e.message().to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::measure::profile::SteadyVerdictSummary;
+    use crate::measure::RunSummary;
+
+    #[test]
+    fn summary_with_nan_and_inf_round_trips() {
+        let s = RunSummary {
+            surface: 51.25,
+            surface_err: f64::NAN,
+            bulk_lo: 15.0,
+            bulk_hi: f64::INFINITY,
+            bottom_hi: 10.0,
+            steady: SteadyVerdictSummary {
+                steady: false,
+                drift: f64::NAN,
+                drift_err: f64::NEG_INFINITY,
+                detail: "x \"y\"\nz".into(),
+            },
+            crystallized: true,
+            block_tau: 20.0,
+            corr_tau: 0.1 + 0.2,
+            n_blocks: 7,
+            bulk: [
+                ("nu".to_string(), (0.8, f64::NAN)),
+                ("T".to_string(), (1e-300, 2.5)),
+            ]
+            .into_iter()
+            .collect(),
+            mass_ratio: 1.0,
+        };
+        let text = to_toml(&s).unwrap();
+        let back: RunSummary = from_toml(&text).unwrap();
+        // NaN != NaN: compare the TOML forms and a few fields.
+        assert_eq!(to_toml(&back).unwrap(), text);
+        assert!(back.surface_err.is_nan() && back.steady.drift.is_nan());
+        assert_eq!(back.bulk_hi, f64::INFINITY);
+        assert_eq!(back.corr_tau, 0.1 + 0.2);
+        assert_eq!(back.bulk["T"], (1e-300, 2.5));
+        assert_eq!(back.steady.detail, s.steady.detail);
+    }
+}
