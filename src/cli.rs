@@ -119,12 +119,12 @@ each point is computed once, the others wait and reuse it.",
         /// Area fraction ν.
         #[arg(long)]
         nu: f64,
-        /// Rotational to translational temperature ratio T̃/T.
-        #[arg(long, default_value_t = 1.0)]
-        t: f64,
-        /// Normal restitution e_p.
-        #[arg(long, default_value_t = 0.92)]
-        e: f64,
+        /// Rotational to translational temperature ratio T̃/T [default: 1].
+        #[arg(long)]
+        t: Option<f64>,
+        /// Normal restitution e_p [default: 0.92].
+        #[arg(long)]
+        e: Option<f64>,
         /// JSON output.
         #[arg(long)]
         json: bool,

@@ -345,3 +345,35 @@ fn cli_errors_are_one_line_and_nonzero() {
         assert!(o.status.success(), "{sub} --help");
     }
 }
+
+#[test]
+fn outputs_do_not_depend_on_the_number_of_jobs() {
+    let a = Env::new(&smoke_text());
+    let b = Env::new(&smoke_text());
+    a.ok(&["run", "study.toml", "--jobs", "1", "--no-report", "--plain"]);
+    b.ok(&["run", "study.toml", "--jobs", "2", "--no-report", "--plain"]);
+    for f in [
+        "reports/smoke/profiles.parquet",
+        "reports/smoke/series.parquet",
+    ] {
+        assert_eq!(
+            std::fs::read(a.path().join(f)).unwrap(),
+            std::fs::read(b.path().join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+    let (ea, eb) = (a.sim_entries(), b.sim_entries());
+    assert_eq!(
+        ea.iter().map(|p| p.file_name()).collect::<Vec<_>>(),
+        eb.iter().map(|p| p.file_name()).collect::<Vec<_>>()
+    );
+    for (x, y) in ea.iter().zip(&eb) {
+        for f in ["samples.parquet", "series.parquet", "snapshots.parquet"] {
+            assert_eq!(
+                std::fs::read(x.join(f)).unwrap(),
+                std::fs::read(y.join(f)).unwrap(),
+                "{f} differs"
+            );
+        }
+    }
+}

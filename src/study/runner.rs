@@ -575,7 +575,7 @@ pub fn report_study(
     std::fs::create_dir_all(&dir).map_err(|e| RunError::Data(format!("{}: {e}", dir.display())))?;
     let runs_meta: Vec<serde_json::Value> = runs
         .iter()
-        .map(|r| serde_json::json!({ "key": r.key, "coords": r.coords.iter().cloned().collect::<BTreeMap<_, _>>(), "spec": serde_json::from_str::<serde_json::Value>(&r.spec_json).unwrap_or_default(), "wall_s": r.wall_s }))
+        .map(|r| serde_json::json!({ "key": r.key, "coords": r.coords.iter().cloned().collect::<BTreeMap<_, _>>(), "spec": serde_json::from_str::<serde_json::Value>(&r.spec_json).unwrap_or_default() }))
         .collect();
     let study_meta = |t: &mut Table| {
         t.metadata.clear();
