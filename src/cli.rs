@@ -130,10 +130,36 @@ each point is computed once, the others wait and reuse it.",
         json: bool,
     },
     /// Write (and with --submit, submit) a Slurm job array for the study's missing points.
+    #[command(
+        long_about = "Write a Slurm job array for the points of the study that are not cached, \
+and a report job to run after it (afterok). Each array task runs `granstudy run <manifest> --point \
+<index> --jobs 1` into the cache directory, which must be on a file system shared by the compute nodes \
+and support flock (NFSv4, Lustre, GPFS): tasks use the same atomic writes and per-entry locks as local \
+runs, so a point is never computed twice and a killed task never leaves a result that looks complete. \
+Re-run `granstudy slurm` after a failure: it only submits what is still missing. \
+`granstudy plan` shows which points are done, running (locked) or missing.\n\n\
+Workflow:\n  granstudy slurm studies/paper.toml --cache-dir /shared/gs-cache          # writes slurm/paper/*.sh\n  \
+granstudy slurm studies/paper.toml --cache-dir /shared/gs-cache --submit # and submits them\n  \
+granstudy plan studies/paper.toml --cache-dir /shared/gs-cache           # progress"
+    )]
     Slurm {
+        /// Study manifest (TOML).
         manifest: PathBuf,
+        /// Submit with sbatch (array, then the report job afterok the array) and print the job ids.
         #[arg(long)]
         submit: bool,
+        /// Directory for the scripts and the per-task logs [default: slurm/<study>].
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// At most this many array tasks at once.
+        #[arg(long, default_value_t = 16)]
+        throttle: usize,
+        /// Safety factor on the estimated time of the costliest point (time limit per task).
+        #[arg(long, default_value_t = 2.0)]
+        time_factor: f64,
+        /// Extra #SBATCH option, repeatable (e.g. --sbatch=--partition=short).
+        #[arg(long = "sbatch", value_name = "OPTION", allow_hyphen_values = true)]
+        sbatch: Vec<String>,
     },
 }
 
@@ -375,9 +401,54 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                         .into(),
             })
         }
-        Command::Slurm { manifest, submit } => {
-            let _ = (manifest, submit);
-            Err(Failure { code: 1, msg: "`granstudy slurm` is not implemented yet (issue 7); run points with `granstudy run <manifest> --point INDEX`".into() })
+        Command::Slurm {
+            manifest,
+            submit,
+            out,
+            throttle,
+            time_factor,
+            sbatch,
+        } => {
+            let plan = Plan::load(&manifest)?;
+            let tp = measured_throughput(&cache).unwrap_or(ASSUMED_THROUGHPUT);
+            let opts = crate::study::slurm::SlurmOptions {
+                cache_dir: cli.cache_dir.clone(),
+                reports_dir: cli.reports_dir.clone(),
+                out_dir: out
+                    .unwrap_or_else(|| PathBuf::from("slurm").join(&plan.manifest.study.name)),
+                throttle,
+                throughput: tp,
+                time_factor,
+                extra: sbatch,
+            };
+            let s = crate::study::slurm::write_scripts(&plan, &manifest, &opts)?;
+            match &s.array {
+                Some(a) => println!(
+                    "wrote {} ({} point(s): {:?}, time limit {} per task) and {}",
+                    a.display(),
+                    s.points.len(),
+                    s.points,
+                    s.time_limit,
+                    s.report.display()
+                ),
+                None => println!(
+                    "every point is cached or running; wrote only {}",
+                    s.report.display()
+                ),
+            }
+            if submit {
+                let dep = match &s.array {
+                    Some(a) => {
+                        let id = crate::study::slurm::sbatch(a, None)?;
+                        println!("submitted array job {id}");
+                        Some(id)
+                    }
+                    None => None,
+                };
+                let rid = crate::study::slurm::sbatch(&s.report, dep.as_deref())?;
+                println!("submitted report job {rid}");
+            }
+            Ok(())
         }
     }
 }

@@ -4,6 +4,7 @@ pub mod plan;
 pub mod progress;
 pub mod runner;
 pub mod simulate;
+pub mod slurm;
 pub mod tables;
 
 pub use manifest::{Manifest, ManifestError};

@@ -1,0 +1,175 @@
+//! Slurm backend (issue 7): hand the study's missing points to a Slurm job array instead of
+//! scheduling them ourselves.
+//!
+//! `granstudy slurm <manifest>` writes `<dir>/array.sh` (one array task per point that is not
+//! cached, throttled with `%`, a per-task time limit from the cost estimate, per-task log files;
+//! each task runs `granstudy run <manifest> --point <index>` into the shared cache with the same
+//! atomic writes and per-entry locks as a local run) and `<dir>/report.sh` (the report job, to run
+//! `afterok` the array). `--submit` calls `sbatch` for both and prints the job ids.
+use super::plan::Plan;
+use super::runner::{plan_status, Status};
+use crate::cache::Cache;
+use std::path::{Path, PathBuf};
+
+/// Options of `granstudy slurm`.
+#[derive(Debug, Clone)]
+pub struct SlurmOptions {
+    pub cache_dir: PathBuf,
+    pub reports_dir: PathBuf,
+    /// Where the scripts and logs go.
+    pub out_dir: PathBuf,
+    /// At most this many array tasks at once (`%N`).
+    pub throttle: usize,
+    /// Throughput used for the time limit [particle-steps/s per task].
+    pub throughput: f64,
+    /// Safety factor on the estimated time.
+    pub time_factor: f64,
+    /// Extra `#SBATCH` lines (e.g. `--partition=short`).
+    pub extra: Vec<String>,
+}
+
+/// The written scripts.
+#[derive(Debug, Clone)]
+pub struct SlurmScripts {
+    pub array: Option<PathBuf>,
+    pub report: PathBuf,
+    /// Point indices of the array.
+    pub points: Vec<usize>,
+    pub time_limit: String,
+}
+
+fn abs(p: &Path) -> PathBuf {
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        std::env::current_dir()
+            .map(|d| d.join(p))
+            .unwrap_or_else(|_| p.to_path_buf())
+    }
+}
+
+/// Shell-quote a path or argument.
+fn q(s: &str) -> String {
+    format!("'{}'", s.replace('\'', "'\\''"))
+}
+
+/// `HH:MM:SS` (Slurm accepts hours > 24 as well: `D-HH:MM:SS` is not needed).
+fn hms(secs: f64) -> String {
+    let s = secs.ceil().max(60.0) as u64;
+    format!("{:02}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
+}
+
+/// Write the scripts for the points that are not cached (running-elsewhere points are skipped).
+pub fn write_scripts(
+    plan: &Plan,
+    manifest: &Path,
+    opts: &SlurmOptions,
+) -> std::io::Result<SlurmScripts> {
+    let cache = Cache::new(&opts.cache_dir);
+    let st = plan_status(plan, &cache);
+    let points: Vec<usize> = st
+        .iter()
+        .filter(|s| matches!(s.status, Status::MustRun(_) | Status::ProfileOnly(_)))
+        .map(|s| s.index)
+        .collect();
+    let max_ps = st
+        .iter()
+        .filter(|s| points.contains(&s.index))
+        .map(|s| s.particle_steps)
+        .fold(0.0, f64::max);
+    // Time limit: the costliest point at the given throughput, times the safety factor, + 10 min.
+    let time_limit = hms(max_ps / opts.throughput * opts.time_factor + 600.0);
+    let dir = abs(&opts.out_dir);
+    std::fs::create_dir_all(dir.join("logs"))?;
+    let exe = std::env::current_exe()?;
+    let cwd = std::env::current_dir()?;
+    let common = format!(
+        "--cache-dir {} --reports-dir {}",
+        q(&abs(&opts.cache_dir).to_string_lossy()),
+        q(&abs(&opts.reports_dir).to_string_lossy())
+    );
+    let name = &plan.manifest.study.name;
+    let extra: String = opts
+        .extra
+        .iter()
+        .map(|e| format!("#SBATCH {e}\n"))
+        .collect();
+    let man = q(&abs(manifest).to_string_lossy());
+    let array = if points.is_empty() {
+        None
+    } else {
+        let list: Vec<String> = points.iter().map(|i| i.to_string()).collect();
+        let text = format!(
+            "#!/bin/bash\n\
+             # granstudy study `{name}`: one array task per point not yet cached ({n} points).\n\
+             # Each task computes its point into the shared cache (atomic writes, per-entry locks),\n\
+             # so re-submitting, or running `granstudy run` meanwhile, never computes a point twice.\n\
+             #SBATCH --job-name=gs-{name}\n\
+             #SBATCH --array={arr}%{thr}\n\
+             #SBATCH --ntasks=1\n\
+             #SBATCH --cpus-per-task=1\n\
+             #SBATCH --time={time_limit}\n\
+             #SBATCH --output={out}/logs/point-%a.out\n\
+             #SBATCH --error={out}/logs/point-%a.err\n\
+             {extra}\
+             set -euo pipefail\n\
+             cd {cwd}\n\
+             exec {exe} {common} run {man} --point \"$SLURM_ARRAY_TASK_ID\" --jobs 1 --plain\n",
+            n = points.len(),
+            arr = list.join(","),
+            thr = opts.throttle.max(1),
+            out = dir.display(),
+            cwd = q(&cwd.to_string_lossy()),
+            exe = q(&exe.to_string_lossy()),
+        );
+        let p = dir.join("array.sh");
+        std::fs::write(&p, text)?;
+        Some(p)
+    };
+    let report = format!(
+        "#!/bin/bash\n\
+         # granstudy study `{name}`: the report, from the cache only (submit afterok the array).\n\
+         #SBATCH --job-name=gs-{name}-report\n\
+         #SBATCH --ntasks=1\n\
+         #SBATCH --cpus-per-task=1\n\
+         #SBATCH --time=00:30:00\n\
+         #SBATCH --output={out}/logs/report.out\n\
+         #SBATCH --error={out}/logs/report.err\n\
+         {extra}\
+         set -euo pipefail\n\
+         cd {cwd}\n\
+         exec {exe} {common} report {man} --strict\n",
+        out = dir.display(),
+        cwd = q(&cwd.to_string_lossy()),
+        exe = q(&exe.to_string_lossy()),
+    );
+    let rp = dir.join("report.sh");
+    std::fs::write(&rp, report)?;
+    Ok(SlurmScripts {
+        array,
+        report: rp,
+        points,
+        time_limit,
+    })
+}
+
+/// `sbatch --parsable` a script (with an optional `afterok` dependency); returns the job id.
+pub fn sbatch(script: &Path, after: Option<&str>) -> Result<String, String> {
+    let mut c = std::process::Command::new("sbatch");
+    c.arg("--parsable");
+    if let Some(id) = after {
+        c.arg(format!("--dependency=afterok:{id}"));
+    }
+    c.arg(script);
+    let o = c.output().map_err(|e| format!("cannot run sbatch: {e}"))?;
+    if !o.status.success() {
+        return Err(format!(
+            "sbatch {} failed: {}",
+            script.display(),
+            String::from_utf8_lossy(&o.stderr).trim()
+        ));
+    }
+    let out = String::from_utf8_lossy(&o.stdout);
+    // --parsable prints "jobid" or "jobid;cluster".
+    Ok(out.trim().split(';').next().unwrap_or("").to_string())
+}
