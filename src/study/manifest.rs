@@ -563,6 +563,15 @@ fn range_issues(p: &PointSections) -> Vec<Issue> {
         r.steady_window > 0.0,
         "must be > 0 τ",
     );
+    if r.transient == Transient::Auto {
+        check(
+            &mut v,
+            "run.steady_window",
+            r.steady_window,
+            r.steady_window <= r.transient_max,
+            &format!("must be ≤ run.transient_max = {} for an \"auto\" transient", r.transient_max),
+        );
+    }
     check(
         &mut v,
         "run.steady_check",

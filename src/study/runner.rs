@@ -338,8 +338,67 @@ fn do_point(
     })
 }
 
+/// Per-task status record of a `--point` run (Slurm's accounting may be off):
+/// `<cache>/status/<study>/point-<index>.json`, written atomically (temporary file + rename).
+fn write_status(plan: &Plan, cache_dir: &Path, index: usize, state: &str, detail: &str) {
+    let dir = cache_dir.join("status").join(&plan.manifest.study.name);
+    if std::fs::create_dir_all(&dir).is_err() {
+        return;
+    }
+    let p = &plan.points[index];
+    let env = |k: &str| std::env::var(k).ok();
+    let rec = serde_json::json!({
+        "study": plan.manifest.study.name,
+        "index": index,
+        "point": p.label(),
+        "key": cache::sim_key(&p.spec),
+        "state": state,
+        "detail": detail,
+        "host": cache::host_name(),
+        "pid": std::process::id(),
+        "time_unix": cache::now_unix(),
+        "slurm_job_id": env("SLURM_JOB_ID"),
+        "slurm_array_job_id": env("SLURM_ARRAY_JOB_ID"),
+        "slurm_array_task_id": env("SLURM_ARRAY_TASK_ID"),
+    });
+    let tmp = dir.join(format!(".point-{index}.json.{}", std::process::id()));
+    if std::fs::write(&tmp, rec.to_string()).is_ok() {
+        let _ = std::fs::rename(&tmp, dir.join(format!("point-{index}.json")));
+    }
+}
+
 /// `granstudy run`: compute what is missing, then (unless disabled or `--point`) the report.
+/// With `--point`, a status record tracks the task (see [`write_status`]).
 pub fn run_study(
+    plan: &Plan,
+    opts: &RunOptions,
+    stop: &AtomicBool,
+) -> Result<RunOutcome, RunError> {
+    let Some(i) = opts.point.filter(|i| *i < plan.points.len()) else {
+        return run_study_inner(plan, opts, stop);
+    };
+    write_status(plan, &opts.cache_dir, i, "running", "");
+    let r = run_study_inner(plan, opts, stop);
+    match &r {
+        Ok(o) => write_status(
+            plan,
+            &opts.cache_dir,
+            i,
+            "done",
+            &format!(
+                "{} simulated, {} profiled, {} reused",
+                o.sim_computed, o.profile_computed, o.reused
+            ),
+        ),
+        Err(RunError::Interrupted { .. }) => {
+            write_status(plan, &opts.cache_dir, i, "interrupted", "")
+        }
+        Err(e) => write_status(plan, &opts.cache_dir, i, "failed", &e.to_string()),
+    }
+    r
+}
+
+fn run_study_inner(
     plan: &Plan,
     opts: &RunOptions,
     stop: &AtomicBool,
