@@ -10,8 +10,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 /// Throughput assumed for cost estimates when the cache holds no measured run [particle-steps/s]:
-/// `granstudy bench` measured 5.7e7 on the paper scene on this 2-core machine (one thread, busy).
-const ASSUMED_THROUGHPUT: f64 = 4.0e7;
+/// `granstudy bench` measured 5.7e7 on the paper scene on this 2-core machine (one thread), and a
+/// whole quick-study point (θ = 20°, H = 100, BC1, 200 τ, sampling included, machine loaded) 3.25e7.
+const ASSUMED_THROUGHPUT: f64 = 3.3e7;
 
 #[derive(Debug, Parser)]
 #[command(
