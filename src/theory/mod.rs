@@ -1,2 +1,8 @@
-//! Kinetic theory of Jenkins & Richman (1985) for 2D rough inelastic disks. SKELETON.
+//! Kinetic theory of Jenkins & Richman (1985) for 2D rough inelastic disks, in the form the paper
+//! (Mitarai & Nakanishi, PRL 94, 128001 (2005), Table I) compares with: pure functions of ν.
 pub mod kinetic;
+
+pub use kinetic::{
+    cli_report, coefficients, f1, f2, f3, f4, g0, nu_of_tan, nu_of_theta, t_over_gdot2, tan_theta,
+    Coefficients, KineticParams, TheoryError, NU_C,
+};
