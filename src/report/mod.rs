@@ -1,9 +1,20 @@
 //! The study report: kinetic theory against measured profiles, the paper's invariants, figures.
-//! SKELETON: the input types are the contract between the pipeline and the report.
+//!
+//! [`write_report`] writes into `out_dir`: `report.md`, a self-contained `report.html` (figures
+//! inline as SVG), every figure as `figures/<name>.svg` and `.png`, and `summary.json` (the contract
+//! of DESIGN.md plus provenance). The invariants are computed in [`invariants`]; a failed invariant is
+//! a finding, returned, never an error.
 use crate::measure::RunSummary;
 use crate::table::Table;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+pub mod data;
+pub mod figures;
+pub mod invariants;
+pub mod render;
+pub mod stats;
+pub mod synthetic;
 
 /// Manifest `[report]` settings (thresholds of the invariant checks).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -15,11 +26,35 @@ pub struct ReportSettings {
     pub dq_ratio_max: f64,
     /// Momentum balance: |S/N − tan θ| / tan θ allowed in the bulk.
     pub stress_ratio_tol: f64,
+    /// T ∝ γ̇²: relative change of T/γ̇² allowed across the bulk and between H/BC at fixed θ
+    /// (the paper: "roughly constant"; 0.15 is about the scatter of its Fig. 1(c) inset).
+    pub bagnold_tol: f64,
+    /// N/T and S/(√T γ̇) against f1, f2: RMS relative deviation allowed ("collapse").
+    pub collapse_tol: f64,
+    /// S γ̇/T^{3/2} against f3: RMS relative deviation allowed ("agrees reasonably well").
+    pub f3_tol: f64,
+    /// Mean spin against −½ dv_x/dy in the bulk: RMS relative deviation allowed.
+    pub spin_tol: f64,
+    /// Bulk |ψ6| above which the bulk counts as ordered (a second check beside the measurement's
+    /// own `crystallized` flag).
+    pub psi6_max: f64,
+    /// Bagnold velocity profile: RMS residual / velocity range allowed.
+    pub bagnold_profile_tol: f64,
 }
 
 impl Default for ReportSettings {
     fn default() -> Self {
-        ReportSettings { density_tol: 0.005, dq_ratio_max: 0.1, stress_ratio_tol: 0.02 }
+        ReportSettings {
+            density_tol: 0.005,
+            dq_ratio_max: 0.1,
+            stress_ratio_tol: 0.02,
+            bagnold_tol: 0.15,
+            collapse_tol: 0.1,
+            f3_tol: 0.25,
+            spin_tol: 0.1,
+            psi6_max: 0.7,
+            bagnold_profile_tol: 0.03,
+        }
     }
 }
 
@@ -83,6 +118,32 @@ pub enum ReportError {
 /// Write report.md, report.html, figures (SVG + PNG) and summary.json into `out_dir`; returns
 /// the invariants (a failed invariant is a finding, not an error).
 pub fn write_report(study: &StudyResults, out_dir: &Path) -> Result<Vec<Invariant>, ReportError> {
-    let _ = (study, out_dir);
-    todo!("report owner")
+    let an = invariants::analyse(study);
+    let fig_dir = out_dir.join("figures");
+    std::fs::create_dir_all(&fig_dir).map_err(|e| io_err(&fig_dir, e))?;
+    let figs = figures::draw_all(study, &an)?;
+    for f in &figs {
+        let svg = fig_dir.join(format!("{}.svg", f.name));
+        std::fs::write(&svg, &f.svg).map_err(|e| io_err(&svg, e))?;
+        let png = fig_dir.join(format!("{}.png", f.name));
+        figures::write_png(f, &png)?;
+    }
+    let md = out_dir.join("report.md");
+    std::fs::write(&md, render::markdown(study, &an, &figs)).map_err(|e| io_err(&md, e))?;
+    let html = out_dir.join("report.html");
+    std::fs::write(&html, render::html(study, &an, &figs)).map_err(|e| io_err(&html, e))?;
+    let js = out_dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&render::summary_json(study, &an, &figs))
+        .map_err(|e| ReportError::Io { path: js.display().to_string(), source: e.into() })?;
+    std::fs::write(&js, text + "\n").map_err(|e| io_err(&js, e))?;
+    Ok(an.invariants)
+}
+
+/// Compute the invariants only (no files), e.g. for `--strict` checks or tests.
+pub fn compute_invariants(study: &StudyResults) -> Vec<Invariant> {
+    invariants::analyse(study).invariants
+}
+
+fn io_err(path: &Path, source: std::io::Error) -> ReportError {
+    ReportError::Io { path: path.display().to_string(), source }
 }

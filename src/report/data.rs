@@ -1,0 +1,136 @@
+//! Read access to a run's profile table by the contract column names (DESIGN.md), tolerant of
+//! missing columns: every accessor returns `Option` so that an invariant which cannot be evaluated
+//! says why instead of panicking.
+use super::RunResult;
+use super::stats;
+
+/// Lowest packing fraction of a bin counted in the "outside the bottom layer" comparisons.
+pub const OUTER_NU_MIN: f64 = 0.5;
+
+/// A run with helpers over its profile table.
+#[derive(Clone, Copy)]
+pub struct RunView<'a> {
+    pub run: &'a RunResult,
+}
+
+impl<'a> RunView<'a> {
+    pub fn new(run: &'a RunResult) -> Self {
+        RunView { run }
+    }
+    /// Short label "θ=22° H=50 BC1".
+    pub fn label(&self) -> String {
+        format!("θ={}° H={} {}", fmt_num(self.run.theta_deg), fmt_num(self.run.depth), self.run.bc)
+    }
+    /// Label with the first 8 characters of the key, to name a run unambiguously.
+    pub fn name(&self) -> String {
+        let k: String = self.run.key.chars().take(8).collect();
+        format!("{} [{}]", self.label(), k)
+    }
+    pub fn col(&self, name: &str) -> Option<&'a [f64]> {
+        self.run.profile.f64(name)
+    }
+    pub fn err(&self, name: &str) -> Option<&'a [f64]> {
+        self.run.profile.f64(&format!("{name}_err"))
+    }
+    pub fn n_rows(&self) -> usize {
+        self.run.profile.n_rows()
+    }
+    /// Region of each bin: the `region` column, or derived from y and the summary's bounds.
+    pub fn regions(&self) -> Vec<String> {
+        if let Some(r) = self.run.profile.str("region") {
+            return r.to_vec();
+        }
+        let s = &self.run.summary;
+        match self.col("y") {
+            Some(y) => y
+                .iter()
+                .map(|&y| {
+                    if y <= s.bottom_hi {
+                        "bottom"
+                    } else if y > s.bulk_lo && y < s.bulk_hi {
+                        "bulk"
+                    } else if y >= s.bulk_hi {
+                        "surface"
+                    } else {
+                        "other"
+                    }
+                    .to_string()
+                })
+                .collect(),
+            None => vec![String::new(); self.n_rows()],
+        }
+    }
+    /// Row indices whose region satisfies `pred`.
+    pub fn rows_where(&self, pred: impl Fn(&str) -> bool) -> Vec<usize> {
+        self.regions().iter().enumerate().filter(|(_, r)| pred(r)).map(|(i, _)| i).collect()
+    }
+    pub fn bulk_rows(&self) -> Vec<usize> {
+        self.rows_where(|r| r == "bulk")
+    }
+    /// Bins outside the bottom layer (the paper's Fig. 2 "open" marks, y > 10), excluding the
+    /// dilute top of the free-surface layer (ν < [`OUTER_NU_MIN`]), where T and the stresses are
+    /// dominated by noise and the flow is no longer dense.
+    pub fn outer_rows(&self) -> Vec<usize> {
+        let nu = self.col("nu");
+        self.rows_where(|r| r == "bulk" || r == "other" || r == "surface")
+            .into_iter()
+            .filter(|&i| nu.is_none_or(|n| n.get(i).is_some_and(|&x| x >= OUTER_NU_MIN)))
+            .collect()
+    }
+    pub fn bottom_rows(&self) -> Vec<usize> {
+        self.rows_where(|r| r == "bottom")
+    }
+    /// Values of a column at the given rows (None if the column is missing).
+    pub fn pick(&self, name: &str, rows: &[usize]) -> Option<Vec<f64>> {
+        let c = self.col(name)?;
+        Some(rows.iter().map(|&i| c.get(i).copied().unwrap_or(f64::NAN)).collect())
+    }
+    /// Errors of a column at the given rows (None if there is no `_err` column).
+    pub fn pick_err(&self, name: &str, rows: &[usize]) -> Option<Vec<f64>> {
+        let c = self.err(name)?;
+        Some(rows.iter().map(|&i| c.get(i).copied().unwrap_or(f64::NAN)).collect())
+    }
+    /// Bulk mean (value, 1σ) of a quantity: the measurement's own bulk average from the run
+    /// summary when present, else the weighted mean of the profile's bulk bins.
+    pub fn bulk(&self, name: &str) -> Option<(f64, f64)> {
+        if let Some(&(v, e)) = self.run.summary.bulk.get(name) {
+            if v.is_finite() {
+                return Some((v, if e.is_finite() { e } else { f64::INFINITY }));
+            }
+        }
+        let rows = self.bulk_rows();
+        let v = self.pick(name, &rows)?;
+        let e = self.pick_err(name, &rows);
+        stats::weighted_mean(&v, e.as_deref())
+    }
+    /// Why this run is kept out of the fits, if it is.
+    pub fn exclusion(&self) -> Option<String> {
+        let s = &self.run.summary;
+        let mut why = Vec::new();
+        if !s.steady.steady {
+            why.push(format!("not steady ({})", s.steady.detail));
+        }
+        if s.crystallized {
+            why.push("crystallised (ψ6 above threshold in the bulk)".to_string());
+        }
+        if self.bulk_rows().is_empty() {
+            why.push("no bulk bins".to_string());
+        }
+        (!why.is_empty()).then(|| why.join("; "))
+    }
+    pub fn usable(&self) -> bool {
+        self.exclusion().is_none()
+    }
+}
+
+/// Compact number formatting for labels (22 not 22.0, 0.5 not 0.500000).
+pub fn fmt_num(x: f64) -> String {
+    if !x.is_finite() {
+        return "n/a".into();
+    }
+    if x == x.round() && x.abs() < 1e9 {
+        format!("{}", x as i64)
+    } else {
+        format!("{}", (x * 1e6).round() / 1e6)
+    }
+}

@@ -1,0 +1,323 @@
+//! report.md, report.html (self-contained: figures inline as SVG) and summary.json.
+use super::data::{fmt_num, RunView};
+use super::figures::Figure;
+use super::invariants::Analysis;
+use super::{Invariant, StudyResults};
+use crate::theory::kinetic::{self, KineticParams, PAPER_TROT_FACTORS};
+use serde_json::{json, Map, Value};
+
+/// A finite number as JSON, anything else as null (serde_json cannot encode NaN).
+pub fn num(x: f64) -> Value {
+    if x.is_finite() {
+        json!(x)
+    } else {
+        Value::Null
+    }
+}
+
+fn g(x: f64) -> String {
+    if !x.is_finite() {
+        return "n/a".into();
+    }
+    let a = x.abs();
+    if a != 0.0 && !(1e-3..1e4).contains(&a) {
+        format!("{x:.3e}")
+    } else {
+        format!("{x:.4}")
+    }
+}
+
+fn verdict(i: &Invariant) -> &'static str {
+    if i.pass {
+        "PASS"
+    } else if i.detail.starts_with("not evaluated") {
+        "NOT EVALUATED"
+    } else {
+        "FAIL"
+    }
+}
+
+/// One block of report content, rendered to Markdown and HTML alike.
+enum Block {
+    H(u8, String),
+    P(String),
+    Table(Vec<String>, Vec<Vec<String>>),
+    Fig(usize),
+    Pre(String),
+}
+
+fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
+    let mut b = Vec::new();
+    b.push(Block::H(1, format!("granstudy report: {}", study.name)));
+    if !study.description.is_empty() {
+        b.push(Block::P(study.description.clone()));
+    }
+    b.push(Block::P(format!(
+        "Reproduction of Mitarai & Nakanishi, PRL 94, 128001 (2005): 2D soft-disk flow down a rough incline against the Jenkins–Richman kinetic theory. granstudy {}. Units σ = m = g = 1, τ = √(σ/g). {} finished runs; {} plan points without a result.",
+        env!("CARGO_PKG_VERSION"),
+        study.runs.len(),
+        study.missing.len()
+    )));
+    let n_pass = an.invariants.iter().filter(|i| i.pass).count();
+    let n_na = an.invariants.iter().filter(|i| verdict(i) == "NOT EVALUATED").count();
+    b.push(Block::H(2, "Verdict".into()));
+    b.push(Block::P(format!(
+        "{} invariants: {} pass, {} fail, {} could not be evaluated with this study's data (the detail says why). A failed invariant is a finding about the physics or the measurement, not a software error.",
+        an.invariants.len(),
+        n_pass,
+        an.invariants.len() - n_pass - n_na,
+        n_na
+    )));
+    if !an.excluded.is_empty() {
+        b.push(Block::P(format!(
+            "Runs kept out of the fits: {}.",
+            an.excluded.iter().map(|(n, w)| format!("{n} — {w}")).collect::<Vec<_>>().join("; ")
+        )));
+    }
+    if !study.missing.is_empty() {
+        b.push(Block::P(format!("Plan points without a result: {}.", study.missing.join(", "))));
+    }
+    b.push(Block::H(2, "Invariants".into()));
+    b.push(Block::Table(
+        vec!["invariant".into(), "value".into(), "± 1σ".into(), "threshold".into(), "verdict".into(), "detail".into()],
+        an.invariants
+            .iter()
+            .map(|i| vec![i.name.clone(), g(i.value), g(i.uncertainty), g(i.threshold), verdict(i).into(), i.detail.clone()])
+            .collect(),
+    ));
+    b.push(Block::H(2, "The tan θ(ν) mismatch".into()));
+    let sim = an.invariants.iter().find(|i| i.name == "dnu_dtheta_simulation");
+    let th = an.invariants.iter().find(|i| i.name == "dnu_dtheta_theory");
+    b.push(Block::P(format!(
+        "The paper's central finding: in the simulation the bulk ν falls as θ rises, while the kinetic-theory relation tan θ = √(f2 f3)/f1 gives ν rising with θ, because the measured dissipation S γ̇/T^{{3/2}} diverges more weakly at ν_c than f3. Here: simulation dν/dθ = {} ± {} per degree; theory dν/dθ = {} ± {} per degree at the measured density and T̃/T.",
+        sim.map_or("n/a".into(), |i| g(i.value)),
+        sim.map_or("n/a".into(), |i| g(i.uncertainty)),
+        th.map_or("n/a".into(), |i| g(i.value)),
+        th.map_or("n/a".into(), |i| g(i.uncertainty)),
+    )));
+    let mut rows = Vec::new();
+    for (th, t, roots) in &an.branches {
+        rows.push(vec![
+            fmt_num(*th),
+            g(*t),
+            if roots.is_empty() { "no solution".into() } else { roots.iter().map(|r| g(*r)).collect::<Vec<_>>().join(", ") },
+        ]);
+    }
+    if !rows.is_empty() {
+        b.push(Block::P("Every branch of ν(θ) from tan θ = √(f2 f3)/f1 (bracketing on a fine ν grid + bisection):".into()));
+        b.push(Block::Table(vec!["θ [°]".into(), "t = T̃/T".into(), "ν roots".into()], rows));
+    }
+    let mut rows = Vec::new();
+    for (th, m, e, pf) in &an.trot_by_theta {
+        rows.push(vec![fmt_num(*th), g(*m), g(*e), pf.map_or("—".into(), g)]);
+    }
+    if !rows.is_empty() {
+        b.push(Block::P(format!(
+            "Measured bulk T̃/T (least-squares factor T̃ ≈ f T) beside the paper's factors {}:",
+            PAPER_TROT_FACTORS.iter().map(|(t, f)| format!("{f} ({}°)", fmt_num(*t))).collect::<Vec<_>>().join(", ")
+        )));
+        b.push(Block::Table(vec!["θ [°]".into(), "fitted T̃/T".into(), "± 1σ".into(), "paper".into()], rows));
+    }
+    b.push(Block::H(2, "Runs".into()));
+    let mut rows = Vec::new();
+    for r in &study.runs {
+        let v = RunView::new(r);
+        let bulk = |k: &str| v.bulk(k).map_or("n/a".into(), |(x, e)| format!("{} ± {}", g(x), g(e)));
+        rows.push(vec![
+            r.key.chars().take(12).collect(),
+            fmt_num(r.theta_deg),
+            fmt_num(r.depth),
+            r.bc.clone(),
+            g(r.restitution),
+            format!("{} ± {}", g(r.summary.surface), g(r.summary.surface_err)),
+            bulk("nu"),
+            bulk("T_rot_over_T"),
+            if r.summary.steady.steady { "yes".into() } else { "NO".into() },
+            if r.summary.crystallized { "YES".into() } else { "no".into() },
+            format!("{:.1}", r.wall_s),
+        ]);
+    }
+    b.push(Block::Table(
+        ["key", "θ [°]", "H [σ]", "BC", "e_p", "surface [σ]", "bulk ν", "bulk T̃/T", "steady", "crystallised", "wall [s]"].iter().map(|s| s.to_string()).collect(),
+        rows,
+    ));
+    b.push(Block::H(2, "Figures".into()));
+    for i in 0..figs.len() {
+        b.push(Block::Fig(i));
+    }
+    b.push(Block::H(2, "Kinetic theory used".into()));
+    let p = KineticParams::default();
+    b.push(Block::P(format!(
+        "Table I of the paper (Jenkins & Richman 1985, 2D rough inelastic disks) with e_p = {}, β = {}, κ = {}, g0 of Volfson, Tsimring & Aranson (2003) (ν_c = 0.82, ν0 = 0.7006, m0 = 0.0111). f4 (heat conductivity): the JR85 rough-disk form could not be retrieved; the 2D Enskog smooth elastic form (2/√π)[1/g0 + 3ν + (9/4 + 4/π)ν² g0] is used (it only enters the ∂_y q estimate).",
+        p.e_p, p.beta, p.kappa
+    )));
+    let mut rows = Vec::new();
+    for nu in [0.6, 0.7, 0.75, 0.78, 0.8] {
+        if let Ok(c) = kinetic::coefficients(nu, &p) {
+            let c5 = kinetic::coefficients(nu, &p.with_t(0.5)).ok();
+            rows.push(vec![g(nu), g(c.g0), g(c.f1), g(c.f2), g(c.f3), g(c.f4), g(c.tan_theta()), c5.map_or("n/a".into(), |c| g(c.tan_theta()))]);
+        }
+    }
+    b.push(Block::Table(
+        ["ν", "g0", "f1", "f2 (t=1)", "f3 (t=1)", "f4", "√(f2f3)/f1 (t=1)", "√(f2f3)/f1 (t=0.5)"].iter().map(|s| s.to_string()).collect(),
+        rows,
+    ));
+    b.push(Block::H(2, "Provenance".into()));
+    b.push(Block::P(format!("granstudy {}; manifest:", env!("CARGO_PKG_VERSION"))));
+    b.push(Block::Pre(study.manifest_text.clone()));
+    b
+}
+
+fn md_cell(s: &str) -> String {
+    s.replace('|', "\\|").replace('\n', " ")
+}
+
+/// The Markdown report (figures referenced as PNG files under `figures/`).
+pub fn markdown(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> String {
+    let mut s = String::new();
+    for bl in blocks(study, an, figs) {
+        match bl {
+            Block::H(l, t) => s += &format!("{} {}\n\n", "#".repeat(l as usize), t),
+            Block::P(t) => s += &format!("{t}\n\n"),
+            Block::Pre(t) => s += &format!("```toml\n{}\n```\n\n", t.trim_end()),
+            Block::Table(h, rows) => {
+                s += &format!("| {} |\n", h.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | "));
+                s += &format!("|{}\n", "---|".repeat(h.len()));
+                for r in rows {
+                    s += &format!("| {} |\n", r.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | "));
+                }
+                s += "\n";
+            }
+            Block::Fig(i) => {
+                let f = &figs[i];
+                s += &format!("### {}\n\n![{}](figures/{}.png)\n\n{} ([SVG](figures/{}.svg))\n\n", f.title, f.title, f.name, f.caption, f.name);
+            }
+        }
+    }
+    s
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// The self-contained HTML report: no external resource, figures inline as SVG.
+pub fn html(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> String {
+    let mut s = String::from("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n");
+    s += &format!("<title>granstudy report: {}</title>\n", esc(&study.name));
+    s += "<style>body{font-family:sans-serif;max-width:1450px;margin:1em auto;padding:0 1em;color:#222}\
+table{border-collapse:collapse;margin:0.5em 0 1.2em;font-size:0.9em}td,th{border:1px solid #ccc;padding:3px 6px;vertical-align:top}\
+th{background:#f2f2f2}td.PASS{background:#dff0d8}td.FAIL{background:#f2dede}td.NOT{background:#fcf8e3}\
+figure{margin:1em 0}figure svg{max-width:100%;height:auto}figcaption{font-size:0.9em;color:#444}pre{background:#f7f7f7;padding:0.6em;overflow:auto}</style>\n</head><body>\n";
+    for bl in blocks(study, an, figs) {
+        match bl {
+            Block::H(l, t) => s += &format!("<h{l}>{}</h{l}>\n", esc(&t)),
+            Block::P(t) => s += &format!("<p>{}</p>\n", esc(&t)),
+            Block::Pre(t) => s += &format!("<pre>{}</pre>\n", esc(&t)),
+            Block::Table(h, rows) => {
+                s += "<table><tr>";
+                for c in &h {
+                    s += &format!("<th>{}</th>", esc(c));
+                }
+                s += "</tr>\n";
+                for r in rows {
+                    s += "<tr>";
+                    for c in &r {
+                        let class = match c.as_str() {
+                            "PASS" => " class=\"PASS\"",
+                            "FAIL" => " class=\"FAIL\"",
+                            "NOT EVALUATED" => " class=\"NOT\"",
+                            _ => "",
+                        };
+                        s += &format!("<td{class}>{}</td>", esc(c));
+                    }
+                    s += "</tr>\n";
+                }
+                s += "</table>\n";
+            }
+            Block::Fig(i) => {
+                let f = &figs[i];
+                // Strip the XML prolog so the SVG can sit inline.
+                let svg = f.svg.find("<svg").map_or(f.svg.as_str(), |k| &f.svg[k..]);
+                s += &format!("<figure id=\"{}\"><h3>{}</h3>{}<figcaption>{}</figcaption></figure>\n", f.name, esc(&f.title), svg, esc(&f.caption));
+            }
+        }
+    }
+    s += "</body></html>\n";
+    s
+}
+
+fn inv_json(i: &Invariant) -> Value {
+    json!({
+        "name": i.name,
+        "value": num(i.value),
+        "uncertainty": num(i.uncertainty),
+        "threshold": num(i.threshold),
+        "pass": i.pass,
+        "detail": i.detail,
+    })
+}
+
+/// summary.json: the DESIGN.md contract {"study", "invariants", "runs"} plus provenance.
+/// Non-finite numbers become null. No timestamps: same inputs give the same bytes.
+pub fn summary_json(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Value {
+    let runs: Vec<Value> = study
+        .runs
+        .iter()
+        .map(|r| {
+            let v = RunView::new(r);
+            let mut bulk = Map::new();
+            for (k, (x, e)) in &r.summary.bulk {
+                bulk.insert(k.clone(), json!({"value": num(*x), "err": num(*e)}));
+            }
+            let spec: Value = serde_json::from_str(&r.spec_json).unwrap_or(Value::String(r.spec_json.clone()));
+            let coords: Map<String, Value> = r.coords.iter().map(|(k, v)| (k.clone(), Value::String(v.clone()))).collect();
+            json!({
+                "key": r.key,
+                "theta_deg": num(r.theta_deg),
+                "H": num(r.depth),
+                "bc": r.bc,
+                "wall_s": num(r.wall_s),
+                "particle_steps": num(r.particle_steps),
+                "restitution": num(r.restitution),
+                "mu": num(r.mu),
+                "coords": coords,
+                "steady": r.summary.steady.steady,
+                "steady_detail": r.summary.steady.detail,
+                "crystallized": r.summary.crystallized,
+                "excluded": v.exclusion(),
+                "surface": num(r.summary.surface),
+                "surface_err": num(r.summary.surface_err),
+                "bulk_lo": num(r.summary.bulk_lo),
+                "bulk_hi": num(r.summary.bulk_hi),
+                "bottom_hi": num(r.summary.bottom_hi),
+                "block_tau": num(r.summary.block_tau),
+                "corr_tau": num(r.summary.corr_tau),
+                "n_blocks": r.summary.n_blocks,
+                "mass_ratio": num(r.summary.mass_ratio),
+                "T_rot_factor": an.run_trot_factor.get(&r.key).map(|(f, e)| json!({"value": num(*f), "err": num(*e)})),
+                "bulk": bulk,
+                "spec": spec,
+            })
+        })
+        .collect();
+    json!({
+        "study": study.name,
+        "description": study.description,
+        "granstudy_version": env!("CARGO_PKG_VERSION"),
+        "units": "sigma = m = g = 1, tau = sqrt(sigma/g)",
+        "invariants": an.invariants.iter().map(inv_json).collect::<Vec<_>>(),
+        "runs": runs,
+        "missing": study.missing,
+        "excluded": an.excluded.iter().map(|(n, w)| json!({"run": n, "reason": w})).collect::<Vec<_>>(),
+        "theory": {
+            "source": "Mitarai & Nakanishi PRL 94 128001 (2005) Table I (Jenkins & Richman 1985); g0 Volfson, Tsimring & Aranson PRE 68 021301 (2003); f4 2D Enskog smooth elastic form (JR85 rough-disk form not retrieved)",
+            "params": KineticParams::default(),
+            "branches": an.branches.iter().map(|(th, t, r)| json!({"theta_deg": num(*th), "t": num(*t), "nu": r.iter().map(|x| num(*x)).collect::<Vec<_>>()})).collect::<Vec<_>>(),
+            "t_measured": an.t_measured.map(|(t, e)| json!({"value": num(t), "err": num(e)})),
+            "paper_T_rot_factors": PAPER_TROT_FACTORS.iter().map(|(t, f)| json!({"theta_deg": t, "factor": f})).collect::<Vec<_>>(),
+        },
+        "figures": figs.iter().map(|f| json!({"name": f.name, "title": f.title, "svg": format!("figures/{}.svg", f.name), "png": format!("figures/{}.png", f.name)})).collect::<Vec<_>>(),
+        "manifest": study.manifest_text,
+    })
+}

@@ -1,0 +1,375 @@
+//! Synthetic studies built from the kinetic theory itself (plus seeded noise), so that what each
+//! invariant must say is known in advance. Used by the tests and to look at the figures without a
+//! simulation. Each `break_*` knob violates one of the paper's claims on purpose.
+//!
+//! Construction of one run (σ = m = g = 1): ν(y) has a bulk plateau ν_b(θ), a dip in the bottom
+//! layer and a tanh free surface at Hs (fixed by mass: ∫ν dy = πH/4). Stresses from the steady
+//! momentum balance N = cos θ ∫_y^∞ ρ dy′, S = tan θ N with ρ = 4ν/π. Then T = N/f1(ν),
+//! γ̇ = S/(f2(ν)√T) (so N/T and S/(√Tγ̇) are f1, f2 exactly), q = −f4 √T ∂_yT, Γ = Sγ̇ − ∂_y q,
+//! T̃ = t T with the paper's factors, spin = −γ̇/2, v_x = u_slip + ∫γ̇ dy.
+use super::{ReportSettings, RunResult, StudyResults};
+use crate::measure::profile::SteadyVerdictSummary;
+use crate::measure::RunSummary;
+use crate::table::Table;
+use crate::theory::kinetic::{self, KineticParams};
+use std::collections::BTreeMap;
+
+/// Knobs of a synthetic study.
+#[derive(Debug, Clone)]
+pub struct SynthOptions {
+    pub name: String,
+    pub thetas: Vec<f64>,
+    pub depths: Vec<f64>,
+    pub bcs: Vec<String>,
+    /// Relative 1σ noise of every measured quantity (also its `_err`).
+    pub noise: f64,
+    pub seed: u64,
+    /// Bulk ν at θ = 20° and its slope per degree (the paper's sign: negative).
+    pub nu20: f64,
+    pub dnu_dtheta: f64,
+    /// If set, a "kinetic-theory world": ν_b(θ) is the densest root of tan θ = √(f2f3)/f1 at this
+    /// T̃/T, and T̃ = t T, so f3 holds too and dν/dθ > 0.
+    pub kt_world_t: Option<f64>,
+    /// Break the density plateau: added to ν_b for every depth but the first.
+    pub break_nu_depth: f64,
+    /// Break the flat bulk: dν/dy added across the bulk.
+    pub break_nu_gradient: f64,
+    /// Break T ∝ γ̇²: γ̇ multiplied by 1 + k (y − y_mid)/20.
+    pub break_gdot_gradient: f64,
+    /// Break N/T = f1 and S/(√Tγ̇) = f2 (factors on the data).
+    pub f1_factor: f64,
+    pub f2_factor: f64,
+    /// Break the momentum balance: S multiplied by this after the balance.
+    pub stress_factor: f64,
+    /// Break ∂_y q ≪ Sγ̇: measured ∂_y q set to this multiple of Sγ̇.
+    pub dq_ratio: f64,
+    /// Break the f4 estimate: relative amplitude of a wiggle of period 8σ added to T.
+    pub t_wiggle: f64,
+    /// Override the T̃/T factor (else the paper's factor at θ, 0.55 outside 20–23°).
+    pub trot: Option<f64>,
+    pub spin_factor: f64,
+    /// Crystallise (plug, ψ6 ≈ 0.95, γ̇ ≈ 0 in the upper bulk) the run with this index.
+    pub crystallize: Option<usize>,
+    /// Mark the run with this index unsteady.
+    pub unsteady: Option<usize>,
+    /// Break the Bagnold velocity profile: relative amplitude of a v_x wiggle.
+    pub vx_wiggle: f64,
+}
+
+impl Default for SynthOptions {
+    fn default() -> Self {
+        SynthOptions {
+            name: "synthetic".into(),
+            thetas: vec![20.0, 21.0, 22.0, 23.0],
+            depths: vec![50.0],
+            bcs: vec!["BC1".into()],
+            noise: 0.005,
+            seed: 7,
+            nu20: 0.80,
+            dnu_dtheta: -0.012,
+            kt_world_t: None,
+            break_nu_depth: 0.0,
+            break_nu_gradient: 0.0,
+            break_gdot_gradient: 0.0,
+            f1_factor: 1.0,
+            f2_factor: 1.0,
+            stress_factor: 1.0,
+            dq_ratio: f64::NAN,
+            t_wiggle: 0.0,
+            trot: None,
+            spin_factor: 1.0,
+            crystallize: None,
+            unsteady: None,
+            vx_wiggle: 0.0,
+        }
+    }
+}
+
+impl SynthOptions {
+    /// The paper's grid in miniature: θ = 20–23° at H = 50 BC1, plus H = 100 and BC2 at 20°.
+    pub fn paper_like() -> Self {
+        SynthOptions {
+            depths: vec![50.0, 100.0],
+            bcs: vec!["BC1".into(), "BC2".into()],
+            ..SynthOptions::default()
+        }
+    }
+}
+
+/// xorshift64* + Box–Muller: deterministic Gaussian noise.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545F4914F6CDD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn gauss(&mut self) -> f64 {
+        let u1 = self.next().max(1e-300);
+        let u2 = self.next();
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    }
+}
+
+/// Build the synthetic study: every (θ, H, BC) of the options' grid, where the grid is θ × {first
+/// depth, first BC} plus, at the first θ, every other depth and BC (like the paper's Fig. 1).
+pub fn synthetic_study(o: &SynthOptions) -> StudyResults {
+    let mut points = Vec::new();
+    for &t in &o.thetas {
+        points.push((t, o.depths[0], o.bcs[0].clone()));
+    }
+    for &h in o.depths.iter().skip(1) {
+        points.push((o.thetas[0], h, o.bcs[0].clone()));
+    }
+    for bc in o.bcs.iter().skip(1) {
+        points.push((o.thetas[0], o.depths[0], bc.clone()));
+    }
+    let runs = points
+        .iter()
+        .enumerate()
+        .map(|(i, (t, h, bc))| synth_run(o, i, *t, *h, bc))
+        .collect();
+    StudyResults {
+        name: o.name.clone(),
+        description: "synthetic study built from the kinetic theory (tests and figure previews)".into(),
+        manifest_text: format!("# synthetic study\n[study]\nname = \"{}\"\n", o.name),
+        settings: ReportSettings::default(),
+        runs,
+        missing: Vec::new(),
+    }
+}
+
+fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> RunResult {
+    let p = KineticParams::default();
+    let mut rng = Rng(o.seed.wrapping_mul(0x9E3779B97F4A7C15).wrapping_add(idx as u64 * 7919 + 1));
+    let trot = o.trot.or(o.kt_world_t).unwrap_or_else(|| super::invariants::paper_factor(theta).unwrap_or(0.55));
+    let nu_b = match o.kt_world_t {
+        Some(t) => kinetic::nu_of_theta(theta, &p.with_t(t))
+            .ok()
+            .and_then(|r| r.last().copied())
+            .unwrap_or(o.nu20),
+        None => o.nu20 + o.dnu_dtheta * (theta - 20.0),
+    } + if depth != o.depths[0] { o.break_nu_depth } else { 0.0 };
+    let bottom_hi = 10.0;
+    // Profile shape; the surface Hs solves ∫ν dy = πH/4 (N = H·L disks of area π/4 per length L).
+    let shape = |y: f64, hs: f64| {
+        let bulk_mid = 0.5 * (15.0 + hs - 15.0);
+        let base = nu_b * (1.0 - 0.12 * (-y / 3.0).exp()) + o.break_nu_gradient * (y - bulk_mid);
+        (base * 0.5 * (1.0 - ((y - hs) / 1.5).tanh())).clamp(1e-6, kinetic::NU_C - 1e-3)
+    };
+    let fine = 0.01;
+    let mut hs = depth * std::f64::consts::PI / 4.0 / nu_b;
+    for _ in 0..30 {
+        let mass: f64 = (0..((hs + 20.0) / fine) as usize).map(|k| shape((k as f64 + 0.5) * fine, hs) * fine).sum();
+        hs *= depth * std::f64::consts::PI / 4.0 / mass;
+    }
+    let bulk_lo = 15.0;
+    let bulk_hi = hs - 15.0;
+    let n_bins = (hs + 3.0).ceil() as usize;
+    let y: Vec<f64> = (0..n_bins).map(|i| i as f64 + 0.5).collect();
+    let c = theta.to_radians().cos();
+    let tan = theta.to_radians().tan();
+    // N(y) = cos θ ∫_y^∞ (4ν/π) dy′ on the fine grid.
+    let n_of = |y0: f64| {
+        let top = hs + 20.0;
+        let k = ((top - y0) / fine) as usize;
+        (0..k).map(|j| shape(y0 + (j as f64 + 0.5) * fine, hs) * 4.0 / std::f64::consts::PI * fine).sum::<f64>() * c
+    };
+    let nu: Vec<f64> = y.iter().map(|&y| shape(y, hs)).collect();
+    let n: Vec<f64> = y.iter().map(|&y| n_of(y)).collect();
+    let mut s: Vec<f64> = n.iter().map(|n| n * tan).collect();
+    let f1: Vec<f64> = nu.iter().map(|&v| kinetic::f1(v, &p).unwrap()).collect();
+    let f2: Vec<f64> = nu.iter().map(|&v| kinetic::f2(v, &p).unwrap()).collect();
+    let mut t: Vec<f64> = (0..n_bins)
+        .map(|i| n[i] / (f1[i] * o.f1_factor) * (1.0 + o.t_wiggle * (2.0 * std::f64::consts::PI * y[i] / 8.0).sin()))
+        .collect();
+    let ymid = 0.5 * (bulk_lo + bulk_hi);
+    let crystal = o.crystallize == Some(idx);
+    let mut gd: Vec<f64> = (0..n_bins)
+        .map(|i| {
+            let mut g = s[i] / (f2[i] * o.f2_factor * t[i].sqrt()) * (1.0 + o.break_gdot_gradient * (y[i] - ymid) / 20.0);
+            if crystal && y[i] > ymid {
+                g *= 0.02;
+            }
+            g
+        })
+        .collect();
+    for v in s.iter_mut() {
+        *v *= o.stress_factor;
+    }
+    // Heat flux from the f4 constitutive relation (consistent world), energy balance closes Γ.
+    let dtdy = super::stats::derivative(&y, &t);
+    let q: Vec<f64> = (0..n_bins).map(|i| -kinetic::f4(nu[i], &p).unwrap() * t[i].sqrt() * dtdy[i]).collect();
+    let mut dq = super::stats::derivative(&y, &q);
+    if o.dq_ratio.is_finite() {
+        dq = (0..n_bins).map(|i| o.dq_ratio * s[i] * gd[i]).collect();
+    }
+    let diss: Vec<f64> = (0..n_bins).map(|i| s[i] * gd[i] - dq[i]).collect();
+    let trot_v: Vec<f64> = t.iter().map(|t| trot * t).collect();
+    let spin: Vec<f64> = (0..n_bins).map(|i| -0.5 * gd[i] * o.spin_factor * (1.0 - 0.5 * (-y[i] / 2.0).exp())).collect();
+    let mut vx = Vec::with_capacity(n_bins);
+    let mut u = 0.5;
+    for i in 0..n_bins {
+        u += gd[i] * 0.5;
+        vx.push(u * (1.0 + o.vx_wiggle * (2.0 * std::f64::consts::PI * y[i] / 12.0).sin()));
+        u += gd[i] * 0.5;
+    }
+    let psi6: Vec<f64> = y.iter().map(|&y| if crystal && y > ymid { 0.95 } else { 0.3 }).collect();
+    // Noise: each base quantity gets relative noise ε and err = ε |value|.
+    let eps = o.noise;
+    let mut noisy = |v: &mut Vec<f64>| -> Vec<f64> {
+        let e: Vec<f64> = v.iter().map(|x| eps * x.abs()).collect();
+        for (x, e) in v.iter_mut().zip(&e) {
+            *x += e * rng.gauss();
+        }
+        e
+    };
+    let mut nu_n = nu.clone();
+    let nu_e = noisy(&mut nu_n);
+    let mut n_n = n.clone();
+    let n_e = noisy(&mut n_n);
+    let s_e = noisy(&mut s);
+    let t_e = noisy(&mut t);
+    let mut trot_n = trot_v.clone();
+    let trot_e = noisy(&mut trot_n);
+    let gd_e = noisy(&mut gd);
+    let mut spin_n = spin.clone();
+    let spin_e = noisy(&mut spin_n);
+    let mut vx_n = vx.clone();
+    let vx_e = noisy(&mut vx_n);
+    let mut diss_n = diss.clone();
+    let diss_e = noisy(&mut diss_n);
+    let q_e: Vec<f64> = q.iter().map(|x| eps * x.abs()).collect();
+    let dq_e: Vec<f64> = (0..n_bins).map(|i| eps * (s[i] * gd[i]).abs()).collect();
+    let r2 = 2f64.sqrt() * eps;
+    let ratio = |a: &[f64], f: &dyn Fn(usize) -> f64, k: f64| -> (Vec<f64>, Vec<f64>) {
+        let v: Vec<f64> = (0..a.len()).map(f).collect();
+        let e = v.iter().map(|x| k * x.abs()).collect();
+        (v, e)
+    };
+    let rho_p = 4.0 / std::f64::consts::PI;
+    let (not, not_e) = ratio(&n_n, &|i| n_n[i] / t[i], r2);
+    let (sst, sst_e) = ratio(&s, &|i| s[i] / (t[i].sqrt() * gd[i]), 1.5f64.sqrt() * r2);
+    let (sgt, sgt_e) = ratio(&s, &|i| s[i] * gd[i] / t[i].powf(1.5), 1.8 * r2);
+    let (tg2, tg2_e) = ratio(&t, &|i| t[i] / (gd[i] * gd[i]), 1.6 * r2);
+    let (dqr, dqr_e) = ratio(&dq, &|i| dq[i] / (s[i] * gd[i]), 0.0);
+    let dqr_e: Vec<f64> = dqr_e.iter().zip(&dqr).map(|(_, _)| eps).collect();
+    let (trt, trt_e) = ratio(&t, &|i| trot_n[i] / t[i], r2);
+    let (inum, inum_e) = ratio(&gd, &|i| gd[i] / (n_n[i] / rho_p).abs().sqrt(), 1.2 * eps);
+    let (mu, mu_e) = ratio(&s, &|i| s[i] / n_n[i], r2);
+    let hv: Vec<f64> = gd.iter().map(|g| -0.5 * g).collect();
+    let hv_e: Vec<f64> = gd_e.iter().map(|e| 0.5 * e).collect();
+    let rho: Vec<f64> = nu_n.iter().map(|v| v * rho_p).collect();
+    let rho_e: Vec<f64> = nu_e.iter().map(|e| e * rho_p).collect();
+    let region: Vec<String> = y
+        .iter()
+        .map(|&y| {
+            if y <= bottom_hi {
+                "bottom"
+            } else if y > bulk_lo && y < bulk_hi {
+                "bulk"
+            } else if y >= bulk_hi {
+                "surface"
+            } else {
+                "other"
+            }
+            .to_string()
+        })
+        .collect();
+    let mut tb = Table::new();
+    let cols: Vec<(&str, Vec<f64>, Vec<f64>)> = vec![
+        ("nu", nu_n.clone(), nu_e),
+        ("vx", vx_n, vx_e),
+        ("spin", spin_n, spin_e),
+        ("shear_rate", gd.clone(), gd_e),
+        ("T", t.clone(), t_e),
+        ("T_rot", trot_n, trot_e),
+        ("S", s.clone(), s_e),
+        ("N", n_n, n_e),
+        ("dissipation", diss_n, diss_e),
+        ("q_y", q, q_e),
+        ("dq_dy", dq, dq_e),
+        ("psi6", psi6, vec![0.01; n_bins]),
+    ];
+    tb.push_f64("y", y.clone()).unwrap();
+    for (name, v, e) in cols {
+        tb.push_f64(name, v).unwrap();
+        tb.push_f64(format!("{name}_err"), e).unwrap();
+    }
+    tb.push_str("region", region).unwrap();
+    let derived: Vec<(&str, Vec<f64>, Vec<f64>)> = vec![
+        ("N_over_T", not, not_e),
+        ("S_over_sqrtT_gdot", sst, sst_e),
+        ("Sgdot_over_T32", sgt, sgt_e),
+        ("T_over_gdot2", tg2, tg2_e),
+        ("dq_over_Sgdot", dqr, dqr_e),
+        ("T_rot_over_T", trt, trt_e),
+        ("inertial_number", inum, inum_e),
+        ("mu", mu, mu_e),
+        ("half_vorticity", hv, hv_e),
+        ("rho", rho, rho_e),
+        ("vy", vec![0.0; n_bins], vec![eps; n_bins]),
+    ];
+    for (name, v, e) in derived {
+        tb.push_f64(name, v).unwrap();
+        tb.push_f64(format!("{name}_err"), e).unwrap();
+    }
+    let view_rows: Vec<usize> = (0..n_bins).filter(|&i| y[i] > bulk_lo && y[i] < bulk_hi).collect();
+    let mean_of = |name: &str| {
+        let v: Vec<f64> = view_rows.iter().map(|&i| tb.f64(name).unwrap()[i]).collect();
+        let e: Vec<f64> = view_rows.iter().map(|&i| tb.f64(&format!("{name}_err")).unwrap()[i]).collect();
+        super::stats::weighted_mean(&v, Some(&e)).unwrap()
+    };
+    let mut bulk = BTreeMap::new();
+    for k in ["nu", "T_rot_over_T", "psi6", "shear_rate"] {
+        bulk.insert(k.to_string(), mean_of(k));
+    }
+    bulk.insert("S_over_N".to_string(), mean_of("mu"));
+    let steady = o.unsteady != Some(idx);
+    let summary = RunSummary {
+        surface: hs,
+        surface_err: 0.1,
+        bulk_lo,
+        bulk_hi,
+        bottom_hi,
+        steady: SteadyVerdictSummary {
+            steady,
+            drift: if steady { 0.001 } else { 0.2 },
+            drift_err: 0.002,
+            detail: if steady { "no drift".into() } else { "kinetic energy still rising".into() },
+        },
+        crystallized: crystal,
+        block_tau: 50.0,
+        corr_tau: 5.0,
+        n_blocks: 20,
+        bulk,
+        mass_ratio: 1.0,
+    };
+    let mut series = Table::new();
+    let ts: Vec<f64> = (0..10).map(|k| k as f64 * 100.0).collect();
+    series.push_f64("t", ts).unwrap();
+    series.push_f64("ke", vec![300.0; 10]).unwrap();
+    series.push_f64("ke_rot", vec![10.0; 10]).unwrap();
+    series.push_f64("vx_mean", vec![10.0; 10]).unwrap();
+    series.push_f64("surface", vec![hs; 10]).unwrap();
+    RunResult {
+        key: format!("{:016x}{:016x}", o.seed, (theta * 1000.0) as u64 * 1_000_003 + depth as u64 * 31 + bc.len() as u64 + idx as u64),
+        theta_deg: theta,
+        depth,
+        bc: bc.to_string(),
+        restitution: 0.92,
+        mu: 0.5,
+        coords: vec![
+            ("scene.theta_deg".into(), format!("{theta}")),
+            ("scene.H".into(), format!("{depth}")),
+            ("scene.bc".into(), bc.to_string()),
+        ],
+        spec_json: format!("{{\"theta_deg\":{theta},\"H\":{depth},\"bc\":\"{bc}\",\"synthetic\":true}}"),
+        profile: tb,
+        series,
+        summary,
+        wall_s: 1.0 + idx as f64,
+        particle_steps: 1e9,
+    }
+}
