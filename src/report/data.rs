@@ -1,8 +1,8 @@
 //! Read access to a run's profile table by the contract column names (DESIGN.md), tolerant of
 //! missing columns: every accessor returns `Option` so that an invariant which cannot be evaluated
 //! says why instead of panicking.
-use super::RunResult;
 use super::stats;
+use super::RunResult;
 
 /// Lowest packing fraction of a bin counted in the "outside the bottom layer" comparisons.
 pub const OUTER_NU_MIN: f64 = 0.5;
@@ -19,7 +19,12 @@ impl<'a> RunView<'a> {
     }
     /// Short label "θ=22° H=50 BC1".
     pub fn label(&self) -> String {
-        format!("θ={}° H={} {}", fmt_num(self.run.theta_deg), fmt_num(self.run.depth), self.run.bc)
+        format!(
+            "θ={}° H={} {}",
+            fmt_num(self.run.theta_deg),
+            fmt_num(self.run.depth),
+            self.run.bc
+        )
     }
     /// Label with the first 8 characters of the key, to name a run unambiguously.
     pub fn name(&self) -> String {
@@ -62,7 +67,12 @@ impl<'a> RunView<'a> {
     }
     /// Row indices whose region satisfies `pred`.
     pub fn rows_where(&self, pred: impl Fn(&str) -> bool) -> Vec<usize> {
-        self.regions().iter().enumerate().filter(|(_, r)| pred(r)).map(|(i, _)| i).collect()
+        self.regions()
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| pred(r))
+            .map(|(i, _)| i)
+            .collect()
     }
     pub fn bulk_rows(&self) -> Vec<usize> {
         self.rows_where(|r| r == "bulk")
@@ -83,12 +93,20 @@ impl<'a> RunView<'a> {
     /// Values of a column at the given rows (None if the column is missing).
     pub fn pick(&self, name: &str, rows: &[usize]) -> Option<Vec<f64>> {
         let c = self.col(name)?;
-        Some(rows.iter().map(|&i| c.get(i).copied().unwrap_or(f64::NAN)).collect())
+        Some(
+            rows.iter()
+                .map(|&i| c.get(i).copied().unwrap_or(f64::NAN))
+                .collect(),
+        )
     }
     /// Errors of a column at the given rows (None if there is no `_err` column).
     pub fn pick_err(&self, name: &str, rows: &[usize]) -> Option<Vec<f64>> {
         let c = self.err(name)?;
-        Some(rows.iter().map(|&i| c.get(i).copied().unwrap_or(f64::NAN)).collect())
+        Some(
+            rows.iter()
+                .map(|&i| c.get(i).copied().unwrap_or(f64::NAN))
+                .collect(),
+        )
     }
     /// Bulk mean (value, 1σ) of a quantity: the measurement's own bulk average from the run
     /// summary when present, else the weighted mean of the profile's bulk bins.

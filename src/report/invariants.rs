@@ -59,12 +59,29 @@ pub struct Analysis {
     pub branches: Vec<(f64, f64, Vec<f64>)>,
 }
 
+/// (θ, bulk ν, its error, bulk T̃/T if measured).
+type BulkState = (f64, f64, f64, Option<f64>);
+
 fn inv(name: &str, value: f64, unc: f64, thr: f64, pass: bool, detail: String) -> Invariant {
-    Invariant { name: name.into(), value, uncertainty: unc, threshold: thr, pass, detail }
+    Invariant {
+        name: name.into(),
+        value,
+        uncertainty: unc,
+        threshold: thr,
+        pass,
+        detail,
+    }
 }
 
 fn na(name: &str, thr: f64, why: impl Into<String>) -> Invariant {
-    inv(name, f64::NAN, f64::NAN, thr, false, format!("not evaluated: {}", why.into()))
+    inv(
+        name,
+        f64::NAN,
+        f64::NAN,
+        thr,
+        false,
+        format!("not evaluated: {}", why.into()),
+    )
 }
 
 fn theta_key(t: f64) -> i64 {
@@ -94,17 +111,20 @@ fn derived(v: &RunView, name: &str, rows: &[usize]) -> Option<(Vec<f64>, Option<
     let get = |n: &str| v.pick(n, rows);
     let vals: Vec<f64> = match name {
         "N_over_T" => zip2(&get("N")?, &get("T")?, |n, t| n / t),
-        "S_over_sqrtT_gdot" => {
-            zip3(&get("S")?, &get("T")?, &get("shear_rate")?, |s, t, g| s / (t.sqrt() * g))
-        }
-        "Sgdot_over_T32" => {
-            zip3(&get("S")?, &get("shear_rate")?, &get("T")?, |s, g, t| s * g / t.powf(1.5))
-        }
+        "S_over_sqrtT_gdot" => zip3(&get("S")?, &get("T")?, &get("shear_rate")?, |s, t, g| {
+            s / (t.sqrt() * g)
+        }),
+        "Sgdot_over_T32" => zip3(&get("S")?, &get("shear_rate")?, &get("T")?, |s, g, t| {
+            s * g / t.powf(1.5)
+        }),
         "T_over_gdot2" => zip2(&get("T")?, &get("shear_rate")?, |t, g| t / (g * g)),
         "T_rot_over_T" => zip2(&get("T_rot")?, &get("T")?, |a, b| a / b),
-        "dq_over_Sgdot" => {
-            zip3(&get("dq_dy")?, &get("S")?, &get("shear_rate")?, |q, s, g| q / (s * g))
-        }
+        "dq_over_Sgdot" => zip3(
+            &get("dq_dy")?,
+            &get("S")?,
+            &get("shear_rate")?,
+            |q, s, g| q / (s * g),
+        ),
         "half_vorticity" => get("shear_rate")?.iter().map(|g| -0.5 * g).collect(),
         "mu" => zip2(&get("S")?, &get("N")?, |s, n| s / n),
         _ => return None,
@@ -116,7 +136,11 @@ fn zip2(a: &[f64], b: &[f64], f: impl Fn(f64, f64) -> f64) -> Vec<f64> {
     a.iter().zip(b).map(|(&x, &y)| f(x, y)).collect()
 }
 fn zip3(a: &[f64], b: &[f64], c: &[f64], f: impl Fn(f64, f64, f64) -> f64) -> Vec<f64> {
-    a.iter().zip(b).zip(c).map(|((&x, &y), &z)| f(x, y, z)).collect()
+    a.iter()
+        .zip(b)
+        .zip(c)
+        .map(|((&x, &y), &z)| f(x, y, z))
+        .collect()
 }
 
 fn bulk_of(v: &RunView, name: &str) -> Option<(f64, f64)> {
@@ -146,7 +170,10 @@ pub fn analyse(study: &StudyResults) -> Analysis {
     let views: Vec<RunView> = study.runs.iter().map(RunView::new).collect();
     let usable: Vec<RunView> = views.iter().copied().filter(|v| v.usable()).collect();
     let mut an = Analysis {
-        excluded: views.iter().filter_map(|v| v.exclusion().map(|w| (v.name(), w))).collect(),
+        excluded: views
+            .iter()
+            .filter_map(|v| v.exclusion().map(|w| (v.name(), w)))
+            .collect(),
         ..Default::default()
     };
     let excl_note = if an.excluded.is_empty() {
@@ -154,11 +181,18 @@ pub fn analyse(study: &StudyResults) -> Analysis {
     } else {
         format!(
             " Excluded from the fits: {}.",
-            an.excluded.iter().map(|(n, w)| format!("{n}: {w}")).collect::<Vec<_>>().join("; ")
+            an.excluded
+                .iter()
+                .map(|(n, w)| format!("{n}: {w}"))
+                .collect::<Vec<_>>()
+                .join("; ")
         )
     };
     let mut out = Vec::new();
-    let base = KineticParams { e_p: e_p_of(study), ..KineticParams::default() };
+    let base = KineticParams {
+        e_p: e_p_of(study),
+        ..KineticParams::default()
+    };
 
     // --- steadiness and the sheared-fluid state -------------------------------------------
     out.push(check_steady(&views));
@@ -174,7 +208,14 @@ pub fn analyse(study: &StudyResults) -> Analysis {
         "bulk ν",
         &excl_note,
     ));
-    out.push(check_flat("density_plateau_flat", &usable, "nu", false, set.density_tol, "ν"));
+    out.push(check_flat(
+        "density_plateau_flat",
+        &usable,
+        "nu",
+        false,
+        set.density_tol,
+        "ν",
+    ));
 
     // --- T ∝ γ̇² ---------------------------------------------------------------------------
     out.push(check_flat(
@@ -200,9 +241,13 @@ pub fn analyse(study: &StudyResults) -> Analysis {
     out.push(check_dq_f4(&usable, set, &base, &mut an));
 
     // --- constitutive relations -------------------------------------------------------------
-    out.push(check_collapse("f1_collapse", &usable, "N_over_T", set.collapse_tol, |nu, _| {
-        kinetic::f1(nu, &base).ok()
-    }));
+    out.push(check_collapse(
+        "f1_collapse",
+        &usable,
+        "N_over_T",
+        set.collapse_tol,
+        |nu, _| kinetic::f1(nu, &base).ok(),
+    ));
     out.push(check_collapse(
         "f2_collapse",
         &usable,
@@ -210,7 +255,13 @@ pub fn analyse(study: &StudyResults) -> Analysis {
         set.collapse_tol,
         |nu, _| kinetic::f2(nu, &base).ok(),
     ));
-    out.push(check_f3("f3_t1", &usable, set.f3_tol, |nu, _| kinetic::f3(nu, &base).ok(), "t = 1"));
+    out.push(check_f3(
+        "f3_t1",
+        &usable,
+        set.f3_tol,
+        |nu, _| kinetic::f3(nu, &base).ok(),
+        "t = 1",
+    ));
     let t_of = |v: &RunView| bulk_of(v, "T_rot_over_T").map(|x| x.0);
     out.push(check_f3(
         "f3_t_measured",
@@ -222,7 +273,10 @@ pub fn analyse(study: &StudyResults) -> Analysis {
     out.push(check_f3_divergence(&usable, &base));
 
     // --- the mismatch ---------------------------------------------------------------------
-    let ts: Vec<(f64, f64)> = usable.iter().filter_map(|v| bulk_of(v, "T_rot_over_T")).collect();
+    let ts: Vec<(f64, f64)> = usable
+        .iter()
+        .filter_map(|v| bulk_of(v, "T_rot_over_T"))
+        .collect();
     an.t_measured = stats::weighted_mean(
         &ts.iter().map(|x| x.0).collect::<Vec<_>>(),
         Some(&ts.iter().map(|x| x.1).collect::<Vec<_>>()),
@@ -262,13 +316,24 @@ fn check_steady(views: &[RunView]) -> Invariant {
         .filter(|v| !v.run.summary.steady.steady)
         .map(|v| {
             let s = &v.run.summary.steady;
-            format!("{} (drift {} ± {}: {})", v.name(), g(s.drift), g(s.drift_err), s.detail)
+            format!(
+                "{} (drift {} ± {}: {})",
+                v.name(),
+                g(s.drift),
+                g(s.drift_err),
+                s.detail
+            )
         })
         .collect();
     let detail = if bad.is_empty() {
         format!("all {} runs steady over the averaging window", views.len())
     } else {
-        format!("{} of {} runs not steady, excluded: {}", bad.len(), views.len(), bad.join("; "))
+        format!(
+            "{} of {} runs not steady, excluded: {}",
+            bad.len(),
+            views.len(),
+            bad.join("; ")
+        )
     };
     inv(name, bad.len() as f64, 0.0, 0.0, bad.is_empty(), detail)
 }
@@ -288,7 +353,7 @@ fn check_fluid(views: &[RunView], set: &ReportSettings) -> Invariant {
             why.push("flagged crystallised by the measurement".to_string());
         }
         if let Some((p, e)) = bulk_of(v, "psi6") {
-            if !(worst_psi >= p) {
+            if worst_psi.is_nan() || p > worst_psi {
                 worst_psi = p;
                 worst_err = e;
             }
@@ -299,13 +364,21 @@ fn check_fluid(views: &[RunView], set: &ReportSettings) -> Invariant {
         let rows = v.bulk_rows();
         match (bulk_of(v, "shear_rate"), v.pick("shear_rate", &rows)) {
             (Some((gm, ge)), Some(bins)) => {
-                let minbin = bins.iter().copied().filter(|x| x.is_finite()).fold(f64::INFINITY, f64::min);
+                let minbin = bins
+                    .iter()
+                    .copied()
+                    .filter(|x| x.is_finite())
+                    .fold(f64::INFINITY, f64::min);
                 if !(gm > 2.0 * ge && gm > 0.0) {
                     why.push(format!("bulk γ̇ = {} ± {} not > 0 at 2σ", g(gm), g(ge)));
                 }
                 // A plug is a stretch of bins with γ̇ ≈ 0 inside a sheared bulk.
                 if minbin.is_finite() && minbin < 0.2 * gm {
-                    why.push(format!("a bulk bin shears at {} < 0.2 × bulk mean {} (plug)", g(minbin), g(gm)));
+                    why.push(format!(
+                        "a bulk bin shears at {} < 0.2 × bulk mean {} (plug)",
+                        g(minbin),
+                        g(gm)
+                    ));
                 }
                 notes.push(format!("{}: γ̇ = {} ± {}", v.label(), g(gm), g(ge)));
             }
@@ -324,7 +397,14 @@ fn check_fluid(views: &[RunView], set: &ReportSettings) -> Invariant {
     } else {
         format!("not a sheared fluid: {}", bad.join("; "))
     };
-    inv(name, worst_psi, worst_err, set.psi6_max, bad.is_empty(), detail)
+    inv(
+        name,
+        worst_psi,
+        worst_err,
+        set.psi6_max,
+        bad.is_empty(),
+        detail,
+    )
 }
 
 /// At each θ, compare a bulk quantity between every pair of runs (different H or BC).
@@ -340,7 +420,10 @@ fn check_pairs(
     let mut groups: BTreeMap<i64, Vec<(RunView, f64, f64)>> = BTreeMap::new();
     for v in runs {
         if let Some((x, e)) = get(v) {
-            groups.entry(theta_key(v.run.theta_deg)).or_default().push((*v, x, e));
+            groups
+                .entry(theta_key(v.run.theta_deg))
+                .or_default()
+                .push((*v, x, e));
         }
     }
     let mut worst: Option<(f64, f64, f64, String)> = None; // (dev, unc, thr, text)
@@ -350,7 +433,11 @@ fn check_pairs(
         for i in 0..grp.len() {
             for j in i + 1..grp.len() {
                 let (a, b) = (&grp[i], &grp[j]);
-                let scale = if relative { 0.5 * (a.1 + b.1).abs() } else { 1.0 };
+                let scale = if relative {
+                    0.5 * (a.1 + b.1).abs()
+                } else {
+                    1.0
+                };
                 let dev = (a.1 - b.1).abs() / scale;
                 let unc = (a.2 * a.2 + b.2 * b.2).sqrt() / scale;
                 let thr = tol.max(2.0 * unc);
@@ -396,7 +483,14 @@ fn check_pairs(
 }
 
 /// Per run: the change of a profile quantity across the bulk from a straight-line fit in y.
-fn check_flat(name: &str, runs: &[RunView], col: &str, relative: bool, tol: f64, what: &str) -> Invariant {
+fn check_flat(
+    name: &str,
+    runs: &[RunView],
+    col: &str,
+    relative: bool,
+    tol: f64,
+    what: &str,
+) -> Invariant {
     let mut worst: Option<(f64, f64, f64)> = None;
     let mut all_ok = true;
     let mut lines = Vec::new();
@@ -414,7 +508,11 @@ fn check_flat(name: &str, runs: &[RunView], col: &str, relative: bool, tol: f64,
         let ymin = y.iter().copied().fold(f64::INFINITY, f64::min);
         let ymax = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let width = ymax - ymin;
-        let scale = if relative { stats::mean(&val).unwrap_or(f64::NAN).abs() } else { 1.0 };
+        let scale = if relative {
+            stats::mean(&val).unwrap_or(f64::NAN).abs()
+        } else {
+            1.0
+        };
         let dev = (f.b * width / scale).abs();
         let unc = f.sb * width / scale;
         let thr = tol.max(2.0 * unc);
@@ -436,14 +534,21 @@ fn check_flat(name: &str, runs: &[RunView], col: &str, relative: bool, tol: f64,
         }
     }
     match worst {
-        None => na(name, tol, format!("no usable run with a bulk profile. {}", skipped.join("; "))),
+        None => na(
+            name,
+            tol,
+            format!("no usable run with a bulk profile. {}", skipped.join("; ")),
+        ),
         Some((dev, unc, thr)) => inv(
             name,
             dev,
             unc,
             thr,
             all_ok && dev.is_finite(),
-            format!("straight-line fit in y over the bulk bins. {}", lines.join("; ")),
+            format!(
+                "straight-line fit in y over the bulk bins. {}",
+                lines.join("; ")
+            ),
         ),
     }
 }
@@ -464,7 +569,11 @@ fn check_dq_measured(runs: &[RunView], set: &ReportSettings) -> Invariant {
         }
     }
     match worst {
-        None => na(name, set.dq_ratio_max, "no usable run has a measured ∂_y q profile"),
+        None => na(
+            name,
+            set.dq_ratio_max,
+            "no usable run has a measured ∂_y q profile",
+        ),
         Some((m, e)) => inv(
             name,
             m,
@@ -482,7 +591,12 @@ fn check_dq_measured(runs: &[RunView], set: &ReportSettings) -> Invariant {
 
 /// The paper's estimate: q = −f4(ν) T^½ ∂_y T from the measured ν and T profiles, then ∂_y q by
 /// central differences, divided by S γ̇ bin by bin, averaged over the bulk.
-fn check_dq_f4(runs: &[RunView], set: &ReportSettings, p: &KineticParams, an: &mut Analysis) -> Invariant {
+fn check_dq_f4(
+    runs: &[RunView],
+    set: &ReportSettings,
+    p: &KineticParams,
+    an: &mut Analysis,
+) -> Invariant {
     let name = "heat_flux_f4_estimate";
     let mut worst: Option<(f64, f64)> = None;
     let mut lines = Vec::new();
@@ -582,7 +696,11 @@ fn systematic(d: &[(f64, f64)]) -> Option<(f64, f64, f64, f64)> {
     let rms2 = d.iter().map(|x| w(x) * x.0 * x.0).sum::<f64>() / sw;
     let noise2 = d.iter().map(|x| w(x) * x.1 * x.1).sum::<f64>() / sw;
     let mean = d.iter().map(|x| w(x) * x.0).sum::<f64>() / sw;
-    let chi2 = if weighted { d.iter().map(|x| (x.0 / x.1).powi(2)).sum::<f64>() / d.len() as f64 } else { f64::NAN };
+    let chi2 = if weighted {
+        d.iter().map(|x| (x.0 / x.1).powi(2)).sum::<f64>() / d.len() as f64
+    } else {
+        f64::NAN
+    };
     Some(((rms2 - noise2).max(0.0).sqrt(), noise2.sqrt(), mean, chi2))
 }
 
@@ -601,7 +719,11 @@ fn check_collapse(
         db.extend(rel_dev_bins(v, &v.bottom_rows(), col, &theory));
     }
     let Some((ex, noise, mean, chi2)) = systematic(&d) else {
-        return na(name, tol, format!("no usable bins outside the bottom layer with `{col}` and ν"));
+        return na(
+            name,
+            tol,
+            format!("no usable bins outside the bottom layer with `{col}` and ν"),
+        );
     };
     let bottom = systematic(&db);
     inv(
@@ -637,7 +759,11 @@ fn check_f3(
     for v in runs {
         let rows = v.bulk_rows();
         d.extend(rel_dev_bins(v, &rows, "Sgdot_over_T32", &theory));
-        if let (Some(nu), Some(diss), Some(t)) = (v.pick("nu", &rows), v.pick("dissipation", &rows), v.pick("T", &rows)) {
+        if let (Some(nu), Some(diss), Some(t)) = (
+            v.pick("nu", &rows),
+            v.pick("dissipation", &rows),
+            v.pick("T", &rows),
+        ) {
             for i in 0..rows.len() {
                 if let Some(th) = theory(nu[i], v) {
                     direct.push(diss[i] / t[i].powf(1.5) / th - 1.0);
@@ -646,7 +772,11 @@ fn check_f3(
         }
     }
     let Some((ex, noise, mean, chi2)) = systematic(&d) else {
-        return na(name, tol, format!("no usable bulk bins with S, γ̇, T, ν ({what})"));
+        return na(
+            name,
+            tol,
+            format!("no usable bulk bins with S, γ̇, T, ν ({what})"),
+        );
     };
     inv(
         name,
@@ -668,43 +798,61 @@ fn check_f3(
 }
 
 /// The paper: "the singularity at ν = ν_c is weaker in the simulation data than in f3". With
-/// data ∝ g0^α, the slope of ln(data/f3) against ln g0 is α − 1 (f3 ∝ g0 exactly): negative slope =
-/// weaker divergence. Uses the measured T̃/T per run in f3 (t = 1 if not measured).
+/// data ∝ g0^α, the slope b of ln(data/f3) against ln g0 is α − 1 (f3 ∝ g0): b < 0 = weaker.
+/// Fitted over the runs' bulk means (ν̄, S γ̇/T^{3/2}), not over bins: within one run the spread
+/// of ν is noise, and noise in ν enters both ln g0 and ln f3, which biases a bin-level slope towards
+/// −1 (errors in variables). The ν̄ error is carried by effective variance,
+/// σ² = σ²(ln data) + ((1 + b) σ(ln g0))², iterated. Uses each run's measured T̃/T in f3.
 fn check_f3_divergence(runs: &[RunView], p: &KineticParams) -> Invariant {
     let name = "f3_weaker_divergence";
-    let (mut x, mut y, mut s) = (Vec::new(), Vec::new(), Vec::new());
+    let mut pts = Vec::new(); // (ln g0, ln data/f3, σ ln data, σ ln g0)
     for v in runs {
-        let rows = v.bulk_rows();
-        let (Some(nu), Some((val, err))) = (v.pick("nu", &rows), derived(v, "Sgdot_over_T32", &rows)) else {
+        let (Some((nu, nue)), Some((d, de))) = (bulk_of(v, "nu"), bulk_of(v, "Sgdot_over_T32"))
+        else {
             continue;
         };
         let t = bulk_of(v, "T_rot_over_T").map_or(1.0, |x| x.0);
-        for i in 0..rows.len() {
-            let (Ok(g0), Ok(f3)) = (kinetic::g0(nu[i], p.e_p), kinetic::f3(nu[i], &p.with_t(t))) else {
-                continue;
-            };
-            let r = val[i] / f3;
-            if r > 0.0 && r.is_finite() {
-                x.push(g0.ln());
-                y.push(r.ln());
-                s.push(err.as_ref().map_or(f64::NAN, |e| e[i] / val[i]));
-            }
+        let (Ok(g0), Ok(f3)) = (kinetic::g0(nu, p.e_p), kinetic::f3(nu, &p.with_t(t))) else {
+            continue;
+        };
+        let h = (0.5 * (kinetic::NU_C - nu)).min(1e-4);
+        let dlng = match (kinetic::g0(nu + h, p.e_p), kinetic::g0(nu - h, p.e_p)) {
+            (Ok(a), Ok(b)) => (a.ln() - b.ln()) / (2.0 * h),
+            _ => f64::NAN,
+        };
+        if d > 0.0 && dlng.is_finite() {
+            pts.push((g0.ln(), (d / f3).ln(), de / d, (dlng * nue).abs()));
         }
     }
-    let span = x.iter().copied().fold(f64::NEG_INFINITY, f64::max) - x.iter().copied().fold(f64::INFINITY, f64::min);
-    if x.len() < 3 || !(span > 0.05) {
+    let span = pts.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max)
+        - pts.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
+    let sx = pts.iter().map(|p| p.3).fold(0.0, f64::max);
+    if pts.len() < 3 || !(span > 0.1 && span > 3.0 * sx) {
         return na(
             name,
             0.0,
             format!(
-                "needs bulk bins spanning a range of ν (ln g0 span ≥ 0.05; have {} bins, span {})",
-                x.len(),
+                "needs ≥ 3 usable runs whose bulk ν differ (ln g0 span ≥ 0.1 and ≥ 3 × its error); have {} runs, span {}",
+                pts.len(),
                 g(span)
             ),
         );
     }
-    let sig = if s.iter().all(|e| e.is_finite() && *e > 0.0) { Some(&s[..]) } else { None };
-    match stats::line_fit(&x, &y, sig) {
+    let x: Vec<f64> = pts.iter().map(|p| p.0).collect();
+    let y: Vec<f64> = pts.iter().map(|p| p.1).collect();
+    let mut b = 0.0;
+    let mut fit = None;
+    for _ in 0..3 {
+        let s: Vec<f64> = pts
+            .iter()
+            .map(|p| (p.2 * p.2 + ((1.0 + b) * p.3).powi(2)).sqrt().max(1e-12))
+            .collect();
+        fit = stats::line_fit(&x, &y, Some(&s));
+        if let Some(f) = fit {
+            b = f.b;
+        }
+    }
+    match fit {
         None => na(name, 0.0, "the fit of ln(data/f3) against ln g0 is degenerate"),
         Some(f) => inv(
             name,
@@ -713,11 +861,12 @@ fn check_f3_divergence(runs: &[RunView], p: &KineticParams) -> Invariant {
             0.0,
             f.b + 2.0 * f.sb < 0.0,
             format!(
-                "slope d ln(Sγ̇T^{{-3/2}}/f3)/d ln g0 = {} ± {} over {} bulk bins (ln g0 span {}): data ∝ g0^{}, theory ∝ g0^1; the paper's claim (weaker divergence) needs slope < 0 at 2σ",
+                "slope d ln(Sγ̇T^{{-3/2}}/f3)/d ln g0 = {} ± {} over the bulk means of {} runs (ln g0 span {}, χ²/dof {}): data ∝ g0^{}, theory ∝ g0^1; the paper's claim (weaker divergence) needs slope < 0 at 2σ",
                 g(f.b),
                 g(f.sb),
                 f.n,
                 g(span),
+                g(f.chi2_dof),
                 g(1.0 + f.b)
             ),
         ),
@@ -741,10 +890,16 @@ fn check_dnu_dtheta_sim(runs: &[RunView], excl: &str, an: &mut Analysis) -> Inva
         return na(
             name,
             0.0,
-            format!("needs usable runs at ≥ 2 different θ (have {}).{excl}", distinct.len()),
+            format!(
+                "needs usable runs at ≥ 2 different θ (have {}).{excl}",
+                distinct.len()
+            ),
         );
     }
-    let sig = s.iter().all(|e| e.is_finite() && *e > 0.0).then_some(&s[..]);
+    let sig = s
+        .iter()
+        .all(|e| e.is_finite() && *e > 0.0)
+        .then_some(&s[..]);
     let Some(f) = stats::line_fit(&x, &y, sig) else {
         return na(name, 0.0, "fit of bulk ν against θ is degenerate");
     };
@@ -778,8 +933,10 @@ fn kt_slope(theta: f64, nu: f64, p: &KineticParams) -> Option<f64> {
 
 fn check_dnu_dtheta_theory(runs: &[RunView], p: &KineticParams, an: &Analysis) -> Invariant {
     let name = "dnu_dtheta_theory";
-    let nus: Vec<(f64, f64, f64)> =
-        runs.iter().filter_map(|v| bulk_of(v, "nu").map(|(n, e)| (v.run.theta_deg, n, e))).collect();
+    let nus: Vec<(f64, f64, f64)> = runs
+        .iter()
+        .filter_map(|v| bulk_of(v, "nu").map(|(n, e)| (v.run.theta_deg, n, e)))
+        .collect();
     if nus.is_empty() {
         return na(name, 0.0, "no usable run with a bulk density");
     }
@@ -795,7 +952,13 @@ fn check_dnu_dtheta_theory(runs: &[RunView], p: &KineticParams, an: &Analysis) -
     let (val, t_used, t_err) = match (sm, s1) {
         (Some(s), _) => (s, tm, tm_e),
         (None, Some(s)) => (s, 1.0, 0.0),
-        _ => return na(name, 0.0, format!("kinetic theory undefined at ν = {} (t = {})", g(nu), g(tm))),
+        _ => {
+            return na(
+                name,
+                0.0,
+                format!("kinetic theory undefined at ν = {} (t = {})", g(nu), g(tm)),
+            )
+        }
     };
     // Uncertainty: spread of the slope over ν ± σ_ν and t ± σ_t.
     let mut spread: f64 = 0.0;
@@ -822,39 +985,81 @@ fn check_dnu_dtheta_theory(runs: &[RunView], p: &KineticParams, an: &Analysis) -
     )
 }
 
-/// Does tan θ = √(f2 f3)/f1 predict the measured bulk density? Roots at t = 1 and at the measured t.
-fn check_tan_prediction(runs: &[RunView], p: &KineticParams, set: &ReportSettings, an: &mut Analysis) -> Invariant {
+/// Does tan θ = √(f2 f3)/f1 predict the measured bulk state? Compared in tan θ (well
+/// conditioned: near ν_c the curve is flat, so ν(θ) itself jumps between "a root" and "no root"
+/// under a 0.1 % change of t): relative deviation of √(f2f3)/f1 at the measured bulk ν and T̃/T from
+/// tan θ, with the uncertainty propagated from ν and t. The ν(θ) branches are listed beside it.
+fn check_tan_prediction(
+    runs: &[RunView],
+    p: &KineticParams,
+    set: &ReportSettings,
+    an: &mut Analysis,
+) -> Invariant {
     let name = "tan_theta_prediction";
-    let mut by_theta: BTreeMap<i64, Vec<(f64, f64, f64, Option<f64>)>> = BTreeMap::new();
-    for v in runs {
-        if let Some((n, e)) = bulk_of(v, "nu") {
-            by_theta
-                .entry(theta_key(v.run.theta_deg))
-                .or_default()
-                .push((v.run.theta_deg, n, e, bulk_of(v, "T_rot_over_T").map(|x| x.0)));
-        }
-    }
-    if by_theta.is_empty() {
-        return na(name, set.density_tol, "no usable run with a bulk density");
-    }
-    let mut worst: f64 = 0.0;
+    let mut by_theta: BTreeMap<i64, Vec<BulkState>> = BTreeMap::new();
+    let mut worst: Option<(f64, f64, f64)> = None;
     let mut lines = Vec::new();
     let mut all_ok = true;
+    let tol = set.stress_ratio_tol;
+    for v in runs {
+        let Some((nu, nue)) = bulk_of(v, "nu") else {
+            continue;
+        };
+        let tb = bulk_of(v, "T_rot_over_T");
+        by_theta
+            .entry(theta_key(v.run.theta_deg))
+            .or_default()
+            .push((v.run.theta_deg, nu, nue, tb.map(|x| x.0)));
+        let (t, te) = tb.unwrap_or((1.0, 0.0));
+        let tan = v.run.theta_deg.to_radians().tan();
+        let pt = p.with_t(t);
+        let (Ok(kt), Ok(kt1)) = (kinetic::tan_theta(nu, &pt), kinetic::tan_theta(nu, p)) else {
+            lines.push(format!("{}: theory undefined at ν = {}", v.label(), g(nu)));
+            all_ok = false;
+            continue;
+        };
+        let dev = kt / tan - 1.0;
+        let mut var = 0.0;
+        if let (Ok(a), Ok(b)) = (
+            kinetic::tan_theta(nu + nue, &pt),
+            kinetic::tan_theta(nu - nue, &pt),
+        ) {
+            var += (0.5 * (a - b) / tan).powi(2);
+        }
+        if let (Ok(a), Ok(b)) = (
+            kinetic::tan_theta(nu, &p.with_t(t + te)),
+            kinetic::tan_theta(nu, &p.with_t((t - te).max(0.0))),
+        ) {
+            var += (0.5 * (a - b) / tan).powi(2);
+        }
+        let unc = var.sqrt();
+        let thr = tol.max(2.0 * unc);
+        let ok = dev.abs() <= thr;
+        all_ok &= ok;
+        lines.push(format!(
+            "{}: tan θ = {}, √(f2f3)/f1 = {} at ν = {}, t = {} ({}{}); at t = 1: {}",
+            v.label(),
+            g(tan),
+            g(kt),
+            g(nu),
+            g(t),
+            g(dev),
+            if ok { "" } else { " FAILS" },
+            g(kt1)
+        ));
+        if worst.is_none_or(|w| dev.abs() / thr > w.0.abs() / w.2) {
+            worst = Some((dev, unc, thr));
+        }
+    }
+    let mut br = Vec::new();
     for grp in by_theta.values() {
         let th = grp[0].0;
-        let nu = stats::mean(&grp.iter().map(|x| x.1).collect::<Vec<_>>()).unwrap_or(f64::NAN);
         let tm = stats::mean(&grp.iter().filter_map(|x| x.3).collect::<Vec<_>>());
-        let mut parts = Vec::new();
         for t in std::iter::once(1.0).chain(tm) {
             let roots = kinetic::nu_of_theta(th, &p.with_t(t)).unwrap_or_default();
-            an.branches.push((th, t, roots.clone()));
-            let best = roots.iter().map(|r| (r - nu).abs()).fold(f64::INFINITY, f64::min);
-            if t != 1.0 || tm.is_none() {
-                worst = worst.max(best);
-                all_ok &= best <= set.density_tol;
-            }
-            parts.push(format!(
-                "t = {}: {}",
+            br.push(format!(
+                "θ = {}°, t = {}: ν = {}",
+                fmt_num(th),
                 g(t),
                 if roots.is_empty() {
                     "no solution".to_string()
@@ -862,20 +1067,25 @@ fn check_tan_prediction(runs: &[RunView], p: &KineticParams, set: &ReportSetting
                     roots.iter().map(|r| g(*r)).collect::<Vec<_>>().join(", ")
                 }
             ));
+            an.branches.push((th, t, roots));
         }
-        lines.push(format!("θ = {}°: measured ν = {}; theory ν = {}", fmt_num(th), g(nu), parts.join("; ")));
     }
-    inv(
-        name,
-        worst,
-        0.0,
-        set.density_tol,
-        all_ok && worst.is_finite(),
-        format!(
-            "distance from the measured bulk ν to the nearest root of tan θ = √(f2 f3)/f1 (measured T̃/T; t = 1 shown for comparison; ∞ = no root): {}",
-            lines.join("; ")
+    match worst {
+        None => na(name, tol, "no usable run with a bulk density"),
+        Some((d, u, t)) => inv(
+            name,
+            d,
+            u,
+            t,
+            all_ok,
+            format!(
+                "relative deviation of √(f2 f3)/f1 (measured bulk ν and T̃/T) from tan θ, allowed max({}, 2σ): {}. Branches of ν(θ): {}",
+                g(tol),
+                lines.join("; "),
+                br.join("; ")
+            ),
         ),
-    )
+    }
 }
 
 /// Fitted T̃/T per θ beside the paper's factors 0.456, 0.513, 0.571, 0.696 (θ = 20–23°).
@@ -887,8 +1097,18 @@ fn check_trot(runs: &[RunView], an: &mut Analysis) -> Vec<Invariant> {
         // Least squares T̃ ≈ f T over the bulk (the paper's "best fit" scale factor).
         let fit = match (v.pick("T_rot", &rows), v.pick("T", &rows)) {
             (Some(tr), Some(t)) => {
-                let num: f64 = tr.iter().zip(&t).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| a * b).sum();
-                let den: f64 = t.iter().zip(&tr).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(b, _)| b * b).sum();
+                let num: f64 = tr
+                    .iter()
+                    .zip(&t)
+                    .filter(|(a, b)| a.is_finite() && b.is_finite())
+                    .map(|(a, b)| a * b)
+                    .sum();
+                let den: f64 = t
+                    .iter()
+                    .zip(&tr)
+                    .filter(|(a, b)| a.is_finite() && b.is_finite())
+                    .map(|(b, _)| b * b)
+                    .sum();
                 (den > 0.0).then(|| num / den)
             }
             _ => None,
@@ -947,7 +1167,11 @@ fn check_trot(runs: &[RunView], an: &mut Analysis) -> Vec<Invariant> {
         }
     }
     if out.is_empty() {
-        out.push(na("T_rot_over_T", f64::NAN, "no usable run with T and T_rot profiles"));
+        out.push(na(
+            "T_rot_over_T",
+            f64::NAN,
+            "no usable run with T and T_rot profiles",
+        ));
     }
     out
 }
@@ -967,30 +1191,56 @@ fn check_momentum(views: &[RunView], set: &ReportSettings) -> Invariant {
         let thr = set.stress_ratio_tol.max(2.0 * unc);
         let pass = dev.abs() <= thr;
         ok &= pass;
-        lines.push(format!("{}: S/N = {} ± {} vs tan θ = {} ({}{})", v.label(), g(r), g(e), g(tan), g(dev), if pass { "" } else { " FAILS" }));
+        lines.push(format!(
+            "{}: S/N = {} ± {} vs tan θ = {} ({}{})",
+            v.label(),
+            g(r),
+            g(e),
+            g(tan),
+            g(dev),
+            if pass { "" } else { " FAILS" }
+        ));
         if worst.is_none_or(|w| dev.abs() / thr > w.0.abs() / w.2) {
             worst = Some((dev, unc, thr));
         }
     }
     match worst {
-        None => na(name, set.stress_ratio_tol, "no steady run with bulk S and N"),
+        None => na(
+            name,
+            set.stress_ratio_tol,
+            "no steady run with bulk S and N",
+        ),
         Some((d, u, t)) => inv(
             name,
             d,
             u,
             t,
             ok,
-            format!("relative deviation S/N / tan θ − 1 in the bulk (allowed max({}, 2σ)): {}", g(set.stress_ratio_tol), lines.join("; ")),
+            format!(
+                "relative deviation S/N / tan θ − 1 in the bulk (allowed max({}, 2σ)): {}",
+                g(set.stress_ratio_tol),
+                lines.join("; ")
+            ),
         ),
     }
 }
 
 fn check_mu_i(runs: &[RunView], an: &mut Analysis) -> Invariant {
     let name = "mu_of_I";
+    // On an incline S/N = tan θ at every depth and I is uniform in the Bagnold bulk, so μ(I) only
+    // emerges across inclinations: a fit needs runs at ≥ 2 different θ.
+    let mut th: Vec<i64> = runs.iter().map(|v| theta_key(v.run.theta_deg)).collect();
+    th.sort();
+    th.dedup();
+    if th.len() < 2 {
+        return na(name, 0.0, format!("needs usable runs at ≥ 2 different θ (have {}): within one run μ = tan θ and I is uniform in the bulk", th.len()));
+    }
     let (mut x, mut y, mut s) = (Vec::new(), Vec::new(), Vec::new());
     for v in runs {
         let rows = v.bulk_rows();
-        let (Some(i), Some((mu, mue))) = (v.pick("inertial_number", &rows), derived(v, "mu", &rows)) else {
+        let (Some(i), Some((mu, mue))) =
+            (v.pick("inertial_number", &rows), derived(v, "mu", &rows))
+        else {
             continue;
         };
         for k in 0..rows.len() {
@@ -999,9 +1249,19 @@ fn check_mu_i(runs: &[RunView], an: &mut Analysis) -> Invariant {
             s.push(mue.as_ref().map_or(f64::NAN, |e| e[k]));
         }
     }
-    let span = x.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max)
-        - x.iter().copied().filter(|v| v.is_finite()).fold(f64::INFINITY, f64::min);
-    let sig = s.iter().all(|e| e.is_finite() && *e > 0.0).then_some(&s[..]);
+    let span = x
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(f64::NEG_INFINITY, f64::max)
+        - x.iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(f64::INFINITY, f64::min);
+    let sig = s
+        .iter()
+        .all(|e| e.is_finite() && *e > 0.0)
+        .then_some(&s[..]);
     match stats::line_fit(&x, &y, sig) {
         Some(f) if span > 0.0 => {
             an.mu_i = Some(f);
@@ -1022,7 +1282,14 @@ fn check_mu_i(runs: &[RunView], an: &mut Analysis) -> Invariant {
                 ),
             )
         }
-        _ => na(name, 0.0, format!("needs bulk bins with `inertial_number` and μ spanning a range of I (have {})", x.len())),
+        _ => na(
+            name,
+            0.0,
+            format!(
+                "needs bulk bins with `inertial_number` and μ spanning a range of I (have {})",
+                x.len()
+            ),
+        ),
     }
 }
 
@@ -1031,8 +1298,14 @@ fn check_spin(runs: &[RunView], set: &ReportSettings) -> Invariant {
     let collect = |bottom: bool| {
         let mut d = Vec::new();
         for v in runs {
-            let rows = if bottom { v.bottom_rows() } else { v.bulk_rows() };
-            let (Some(sp), Some((hv, hve))) = (v.pick("spin", &rows), derived(v, "half_vorticity", &rows)) else {
+            let rows = if bottom {
+                v.bottom_rows()
+            } else {
+                v.bulk_rows()
+            };
+            let (Some(sp), Some((hv, hve))) =
+                (v.pick("spin", &rows), derived(v, "half_vorticity", &rows))
+            else {
                 continue;
             };
             let spe = v.pick_err("spin", &rows);
@@ -1089,7 +1362,8 @@ fn check_bagnold_profile(runs: &[RunView], set: &ReportSettings, an: &mut Analys
             continue;
         };
         let res: Vec<f64> = phi.iter().zip(&u).map(|(p, u)| u - f.a - f.b * p).collect();
-        let range = u.iter().copied().fold(f64::NEG_INFINITY, f64::max) - u.iter().copied().fold(f64::INFINITY, f64::min);
+        let range = u.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+            - u.iter().copied().fold(f64::INFINITY, f64::min);
         let rel = stats::rms(&res).unwrap_or(f64::NAN) / range;
         let fit = BagnoldFit {
             u0: f.a,
@@ -1099,21 +1373,35 @@ fn check_bagnold_profile(runs: &[RunView], set: &ReportSettings, an: &mut Analys
             y_hi: y.iter().copied().fold(f64::NEG_INFINITY, f64::max),
             rel_rms: rel,
         };
-        lines.push(format!("{}: u ≈ {} + {}·[Hs^{{3/2}} − (Hs − y)^{{3/2}}], Hs = {}, RMS residual/range {}", v.label(), g(f.a), g(f.b), g(hs), g(rel)));
+        lines.push(format!(
+            "{}: u ≈ {} + {}·[Hs^{{3/2}} − (Hs − y)^{{3/2}}], Hs = {}, RMS residual/range {}",
+            v.label(),
+            g(f.a),
+            g(f.b),
+            g(hs),
+            g(rel)
+        ));
         an.bagnold.insert(v.run.key.clone(), fit);
         if worst.is_none_or(|w| rel > w) {
             worst = Some(rel);
         }
     }
     match worst {
-        None => na(name, set.bagnold_profile_tol, "no usable run with vx(y) and a surface height"),
+        None => na(
+            name,
+            set.bagnold_profile_tol,
+            "no usable run with vx(y) and a surface height",
+        ),
         Some(w) => inv(
             name,
             w,
             f64::NAN,
             set.bagnold_profile_tol,
             w <= set.bagnold_profile_tol,
-            format!("fit between the bottom layer and the surface layer: {}", lines.join("; ")),
+            format!(
+                "fit between the bottom layer and the surface layer: {}",
+                lines.join("; ")
+            ),
         ),
     }
 }

@@ -110,7 +110,10 @@ pub struct Invariant {
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
     #[error("writing {path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("drawing {figure}: {msg}")]
     Figure { figure: String, msg: String },
 }
@@ -133,8 +136,13 @@ pub fn write_report(study: &StudyResults, out_dir: &Path) -> Result<Vec<Invarian
     let html = out_dir.join("report.html");
     std::fs::write(&html, render::html(study, &an, &figs)).map_err(|e| io_err(&html, e))?;
     let js = out_dir.join("summary.json");
-    let text = serde_json::to_string_pretty(&render::summary_json(study, &an, &figs))
-        .map_err(|e| ReportError::Io { path: js.display().to_string(), source: e.into() })?;
+    let text =
+        serde_json::to_string_pretty(&render::summary_json(study, &an, &figs)).map_err(|e| {
+            ReportError::Io {
+                path: js.display().to_string(),
+                source: e.into(),
+            }
+        })?;
     std::fs::write(&js, text + "\n").map_err(|e| io_err(&js, e))?;
     Ok(an.invariants)
 }
@@ -145,5 +153,8 @@ pub fn compute_invariants(study: &StudyResults) -> Vec<Invariant> {
 }
 
 fn io_err(path: &Path, source: std::io::Error) -> ReportError {
-    ReportError::Io { path: path.display().to_string(), source }
+    ReportError::Io {
+        path: path.display().to_string(),
+        source,
+    }
 }

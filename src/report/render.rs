@@ -59,7 +59,11 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
         study.missing.len()
     )));
     let n_pass = an.invariants.iter().filter(|i| i.pass).count();
-    let n_na = an.invariants.iter().filter(|i| verdict(i) == "NOT EVALUATED").count();
+    let n_na = an
+        .invariants
+        .iter()
+        .filter(|i| verdict(i) == "NOT EVALUATED")
+        .count();
     b.push(Block::H(2, "Verdict".into()));
     b.push(Block::P(format!(
         "{} invariants: {} pass, {} fail, {} could not be evaluated with this study's data (the detail says why). A failed invariant is a finding about the physics or the measurement, not a software error.",
@@ -71,22 +75,48 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
     if !an.excluded.is_empty() {
         b.push(Block::P(format!(
             "Runs kept out of the fits: {}.",
-            an.excluded.iter().map(|(n, w)| format!("{n} — {w}")).collect::<Vec<_>>().join("; ")
+            an.excluded
+                .iter()
+                .map(|(n, w)| format!("{n} — {w}"))
+                .collect::<Vec<_>>()
+                .join("; ")
         )));
     }
     if !study.missing.is_empty() {
-        b.push(Block::P(format!("Plan points without a result: {}.", study.missing.join(", "))));
+        b.push(Block::P(format!(
+            "Plan points without a result: {}.",
+            study.missing.join(", ")
+        )));
     }
     b.push(Block::H(2, "Invariants".into()));
     b.push(Block::Table(
-        vec!["invariant".into(), "value".into(), "± 1σ".into(), "threshold".into(), "verdict".into(), "detail".into()],
+        vec![
+            "invariant".into(),
+            "value".into(),
+            "± 1σ".into(),
+            "threshold".into(),
+            "verdict".into(),
+            "detail".into(),
+        ],
         an.invariants
             .iter()
-            .map(|i| vec![i.name.clone(), g(i.value), g(i.uncertainty), g(i.threshold), verdict(i).into(), i.detail.clone()])
+            .map(|i| {
+                vec![
+                    i.name.clone(),
+                    g(i.value),
+                    g(i.uncertainty),
+                    g(i.threshold),
+                    verdict(i).into(),
+                    i.detail.clone(),
+                ]
+            })
             .collect(),
     ));
     b.push(Block::H(2, "The tan θ(ν) mismatch".into()));
-    let sim = an.invariants.iter().find(|i| i.name == "dnu_dtheta_simulation");
+    let sim = an
+        .invariants
+        .iter()
+        .find(|i| i.name == "dnu_dtheta_simulation");
     let th = an.invariants.iter().find(|i| i.name == "dnu_dtheta_theory");
     b.push(Block::P(format!(
         "The paper's central finding: in the simulation the bulk ν falls as θ rises, while the kinetic-theory relation tan θ = √(f2 f3)/f1 gives ν rising with θ, because the measured dissipation S γ̇/T^{{3/2}} diverges more weakly at ν_c than f3. Here: simulation dν/dθ = {} ± {} per degree; theory dν/dθ = {} ± {} per degree at the measured density and T̃/T.",
@@ -100,12 +130,19 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
         rows.push(vec![
             fmt_num(*th),
             g(*t),
-            if roots.is_empty() { "no solution".into() } else { roots.iter().map(|r| g(*r)).collect::<Vec<_>>().join(", ") },
+            if roots.is_empty() {
+                "no solution".into()
+            } else {
+                roots.iter().map(|r| g(*r)).collect::<Vec<_>>().join(", ")
+            },
         ]);
     }
     if !rows.is_empty() {
         b.push(Block::P("Every branch of ν(θ) from tan θ = √(f2 f3)/f1 (bracketing on a fine ν grid + bisection):".into()));
-        b.push(Block::Table(vec!["θ [°]".into(), "t = T̃/T".into(), "ν roots".into()], rows));
+        b.push(Block::Table(
+            vec!["θ [°]".into(), "t = T̃/T".into(), "ν roots".into()],
+            rows,
+        ));
     }
     let mut rows = Vec::new();
     for (th, m, e, pf) in &an.trot_by_theta {
@@ -114,15 +151,30 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
     if !rows.is_empty() {
         b.push(Block::P(format!(
             "Measured bulk T̃/T (least-squares factor T̃ ≈ f T) beside the paper's factors {}:",
-            PAPER_TROT_FACTORS.iter().map(|(t, f)| format!("{f} ({}°)", fmt_num(*t))).collect::<Vec<_>>().join(", ")
+            PAPER_TROT_FACTORS
+                .iter()
+                .map(|(t, f)| format!("{f} ({}°)", fmt_num(*t)))
+                .collect::<Vec<_>>()
+                .join(", ")
         )));
-        b.push(Block::Table(vec!["θ [°]".into(), "fitted T̃/T".into(), "± 1σ".into(), "paper".into()], rows));
+        b.push(Block::Table(
+            vec![
+                "θ [°]".into(),
+                "fitted T̃/T".into(),
+                "± 1σ".into(),
+                "paper".into(),
+            ],
+            rows,
+        ));
     }
     b.push(Block::H(2, "Runs".into()));
     let mut rows = Vec::new();
     for r in &study.runs {
         let v = RunView::new(r);
-        let bulk = |k: &str| v.bulk(k).map_or("n/a".into(), |(x, e)| format!("{} ± {}", g(x), g(e)));
+        let bulk = |k: &str| {
+            v.bulk(k)
+                .map_or("n/a".into(), |(x, e)| format!("{} ± {}", g(x), g(e)))
+        };
         rows.push(vec![
             r.key.chars().take(12).collect(),
             fmt_num(r.theta_deg),
@@ -132,13 +184,36 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
             format!("{} ± {}", g(r.summary.surface), g(r.summary.surface_err)),
             bulk("nu"),
             bulk("T_rot_over_T"),
-            if r.summary.steady.steady { "yes".into() } else { "NO".into() },
-            if r.summary.crystallized { "YES".into() } else { "no".into() },
+            if r.summary.steady.steady {
+                "yes".into()
+            } else {
+                "NO".into()
+            },
+            if r.summary.crystallized {
+                "YES".into()
+            } else {
+                "no".into()
+            },
             format!("{:.1}", r.wall_s),
         ]);
     }
     b.push(Block::Table(
-        ["key", "θ [°]", "H [σ]", "BC", "e_p", "surface [σ]", "bulk ν", "bulk T̃/T", "steady", "crystallised", "wall [s]"].iter().map(|s| s.to_string()).collect(),
+        [
+            "key",
+            "θ [°]",
+            "H [σ]",
+            "BC",
+            "e_p",
+            "surface [σ]",
+            "bulk ν",
+            "bulk T̃/T",
+            "steady",
+            "crystallised",
+            "wall [s]",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
         rows,
     ));
     b.push(Block::H(2, "Figures".into()));
@@ -155,15 +230,39 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
     for nu in [0.6, 0.7, 0.75, 0.78, 0.8] {
         if let Ok(c) = kinetic::coefficients(nu, &p) {
             let c5 = kinetic::coefficients(nu, &p.with_t(0.5)).ok();
-            rows.push(vec![g(nu), g(c.g0), g(c.f1), g(c.f2), g(c.f3), g(c.f4), g(c.tan_theta()), c5.map_or("n/a".into(), |c| g(c.tan_theta()))]);
+            rows.push(vec![
+                g(nu),
+                g(c.g0),
+                g(c.f1),
+                g(c.f2),
+                g(c.f3),
+                g(c.f4),
+                g(c.tan_theta()),
+                c5.map_or("n/a".into(), |c| g(c.tan_theta())),
+            ]);
         }
     }
     b.push(Block::Table(
-        ["ν", "g0", "f1", "f2 (t=1)", "f3 (t=1)", "f4", "√(f2f3)/f1 (t=1)", "√(f2f3)/f1 (t=0.5)"].iter().map(|s| s.to_string()).collect(),
+        [
+            "ν",
+            "g0",
+            "f1",
+            "f2 (t=1)",
+            "f3 (t=1)",
+            "f4",
+            "√(f2f3)/f1 (t=1)",
+            "√(f2f3)/f1 (t=0.5)",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
         rows,
     ));
     b.push(Block::H(2, "Provenance".into()));
-    b.push(Block::P(format!("granstudy {}; manifest:", env!("CARGO_PKG_VERSION"))));
+    b.push(Block::P(format!(
+        "granstudy {}; manifest:",
+        env!("CARGO_PKG_VERSION")
+    )));
     b.push(Block::Pre(study.manifest_text.clone()));
     b
 }
@@ -181,16 +280,25 @@ pub fn markdown(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> String 
             Block::P(t) => s += &format!("{t}\n\n"),
             Block::Pre(t) => s += &format!("```toml\n{}\n```\n\n", t.trim_end()),
             Block::Table(h, rows) => {
-                s += &format!("| {} |\n", h.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | "));
+                s += &format!(
+                    "| {} |\n",
+                    h.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | ")
+                );
                 s += &format!("|{}\n", "---|".repeat(h.len()));
                 for r in rows {
-                    s += &format!("| {} |\n", r.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | "));
+                    s += &format!(
+                        "| {} |\n",
+                        r.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | ")
+                    );
                 }
                 s += "\n";
             }
             Block::Fig(i) => {
                 let f = &figs[i];
-                s += &format!("### {}\n\n![{}](figures/{}.png)\n\n{} ([SVG](figures/{}.svg))\n\n", f.title, f.title, f.name, f.caption, f.name);
+                s += &format!(
+                    "### {}\n\n![{}](figures/{}.png)\n\n{} ([SVG](figures/{}.svg))\n\n",
+                    f.title, f.title, f.name, f.caption, f.name
+                );
             }
         }
     }
@@ -198,7 +306,10 @@ pub fn markdown(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> String 
 }
 
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 /// The self-contained HTML report: no external resource, figures inline as SVG.
@@ -239,7 +350,13 @@ figure{margin:1em 0}figure svg{max-width:100%;height:auto}figcaption{font-size:0
                 let f = &figs[i];
                 // Strip the XML prolog so the SVG can sit inline.
                 let svg = f.svg.find("<svg").map_or(f.svg.as_str(), |k| &f.svg[k..]);
-                s += &format!("<figure id=\"{}\"><h3>{}</h3>{}<figcaption>{}</figcaption></figure>\n", f.name, esc(&f.title), svg, esc(&f.caption));
+                s += &format!(
+                    "<figure id=\"{}\"><h3>{}</h3>{}<figcaption>{}</figcaption></figure>\n",
+                    f.name,
+                    esc(&f.title),
+                    svg,
+                    esc(&f.caption)
+                );
             }
         }
     }

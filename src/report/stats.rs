@@ -56,14 +56,25 @@ pub fn line_fit(x: &[f64], y: &[f64], s: Option<&[f64]>) -> Option<LineFit> {
     let chi2: f64 = pts.iter().map(|p| w(p) * (p.1 - a - b * p.0).powi(2)).sum();
     let chi2_dof = if dof > 0 { chi2 / dof as f64 } else { 0.0 };
     // Unweighted: the residual variance sets the scale; weighted: the error bars, inflated if χ²/dof > 1.
-    let scale = if weighted { chi2_dof.max(1.0) } else { chi2_dof };
+    let scale = if weighted {
+        chi2_dof.max(1.0)
+    } else {
+        chi2_dof
+    };
     let mut sb = (scale / sxx).sqrt();
     let mut sa = (scale * (1.0 / sw + xm * xm / sxx)).sqrt();
     if !weighted && dof == 0 {
         sb = f64::INFINITY;
         sa = f64::INFINITY;
     }
-    let out = LineFit { a, b, sa, sb, chi2_dof, n };
+    let out = LineFit {
+        a,
+        b,
+        sa,
+        sb,
+        chi2_dof,
+        n,
+    };
     finite(&[a, b]).then_some(out)
 }
 

@@ -36,6 +36,8 @@ pub struct SynthOptions {
     pub break_nu_gradient: f64,
     /// Break T ∝ γ̇²: γ̇ multiplied by 1 + k (y − y_mid)/20.
     pub break_gdot_gradient: f64,
+    /// Break T ∝ γ̇² across depths: γ̇ multiplied by this for every depth but the first.
+    pub break_gdot_depth: f64,
     /// Break N/T = f1 and S/(√Tγ̇) = f2 (factors on the data).
     pub f1_factor: f64,
     pub f2_factor: f64,
@@ -71,6 +73,7 @@ impl Default for SynthOptions {
             break_nu_depth: 0.0,
             break_nu_gradient: 0.0,
             break_gdot_gradient: 0.0,
+            break_gdot_depth: 1.0,
             f1_factor: 1.0,
             f2_factor: 1.0,
             stress_factor: 1.0,
@@ -132,7 +135,8 @@ pub fn synthetic_study(o: &SynthOptions) -> StudyResults {
         .collect();
     StudyResults {
         name: o.name.clone(),
-        description: "synthetic study built from the kinetic theory (tests and figure previews)".into(),
+        description: "synthetic study built from the kinetic theory (tests and figure previews)"
+            .into(),
         manifest_text: format!("# synthetic study\n[study]\nname = \"{}\"\n", o.name),
         settings: ReportSettings::default(),
         runs,
@@ -142,15 +146,25 @@ pub fn synthetic_study(o: &SynthOptions) -> StudyResults {
 
 fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> RunResult {
     let p = KineticParams::default();
-    let mut rng = Rng(o.seed.wrapping_mul(0x9E3779B97F4A7C15).wrapping_add(idx as u64 * 7919 + 1));
-    let trot = o.trot.or(o.kt_world_t).unwrap_or_else(|| super::invariants::paper_factor(theta).unwrap_or(0.55));
+    let mut rng = Rng(o
+        .seed
+        .wrapping_mul(0x9E3779B97F4A7C15)
+        .wrapping_add(idx as u64 * 7919 + 1));
+    let trot = o
+        .trot
+        .or(o.kt_world_t)
+        .unwrap_or_else(|| super::invariants::paper_factor(theta).unwrap_or(0.55));
     let nu_b = match o.kt_world_t {
         Some(t) => kinetic::nu_of_theta(theta, &p.with_t(t))
             .ok()
             .and_then(|r| r.last().copied())
             .unwrap_or(o.nu20),
         None => o.nu20 + o.dnu_dtheta * (theta - 20.0),
-    } + if depth != o.depths[0] { o.break_nu_depth } else { 0.0 };
+    } + if depth != o.depths[0] {
+        o.break_nu_depth
+    } else {
+        0.0
+    };
     let bottom_hi = 10.0;
     // Profile shape; the surface Hs solves ∫ν dy = πH/4 (N = H·L disks of area π/4 per length L).
     let shape = |y: f64, hs: f64| {
@@ -161,7 +175,9 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
     let fine = 0.01;
     let mut hs = depth * std::f64::consts::PI / 4.0 / nu_b;
     for _ in 0..30 {
-        let mass: f64 = (0..((hs + 20.0) / fine) as usize).map(|k| shape((k as f64 + 0.5) * fine, hs) * fine).sum();
+        let mass: f64 = (0..((hs + 20.0) / fine) as usize)
+            .map(|k| shape((k as f64 + 0.5) * fine, hs) * fine)
+            .sum();
         hs *= depth * std::f64::consts::PI / 4.0 / mass;
     }
     let bulk_lo = 15.0;
@@ -174,7 +190,10 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
     let n_of = |y0: f64| {
         let top = hs + 20.0;
         let k = ((top - y0) / fine) as usize;
-        (0..k).map(|j| shape(y0 + (j as f64 + 0.5) * fine, hs) * 4.0 / std::f64::consts::PI * fine).sum::<f64>() * c
+        (0..k)
+            .map(|j| shape(y0 + (j as f64 + 0.5) * fine, hs) * 4.0 / std::f64::consts::PI * fine)
+            .sum::<f64>()
+            * c
     };
     let nu: Vec<f64> = y.iter().map(|&y| shape(y, hs)).collect();
     let n: Vec<f64> = y.iter().map(|&y| n_of(y)).collect();
@@ -182,13 +201,20 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
     let f1: Vec<f64> = nu.iter().map(|&v| kinetic::f1(v, &p).unwrap()).collect();
     let f2: Vec<f64> = nu.iter().map(|&v| kinetic::f2(v, &p).unwrap()).collect();
     let mut t: Vec<f64> = (0..n_bins)
-        .map(|i| n[i] / (f1[i] * o.f1_factor) * (1.0 + o.t_wiggle * (2.0 * std::f64::consts::PI * y[i] / 8.0).sin()))
+        .map(|i| {
+            n[i] / (f1[i] * o.f1_factor)
+                * (1.0 + o.t_wiggle * (2.0 * std::f64::consts::PI * y[i] / 8.0).sin())
+        })
         .collect();
     let ymid = 0.5 * (bulk_lo + bulk_hi);
     let crystal = o.crystallize == Some(idx);
     let mut gd: Vec<f64> = (0..n_bins)
         .map(|i| {
-            let mut g = s[i] / (f2[i] * o.f2_factor * t[i].sqrt()) * (1.0 + o.break_gdot_gradient * (y[i] - ymid) / 20.0);
+            let mut g = s[i] / (f2[i] * o.f2_factor * t[i].sqrt())
+                * (1.0 + o.break_gdot_gradient * (y[i] - ymid) / 20.0);
+            if depth != o.depths[0] {
+                g *= o.break_gdot_depth;
+            }
             if crystal && y[i] > ymid {
                 g *= 0.02;
             }
@@ -200,14 +226,18 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
     }
     // Heat flux from the f4 constitutive relation (consistent world), energy balance closes Γ.
     let dtdy = super::stats::derivative(&y, &t);
-    let q: Vec<f64> = (0..n_bins).map(|i| -kinetic::f4(nu[i], &p).unwrap() * t[i].sqrt() * dtdy[i]).collect();
+    let q: Vec<f64> = (0..n_bins)
+        .map(|i| -kinetic::f4(nu[i], &p).unwrap() * t[i].sqrt() * dtdy[i])
+        .collect();
     let mut dq = super::stats::derivative(&y, &q);
     if o.dq_ratio.is_finite() {
         dq = (0..n_bins).map(|i| o.dq_ratio * s[i] * gd[i]).collect();
     }
     let diss: Vec<f64> = (0..n_bins).map(|i| s[i] * gd[i] - dq[i]).collect();
     let trot_v: Vec<f64> = t.iter().map(|t| trot * t).collect();
-    let spin: Vec<f64> = (0..n_bins).map(|i| -0.5 * gd[i] * o.spin_factor * (1.0 - 0.5 * (-y[i] / 2.0).exp())).collect();
+    let spin: Vec<f64> = (0..n_bins)
+        .map(|i| -0.5 * gd[i] * o.spin_factor * (1.0 - 0.5 * (-y[i] / 2.0).exp()))
+        .collect();
     let mut vx = Vec::with_capacity(n_bins);
     let mut u = 0.5;
     for i in 0..n_bins {
@@ -215,7 +245,10 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
         vx.push(u * (1.0 + o.vx_wiggle * (2.0 * std::f64::consts::PI * y[i] / 12.0).sin()));
         u += gd[i] * 0.5;
     }
-    let psi6: Vec<f64> = y.iter().map(|&y| if crystal && y > ymid { 0.95 } else { 0.3 }).collect();
+    let psi6: Vec<f64> = y
+        .iter()
+        .map(|&y| if crystal && y > ymid { 0.95 } else { 0.3 })
+        .collect();
     // Noise: each base quantity gets relative noise ε and err = ε |value|.
     let eps = o.noise;
     let mut noisy = |v: &mut Vec<f64>| -> Vec<f64> {
@@ -315,10 +348,18 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
         tb.push_f64(name, v).unwrap();
         tb.push_f64(format!("{name}_err"), e).unwrap();
     }
-    let view_rows: Vec<usize> = (0..n_bins).filter(|&i| y[i] > bulk_lo && y[i] < bulk_hi).collect();
+    let view_rows: Vec<usize> = (0..n_bins)
+        .filter(|&i| y[i] > bulk_lo && y[i] < bulk_hi)
+        .collect();
     let mean_of = |name: &str| {
-        let v: Vec<f64> = view_rows.iter().map(|&i| tb.f64(name).unwrap()[i]).collect();
-        let e: Vec<f64> = view_rows.iter().map(|&i| tb.f64(&format!("{name}_err")).unwrap()[i]).collect();
+        let v: Vec<f64> = view_rows
+            .iter()
+            .map(|&i| tb.f64(name).unwrap()[i])
+            .collect();
+        let e: Vec<f64> = view_rows
+            .iter()
+            .map(|&i| tb.f64(&format!("{name}_err")).unwrap()[i])
+            .collect();
         super::stats::weighted_mean(&v, Some(&e)).unwrap()
     };
     let mut bulk = BTreeMap::new();
@@ -337,7 +378,11 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
             steady,
             drift: if steady { 0.001 } else { 0.2 },
             drift_err: 0.002,
-            detail: if steady { "no drift".into() } else { "kinetic energy still rising".into() },
+            detail: if steady {
+                "no drift".into()
+            } else {
+                "kinetic energy still rising".into()
+            },
         },
         crystallized: crystal,
         block_tau: 50.0,
@@ -354,7 +399,11 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
     series.push_f64("vx_mean", vec![10.0; 10]).unwrap();
     series.push_f64("surface", vec![hs; 10]).unwrap();
     RunResult {
-        key: format!("{:016x}{:016x}", o.seed, (theta * 1000.0) as u64 * 1_000_003 + depth as u64 * 31 + bc.len() as u64 + idx as u64),
+        key: format!(
+            "{:016x}{:016x}",
+            o.seed,
+            (theta * 1000.0) as u64 * 1_000_003 + depth as u64 * 31 + bc.len() as u64 + idx as u64
+        ),
         theta_deg: theta,
         depth,
         bc: bc.to_string(),
@@ -365,7 +414,9 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
             ("scene.H".into(), format!("{depth}")),
             ("scene.bc".into(), bc.to_string()),
         ],
-        spec_json: format!("{{\"theta_deg\":{theta},\"H\":{depth},\"bc\":\"{bc}\",\"synthetic\":true}}"),
+        spec_json: format!(
+            "{{\"theta_deg\":{theta},\"H\":{depth},\"bc\":\"{bc}\",\"synthetic\":true}}"
+        ),
         profile: tb,
         series,
         summary,
