@@ -44,6 +44,7 @@ const HOLD: &[&str] = &[
     "T_rot_over_T_theta_22",
     "T_rot_over_T_theta_23",
     "momentum_balance",
+    "energy_balance",
     "mu_of_I",
     "spin_half_vorticity",
     "bagnold_velocity_profile",

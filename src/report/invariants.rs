@@ -289,6 +289,7 @@ pub fn analyse(study: &StudyResults) -> Analysis {
 
     // --- the measurement itself and beyond the paper -------------------------------------
     out.push(check_momentum(&views, set));
+    out.push(check_energy(&views, set));
     out.push(check_mu_i(&usable, &mut an));
     out.push(check_spin(&usable, set));
     out.push(check_bagnold_profile(&usable, set, &mut an));
@@ -1219,6 +1220,64 @@ fn check_momentum(views: &[RunView], set: &ReportSettings) -> Invariant {
             format!(
                 "relative deviation S/N / tan θ − 1 in the bulk (allowed max({}, 2σ)): {}",
                 g(set.stress_ratio_tol),
+                lines.join("; ")
+            ),
+        ),
+    }
+}
+
+/// Steady energy balance −∂_y q + S γ̇ − Γ = 0 in the bulk, relative to S γ̇: a check of the
+/// measurement (q, S, γ̇ and Γ are measured independently).
+fn check_energy(views: &[RunView], set: &ReportSettings) -> Invariant {
+    let name = "energy_balance";
+    let mut worst: Option<(f64, f64, f64)> = None;
+    let mut ok = true;
+    let mut lines = Vec::new();
+    for v in views.iter().filter(|v| v.run.summary.steady.steady) {
+        let r = v.bulk("energy_residual_over_Sgdot").or_else(|| {
+            let rows = v.bulk_rows();
+            let (dq, s, gd, d) = (
+                v.pick("dq_dy", &rows)?,
+                v.pick("S", &rows)?,
+                v.pick("shear_rate", &rows)?,
+                v.pick("dissipation", &rows)?,
+            );
+            let prod: Vec<f64> = s.iter().zip(&gd).map(|(a, b)| a * b).collect();
+            let res: Vec<f64> = (0..rows.len()).map(|i| -dq[i] + prod[i] - d[i]).collect();
+            let (m, e) = stats::weighted_mean(&res, None)?;
+            let p = stats::mean(&prod)?;
+            Some((m / p, e / p.abs()))
+        });
+        let Some((r, e)) = r else { continue };
+        let thr = set.energy_tol.max(2.0 * e);
+        let pass = r.abs() <= thr;
+        ok &= pass;
+        lines.push(format!(
+            "{}: {} ± {}{}",
+            v.label(),
+            g(r),
+            g(e),
+            if pass { "" } else { " FAILS" }
+        ));
+        if worst.is_none_or(|w| r.abs() / thr > w.0.abs() / w.2) {
+            worst = Some((r, e, thr));
+        }
+    }
+    match worst {
+        None => na(
+            name,
+            set.energy_tol,
+            "no steady run with q, S, γ̇ and Γ profiles",
+        ),
+        Some((r, e, t)) => inv(
+            name,
+            r,
+            e,
+            t,
+            ok,
+            format!(
+                "bulk (−∂_y q + S γ̇ − Γ)/(S γ̇), allowed max({}, 2σ): {}",
+                g(set.energy_tol),
                 lines.join("; ")
             ),
         ),

@@ -40,6 +40,8 @@ pub struct ReportSettings {
     pub psi6_max: f64,
     /// Bagnold velocity profile: RMS residual / velocity range allowed.
     pub bagnold_profile_tol: f64,
+    /// Energy balance: |−∂_y q + S γ̇ − Γ|/(S γ̇) allowed in the bulk.
+    pub energy_tol: f64,
 }
 
 impl Default for ReportSettings {
@@ -54,6 +56,7 @@ impl Default for ReportSettings {
             spin_tol: 0.1,
             psi6_max: 0.7,
             bagnold_profile_tol: 0.03,
+            energy_tol: 0.05,
         }
     }
 }

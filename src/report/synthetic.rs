@@ -50,6 +50,8 @@ pub struct SynthOptions {
     /// Override the T̃/T factor (else the paper's factor at θ, 0.55 outside 20–23°).
     pub trot: Option<f64>,
     pub spin_factor: f64,
+    /// Break the energy balance: Γ multiplied by this.
+    pub dissipation_factor: f64,
     /// Crystallise (plug, ψ6 ≈ 0.95, γ̇ ≈ 0 in the upper bulk) the run with this index.
     pub crystallize: Option<usize>,
     /// Mark the run with this index unsteady.
@@ -81,6 +83,7 @@ impl Default for SynthOptions {
             t_wiggle: 0.0,
             trot: None,
             spin_factor: 1.0,
+            dissipation_factor: 1.0,
             crystallize: None,
             unsteady: None,
             vx_wiggle: 0.0,
@@ -233,7 +236,9 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
     if o.dq_ratio.is_finite() {
         dq = (0..n_bins).map(|i| o.dq_ratio * s[i] * gd[i]).collect();
     }
-    let diss: Vec<f64> = (0..n_bins).map(|i| s[i] * gd[i] - dq[i]).collect();
+    let diss: Vec<f64> = (0..n_bins)
+        .map(|i| (s[i] * gd[i] - dq[i]) * o.dissipation_factor)
+        .collect();
     let trot_v: Vec<f64> = t.iter().map(|t| trot * t).collect();
     let spin: Vec<f64> = (0..n_bins)
         .map(|i| -0.5 * gd[i] * o.spin_factor * (1.0 - 0.5 * (-y[i] / 2.0).exp()))
