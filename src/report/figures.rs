@@ -531,7 +531,8 @@ where
 
 /// Tick label without spurious digits: 10 not 10.0, 0.25 not 0.250000.
 fn tick(v: f64) -> String {
-    if v == 0.0 {
+    // Mesh positions are computed in floating point: 0 may arrive as ±5e-17.
+    if v.abs() < 1e-9 {
         return "0".into();
     }
     let a = v.abs();

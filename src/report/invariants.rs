@@ -180,12 +180,12 @@ pub fn analyse(study: &StudyResults) -> Analysis {
         String::new()
     } else {
         format!(
-            " Excluded from the fits: {}.",
+            " Excluded from the fits (see runs_steady, bulk_sheared_fluid): {}.",
             an.excluded
                 .iter()
-                .map(|(n, w)| format!("{n}: {w}"))
+                .map(|(n, _)| n.as_str())
                 .collect::<Vec<_>>()
-                .join("; ")
+                .join(", ")
         )
     };
     let mut out = Vec::new();
@@ -294,6 +294,36 @@ pub fn analyse(study: &StudyResults) -> Analysis {
     out.push(check_spin(&usable, set));
     out.push(check_bagnold_profile(&usable, set, &mut an));
 
+    // The figures show every run, excluded ones too: fill the per-run display quantities
+    // (f4 estimate, T̃/T factor, Bagnold fit) for the runs the fits left out.
+    let mut disp = Analysis::default();
+    let _ = check_dq_f4(&views, set, &base, &mut disp);
+    let _ = check_trot(&views, &mut disp);
+    let _ = check_bagnold_profile(&views, set, &mut disp);
+    for (k, v) in disp.dq_f4 {
+        an.dq_f4.entry(k).or_insert(v);
+    }
+    for (k, v) in disp.run_trot_factor {
+        an.run_trot_factor.entry(k).or_insert(v);
+    }
+    for (k, v) in disp.bagnold {
+        an.bagnold.entry(k).or_insert(v);
+    }
+    // A check that could not be evaluated names the runs left out, the usual reason on a small study.
+    if !an.excluded.is_empty() {
+        let names: Vec<String> = an.excluded.iter().map(|(n, _)| n.clone()).collect();
+        for i in out
+            .iter_mut()
+            .filter(|i| i.detail.starts_with("not evaluated") && !i.detail.contains("Excluded"))
+        {
+            i.detail += &format!(
+                " ({} of {} runs excluded from the fits, see runs_steady and bulk_sheared_fluid: {})",
+                names.len(),
+                views.len(),
+                names.join(", ")
+            );
+        }
+    }
     an.invariants = out;
     an
 }
