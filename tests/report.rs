@@ -394,3 +394,29 @@ fn empty_study_does_not_panic() {
     assert!(inv.iter().all(|i| !i.pass));
     assert!(read(&dir.path().join("report.md")).contains("theta_deg=22 H=50 BC1"));
 }
+
+#[test]
+fn all_runs_unsteady_gives_diagnostics_that_cannot_pass() {
+    // A smoke study: every run excluded. The checks are still computed (numbers for the reader)
+    // but marked as diagnostics and never pass.
+    let mut st = synthetic_study(&SynthOptions::default());
+    for r in &mut st.runs {
+        r.summary.steady.steady = false;
+    }
+    let inv = compute_invariants(&st);
+    let f1 = get(&inv, "f1_collapse");
+    assert!(
+        !f1.pass && f1.value.is_finite() && f1.detail.starts_with("DIAGNOSTIC"),
+        "{}",
+        f1.detail
+    );
+    assert!(
+        inv.iter()
+            .all(|i| !i.pass || i.name == "bulk_sheared_fluid"),
+        "{}",
+        dump(&inv)
+    );
+    let dir = tempfile::tempdir().unwrap();
+    write_report(&st, dir.path()).unwrap();
+    assert!(read(&dir.path().join("report.md")).contains("DIAGNOSTIC"));
+}

@@ -168,7 +168,19 @@ fn g(x: f64) -> String {
 pub fn analyse(study: &StudyResults) -> Analysis {
     let set = &study.settings;
     let views: Vec<RunView> = study.runs.iter().map(RunView::new).collect();
-    let usable: Vec<RunView> = views.iter().copied().filter(|v| v.usable()).collect();
+    let strictly_usable: Vec<RunView> = views.iter().copied().filter(|v| v.usable()).collect();
+    // With no usable run at all (a smoke study, or runs too short to become steady) the checks are
+    // still computed on every run with a bulk, as a diagnostic that can never pass.
+    let diagnostic = strictly_usable.is_empty() && !views.is_empty();
+    let usable: Vec<RunView> = if diagnostic {
+        views
+            .iter()
+            .copied()
+            .filter(|v| !v.bulk_rows().is_empty())
+            .collect()
+    } else {
+        strictly_usable
+    };
     let mut an = Analysis {
         excluded: views
             .iter()
@@ -288,8 +300,8 @@ pub fn analyse(study: &StudyResults) -> Analysis {
     out.extend(check_trot(&usable, &mut an));
 
     // --- the measurement itself and beyond the paper -------------------------------------
-    out.push(check_momentum(&views, set));
-    out.push(check_energy(&views, set));
+    out.push(check_momentum(&views, set, diagnostic));
+    out.push(check_energy(&views, set, diagnostic));
     out.push(check_mu_i(&usable, &mut an));
     out.push(check_spin(&usable, set));
     out.push(check_bagnold_profile(&usable, set, &mut an));
@@ -308,6 +320,20 @@ pub fn analyse(study: &StudyResults) -> Analysis {
     }
     for (k, v) in disp.bagnold {
         an.bagnold.entry(k).or_insert(v);
+    }
+    if diagnostic {
+        for i in out
+            .iter_mut()
+            .filter(|i| i.name != "runs_steady" && i.name != "bulk_sheared_fluid")
+        {
+            if i.pass || !i.detail.starts_with("not evaluated") {
+                i.pass = false;
+                i.detail = format!(
+                    "DIAGNOSTIC ONLY, cannot pass: no run is steady and fluid, so this was computed on the excluded runs. {}",
+                    i.detail
+                );
+            }
+        }
     }
     // A check that could not be evaluated names the runs left out, the usual reason on a small study.
     if !an.excluded.is_empty() {
@@ -1207,12 +1233,12 @@ fn check_trot(runs: &[RunView], an: &mut Analysis) -> Vec<Invariant> {
     out
 }
 
-fn check_momentum(views: &[RunView], set: &ReportSettings) -> Invariant {
+fn check_momentum(views: &[RunView], set: &ReportSettings, all: bool) -> Invariant {
     let name = "momentum_balance";
     let mut worst: Option<(f64, f64, f64)> = None;
     let mut ok = true;
     let mut lines = Vec::new();
-    for v in views.iter().filter(|v| v.run.summary.steady.steady) {
+    for v in views.iter().filter(|v| all || v.run.summary.steady.steady) {
         let Some((r, e)) = bulk_of(v, "S_over_N").or_else(|| bulk_of(v, "mu")) else {
             continue;
         };
@@ -1258,12 +1284,12 @@ fn check_momentum(views: &[RunView], set: &ReportSettings) -> Invariant {
 
 /// Steady energy balance −∂_y q + S γ̇ − Γ = 0 in the bulk, relative to S γ̇: a check of the
 /// measurement (q, S, γ̇ and Γ are measured independently).
-fn check_energy(views: &[RunView], set: &ReportSettings) -> Invariant {
+fn check_energy(views: &[RunView], set: &ReportSettings, all: bool) -> Invariant {
     let name = "energy_balance";
     let mut worst: Option<(f64, f64, f64)> = None;
     let mut ok = true;
     let mut lines = Vec::new();
-    for v in views.iter().filter(|v| v.run.summary.steady.steady) {
+    for v in views.iter().filter(|v| all || v.run.summary.steady.steady) {
         let r = v.bulk("energy_residual_over_Sgdot").or_else(|| {
             let rows = v.bulk_rows();
             let (dq, s, gd, d) = (

@@ -32,6 +32,8 @@ fn verdict(i: &Invariant) -> &'static str {
         "PASS"
     } else if i.detail.starts_with("not evaluated") {
         "NOT EVALUATED"
+    } else if i.detail.starts_with("DIAGNOSTIC") {
+        "DIAGNOSTIC"
     } else {
         "FAIL"
     }
@@ -64,13 +66,23 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
         .iter()
         .filter(|i| verdict(i) == "NOT EVALUATED")
         .count();
+    let n_diag = an
+        .invariants
+        .iter()
+        .filter(|i| verdict(i) == "DIAGNOSTIC")
+        .count();
     b.push(Block::H(2, "Verdict".into()));
     b.push(Block::P(format!(
-        "{} invariants: {} pass, {} fail, {} could not be evaluated with this study's data (the detail says why). A failed invariant is a finding about the physics or the measurement, not a software error.",
+        "{} invariants: {} pass, {} fail, {} could not be evaluated with this study's data (the detail says why){}. A failed invariant is a finding about the physics or the measurement, not a software error.",
         an.invariants.len(),
         n_pass,
-        an.invariants.len() - n_pass - n_na,
-        n_na
+        an.invariants.len() - n_pass - n_na - n_diag,
+        n_na,
+        if n_diag > 0 {
+            format!(", {n_diag} computed as a diagnostic only on runs that are not steady or not fluid (these cannot pass)")
+        } else {
+            String::new()
+        }
     )));
     if !an.excluded.is_empty() {
         b.push(Block::P(format!(
@@ -337,7 +349,7 @@ figure{margin:1em 0}figure svg{max-width:100%;height:auto}figcaption{font-size:0
                         let class = match c.as_str() {
                             "PASS" => " class=\"PASS\"",
                             "FAIL" => " class=\"FAIL\"",
-                            "NOT EVALUATED" => " class=\"NOT\"",
+                            "NOT EVALUATED" | "DIAGNOSTIC" => " class=\"NOT\"",
                             _ => "",
                         };
                         s += &format!("<td{class}>{}</td>", esc(c));
