@@ -66,6 +66,24 @@ fn consistent_study_verdicts() {
     assert!(!f3.pass && f3.value > 0.44, "{d}");
     assert!(f3.detail.contains("data above theory"), "{}", f3.detail);
     assert!(!get(&inv, "tan_theta_prediction").pass, "{d}");
+    // The report's claims table: the paper's findings are all confirmed on this study.
+    let dir = tempfile::tempdir().unwrap();
+    write_report(&synthetic_study(&SynthOptions::paper_like()), dir.path()).unwrap();
+    let md = read(&dir.path().join("report.md"));
+    let claims: Vec<&str> = md
+        .lines()
+        .filter(|l| l.starts_with("| ") && l.contains("(expect "))
+        .collect();
+    assert_eq!(claims.len(), 11, "{md}");
+    for l in &claims {
+        // f3 at the measured t fails by construction (see above), so that claim is not confirmed.
+        let want = if l.contains("f3_t_measured") {
+            "| NOT CONFIRMED |"
+        } else {
+            "| CONFIRMED |"
+        };
+        assert!(l.ends_with(want), "{l}");
+    }
     // The mismatch of signs: simulation dν/dθ = −0.012 per degree (the generator's slope),
     // theory positive. Tolerance: 5σ of the fit.
     let sim = get(&inv, "dnu_dtheta_simulation");

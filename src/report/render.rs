@@ -48,6 +48,124 @@ enum Block {
     Pre(String),
 }
 
+/// The paper's claims, each with the invariants that test it and the verdict that confirms it
+/// (a claim that kinetic theory *fails* is confirmed by a failing prediction check).
+const CLAIMS: &[(&str, &[(&str, bool)])] = &[
+    (
+        "the bulk density has a plateau independent of H and of the base (BC)",
+        &[
+            ("density_plateau_H_BC", true),
+            ("density_plateau_flat", true),
+        ],
+    ),
+    (
+        "Bagnold scaling in the bulk: T ∝ γ̇², u ∝ H^{3/2} − (H − y)^{3/2}",
+        &[
+            ("bagnold_T_over_gdot2_bulk", true),
+            ("bagnold_T_over_gdot2_H_BC", true),
+            ("bagnold_velocity_profile", true),
+        ],
+    ),
+    (
+        "∂_y q ≪ S γ̇ in the bulk (so S γ̇ = Γ locally)",
+        &[
+            ("heat_flux_measured", true),
+            ("heat_flux_f4_estimate", true),
+        ],
+    ),
+    (
+        "N/T and S/(√T γ̇) outside the bottom layer agree with f1 and f2",
+        &[("f1_collapse", true), ("f2_collapse", true)],
+    ),
+    (
+        "S γ̇/T^{3/2} agrees with f3 only for T̃/T ≈ 0.5, not at T̃/T = 1",
+        &[("f3_t_measured", true), ("f3_t1", false)],
+    ),
+    (
+        "the dissipation diverges more weakly at ν_c than f3",
+        &[("f3_weaker_divergence", true)],
+    ),
+    (
+        "bulk ν falls as θ rises, while tan θ = √(f2f3)/f1 makes it rise",
+        &[("dnu_dtheta_simulation", true), ("dnu_dtheta_theory", true)],
+    ),
+    (
+        "hence kinetic theory does not predict the bulk density",
+        &[("tan_theta_prediction", false)],
+    ),
+    (
+        "T̃/T in the bulk is about 0.46–0.70 (θ = 20–23°), not the theory's 1",
+        &[("T_rot_over_T_theta_", true)],
+    ),
+    (
+        "measurement checks: steady, fluid, S/N = tan θ, energy balance closes",
+        &[
+            ("runs_steady", true),
+            ("bulk_sheared_fluid", true),
+            ("momentum_balance", true),
+            ("energy_balance", true),
+        ],
+    ),
+    (
+        "beyond the paper: μ(I) rises with I; spin = −½ dv_x/dy in the bulk",
+        &[("mu_of_I", true), ("spin_half_vorticity", true)],
+    ),
+];
+
+fn claims(inv: &[Invariant]) -> Vec<Vec<String>> {
+    CLAIMS
+        .iter()
+        .map(|(text, checks)| {
+            let mut parts = Vec::new();
+            let (mut ok, mut bad, mut na) = (0, 0, 0);
+            for (name, expect) in *checks {
+                let matched: Vec<&Invariant> = inv
+                    .iter()
+                    .filter(|i| {
+                        if name.ends_with('_') {
+                            i.name.starts_with(name)
+                        } else {
+                            i.name == *name
+                        }
+                    })
+                    .collect();
+                if matched.is_empty() {
+                    na += 1;
+                }
+                for i in matched {
+                    let v = verdict(i);
+                    if v == "NOT EVALUATED"
+                        || v == "DIAGNOSTIC"
+                        || (i.threshold.is_nan() && !i.pass)
+                    {
+                        na += 1;
+                    } else if i.pass == *expect {
+                        ok += 1;
+                    } else {
+                        bad += 1;
+                    }
+                    parts.push(format!(
+                        "{} (expect {}: {})",
+                        i.name,
+                        if *expect { "PASS" } else { "FAIL" },
+                        v
+                    ));
+                }
+            }
+            let status = if bad > 0 {
+                "NOT CONFIRMED"
+            } else if ok > 0 && na == 0 {
+                "CONFIRMED"
+            } else if ok > 0 {
+                "PARTLY EVALUATED, consistent so far"
+            } else {
+                "NOT EVALUATED"
+            };
+            vec![text.to_string(), parts.join("; "), status.to_string()]
+        })
+        .collect()
+}
+
 fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
     let mut b = Vec::new();
     b.push(Block::H(1, format!("granstudy report: {}", study.name)));
@@ -100,6 +218,15 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
             study.missing.join(", ")
         )));
     }
+    b.push(Block::H(2, "The paper's claims".into()));
+    b.push(Block::Table(
+        vec![
+            "claim (Mitarai & Nakanishi 2005)".into(),
+            "invariants (expected verdict)".into(),
+            "granstudy".into(),
+        ],
+        claims(&an.invariants),
+    ));
     b.push(Block::H(2, "Invariants".into()));
     b.push(Block::Table(
         vec![
@@ -349,7 +476,9 @@ figure{margin:1em 0}figure svg{max-width:100%;height:auto}figcaption{font-size:0
                         let class = match c.as_str() {
                             "PASS" => " class=\"PASS\"",
                             "FAIL" => " class=\"FAIL\"",
-                            "NOT EVALUATED" | "DIAGNOSTIC" => " class=\"NOT\"",
+                            "NOT EVALUATED" | "DIAGNOSTIC" | "NOT EVALUATED, " => " class=\"NOT\"",
+                            "CONFIRMED" => " class=\"PASS\"",
+                            "NOT CONFIRMED" => " class=\"FAIL\"",
                             _ => "",
                         };
                         s += &format!("<td{class}>{}</td>", esc(c));
