@@ -39,6 +39,8 @@ struct Panel {
     series: Vec<Series>,
     /// Text shown in the panel when it has no data (why).
     empty_note: String,
+    /// Put the legend at the lower right (where it hides no data).
+    legend_lower_right: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -522,7 +524,11 @@ where
             .label_font(font(13))
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(180, 180, 180))
-            .position(SeriesLabelPosition::UpperLeft)
+            .position(if p.legend_lower_right {
+                SeriesLabelPosition::LowerRight
+            } else {
+                SeriesLabelPosition::UpperLeft
+            })
             .draw()
             .map_err(e)?;
     }
@@ -842,6 +848,7 @@ fn fig3(views: &[RunView], an: &Analysis, st: &Styler, p: &KineticParams) -> Fig
             theory_curve(|nu| kinetic::tan_theta(nu, &pt).ok(), lo_b, hi),
         ));
     }
+    b.legend_lower_right = true;
     a.empty_note = "no bulk data".into();
     b.empty_note = "no bulk data".into();
     FigSpec {
