@@ -421,19 +421,26 @@ fn check_fluid(views: &[RunView], set: &ReportSettings) -> Invariant {
         let rows = v.bulk_rows();
         match (bulk_of(v, "shear_rate"), v.pick("shear_rate", &rows)) {
             (Some((gm, ge)), Some(bins)) => {
-                let minbin = bins
-                    .iter()
-                    .copied()
-                    .filter(|x| x.is_finite())
-                    .fold(f64::INFINITY, f64::min);
+                // A plug is a stretch of bins with γ̇ ≈ 0 inside a sheared bulk: flag a bin whose
+                // γ̇ is below 0.2 × the bulk mean even at +2σ (noise alone never flags it).
+                let errs = v.pick_err("shear_rate", &rows);
+                let mut slow = None;
+                for (i, &x) in bins.iter().enumerate() {
+                    let e = errs
+                        .as_ref()
+                        .map_or(0.0, |e| if e[i].is_finite() { e[i] } else { 0.0 });
+                    if x.is_finite() && x + 2.0 * e < 0.2 * gm && slow.is_none_or(|(s, _)| x < s) {
+                        slow = Some((x, e));
+                    }
+                }
                 if !(gm > 2.0 * ge && gm > 0.0) {
                     why.push(format!("bulk γ̇ = {} ± {} not > 0 at 2σ", g(gm), g(ge)));
                 }
-                // A plug is a stretch of bins with γ̇ ≈ 0 inside a sheared bulk.
-                if minbin.is_finite() && minbin < 0.2 * gm {
+                if let Some((x, e)) = slow {
                     why.push(format!(
-                        "a bulk bin shears at {} < 0.2 × bulk mean {} (plug)",
-                        g(minbin),
+                        "a bulk bin shears at {} ± {} < 0.2 × bulk mean {} (plug)",
+                        g(x),
+                        g(e),
                         g(gm)
                     ));
                 }
