@@ -393,14 +393,8 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Theory { nu, t, e, json } => {
-            // TODO(report helper): print crate::theory::kinetic::cli_report(nu, t, e, json) once merged.
-            let _ = (nu, t, e, json);
-            Err(Failure {
-                code: 1,
-                msg:
-                    "`granstudy theory` is not available in this build yet (kinetic theory pending)"
-                        .into(),
-            })
+            print!("{}", crate::theory::kinetic::cli_report(nu, t, e, json)?);
+            Ok(())
         }
         Command::Slurm {
             manifest,

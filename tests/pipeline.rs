@@ -377,3 +377,69 @@ fn outputs_do_not_depend_on_the_number_of_jobs() {
         }
     }
 }
+
+#[test]
+fn smoke_study_end_to_end_with_report() {
+    // The whole pipeline as a user runs it: `granstudy run studies/smoke.toml`, report included.
+    let env = Env::new(&smoke_text());
+    let t0 = Instant::now();
+    let out = env.ok(&["run", "study.toml", "--plain"]);
+    let cold = t0.elapsed();
+    assert_eq!(counts(&out), (2, 2, 0), "{out}");
+    let dir = env.path().join("reports/smoke");
+    for f in [
+        "profiles.parquet",
+        "series.parquet",
+        "summary.json",
+        "report.md",
+        "report.html",
+    ] {
+        assert!(dir.join(f).is_file(), "missing {f}");
+    }
+    // Issue 3: the smoke study runs in < 1 min (here ~1 s in release on 2 cores).
+    assert!(
+        cold < Duration::from_secs(60),
+        "cold smoke run took {cold:?}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["study"], "smoke");
+    assert_eq!(summary["runs"].as_array().unwrap().len(), 2);
+    // Second run, report included: nothing computed, < 2 s.
+    let t0 = Instant::now();
+    let out = env.ok(&["run", "study.toml", "--plain"]);
+    let warm = t0.elapsed();
+    assert_eq!(counts(&out), (0, 0, 2), "{out}");
+    assert!(
+        warm < Duration::from_secs(2),
+        "cached re-run with report took {warm:?}"
+    );
+    // `report` from the cache alone, strict: everything is there.
+    std::fs::remove_dir_all(&dir).unwrap();
+    env.ok(&["report", "study.toml", "--strict"]);
+    assert!(dir.join("report.md").is_file());
+    // A new grid value not computed: strict report fails and names it; plain report names it too.
+    env.write_manifest(&smoke_text().replace("[22.0, 24.0]", "[22.0, 24.0, 26.0]"));
+    let o = env.run(&["report", "study.toml", "--strict"]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("theta_deg=26"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let out = env.ok(&["report", "study.toml"]);
+    assert!(
+        out.contains("missing") && out.contains("theta_deg=26"),
+        "{out}"
+    );
+}
+
+#[test]
+fn theory_subcommand_prints_the_kinetic_functions() {
+    let env = Env::new(&smoke_text());
+    let out = env.ok(&["theory", "--nu", "0.8", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["g0"].as_f64().unwrap() > 1.0);
+    let o = env.run(&["theory", "--nu", "1.5"]);
+    assert!(!o.status.success());
+}
