@@ -6,13 +6,14 @@
 //! the stored resolution, with block-average uncertainties, and is cached on its own key.
 //! [`steady`] judges steadiness from the time series.
 
+pub mod blocks;
 pub mod profile;
 pub mod sample;
 pub mod steady;
 
 pub use profile::{compute_profiles, ProfileContext, ProfileSettings, RunSummary};
 pub use sample::{SampleStore, Sampler, SamplerConfig};
-pub use steady::{steadiness, SteadyVerdict};
+pub use steady::{steadiness, steady_since, SteadyVerdict};
 
 /// Measurement errors.
 #[derive(Debug, thiserror::Error)]
@@ -23,4 +24,6 @@ pub enum MeasureError {
     NotEnoughData(String),
     #[error("stored sample data is inconsistent: {0}")]
     Corrupt(String),
+    #[error("invalid measurement setting: {0}")]
+    Config(String),
 }

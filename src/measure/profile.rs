@@ -1,4 +1,54 @@
-//! Depth profiles with block-average uncertainties, from stored sample sums. SKELETON.
+//! Depth profiles with block-average uncertainties, from stored sample sums.
+//!
+//! # Definitions (per bin of width Δy; A = L·Δy·n_samples; sums as stored by `sample.rs`)
+//! * `nu` = Σ area/A (exact disk area in the bin); `rho` = Σ m·(area fraction)/A.
+//! * `vx`, `vy` = Σ m c/Σ m (centres); `spin` ω = Σ I w/Σ I.
+//! * `T` = Σ m |c − v(y_i)|²/(2 Σ 1) with v_x(y) the bin's least-squares line in y (from the
+//!   stored Σ m u c_x, Σ m u, Σ m u²): the mean shear across the bin, which would add
+//!   γ̇²Δy²/24 to T, is removed; v_y is the bin mean. `T_rot` = Σ I (w − ω)²/Σ 1.
+//! * Stress, compressive positive: Π_αβ = [Σ m c′_α c′_β + Σ_c ℓ r_α f_β]/A (c′ about the bin
+//!   mean). `N` = Π_yy; `S` = −Π_yx, the x-momentum flux through y-planes with the sign flipped so
+//!   that S > 0 for flow along +x (down the slope) and, in steady flow, S/N → tan θ
+//!   (Π_yx = −sin θ × weight above). `N_xx` = Π_xx.
+//! * `dissipation` Γ = Σ P/A (half of each contact's power at each centre, see `sample.rs`).
+//! * `q_y` = [Σ ½ m|c − v|²(c_y − v_y) + Σ ½ I w²(c_y − v_y) + Σ_c ℓ ½ r_y f·(u_i + u_j)
+//!   − Σ_c ℓ r_y f·v(y)]/A: the total energy flux minus the work flux of the stress on the mean
+//!   translational flow (Π_yβ v_β). In the contact term v(y) is the bin's linear v_x line
+//!   integrated over the part of each branch inside the bin (the stored first moment Σ ℓ r_y f ū);
+//!   because each contact's weight is uniform along its branch, this equals the average over the
+//!   bin's planes of Π^c_yx(y₀) v_x(y₀) exactly for a linear v_x. With these definitions the steady
+//!   energy balance −∂_y q + S γ̇ − Γ = Π_yy ∂_y v_y (≈ 0) holds plane by plane (method of planes),
+//!   so the measured residual tests the measurement. Rotational energy is counted whole (½ I w²):
+//!   mean spin included, which the balance needs; it also means the couple flux ω·I⟨w′c′_y⟩
+//!   (small, zero on average for monodisperse contacts) is part of q_y.
+//! * `shear_rate` γ̇ = ∂_y v_x and `dq_dy` by central differences of the bin means,
+//!   (f_{b+1} − f_{b−1})/(2Δy), one-sided (f_{b+1} − f_b)/Δy at an end or next to an empty bin.
+//!   `half_vorticity` = −½ γ̇ (to compare with `spin`).
+//! * `load` = mass per unit length of the disks whose centres lie above the bin's planes, averaged
+//!   over the planes of the bin (exact from the stored first moment); `N_balance` =
+//!   N/(load g cos θ) and `S_balance` = S/(load g sin θ), both → 1 in steady flow (momentum balance);
+//!   `energy_residual` = −∂_y q + S γ̇ − Γ.
+//! * `psi6` = ⟨|ψ6|⟩ (centres); `coordination` = contacts per disk.
+//! * Derived (dimensionless, σ = m = g = 1): `N_over_T`, `S_over_sqrtT_gdot` = S/(√T γ̇),
+//!   `Sgdot_over_T32` = S γ̇/T^{3/2}, `T_over_gdot2`, `dq_over_Sgdot`, `T_rot_over_T`,
+//!   `inertial_number` I = γ̇σ/√(N/ρ_p) with ρ_p = Σ m/Σ disk area (4m/(πσ²) for the paper's
+//!   disks), `mu` = S/N.
+//!
+//! # Uncertainties
+//! Every column (raw or derived, including differences across bins), the surface height and the
+//! bulk means are functions of the summed block data; their errors are jackknife errors over
+//! groups of consecutive stored blocks: θ_(k) recomputed from all groups but k,
+//! σ² = (n−1)/n Σ (θ_(k) − θ̄)². For a plain mean this is the standard error of the block means;
+//! for ratios and differences it propagates correlations between numerator and denominator
+//! without linearising by hand. The stored blocks are merged into groups of at least 2 integrated
+//! correlation times of the series' ke and vx_mean (the longer of the two), keeping ≥ 4 groups;
+//! `RunSummary.block_tau` is the group length and `corr_tau` the measured time.
+use super::blocks::{group_ranges, integrated_autocorr, jackknife_err, mean};
+use super::sample::{
+    AREA, COUNT, CXX, CYX, CYX_U, CYY, DISS, FIELDS, INERTIA, IW, IWW, IWWCY, MASS, MASS_AREA,
+    MC2CY, MU, MUU, MXU, MXX, MXY, MYY, NCONTACT, NF, PSI6, PX, PY, QC,
+};
+use super::steady::steadiness;
 use super::{MeasureError, SampleStore};
 use crate::dem::SeriesSample;
 use crate::table::Table;
@@ -17,6 +67,22 @@ pub struct ProfileSettings {
     pub bulk_from_surface: f64,
     /// |ψ6| above which a bin counts as crystalline.
     pub psi6_crystal: f64,
+}
+
+impl Default for ProfileSettings {
+    /// Δy = 1σ, bottom layer y ≤ 10, bulk 15σ from the base and from the surface (the paper's
+    /// regions for H = 50), crystalline when ⟨|ψ6|⟩ > 0.7: a hexagonal crystal with thermal
+    /// displacements stays above ≈ 0.8 while a sheared dense disk liquid stays well below (see the
+    /// constructed states in tests/measure.rs and the flow test's measured bulk value).
+    fn default() -> Self {
+        ProfileSettings {
+            dy: 1.0,
+            bottom: 10.0,
+            bulk_from_base: 15.0,
+            bulk_from_surface: 15.0,
+            psi6_crystal: 0.7,
+        }
+    }
 }
 
 /// Physical context of the run (from its spec).
@@ -64,6 +130,296 @@ pub struct SteadyVerdictSummary {
     pub detail: String,
 }
 
+/// Measured profile columns, in output order (each is followed by `<name>_err` in the table).
+pub const COLUMNS: &[&str] = &[
+    "nu",
+    "rho",
+    "vx",
+    "vy",
+    "spin",
+    "shear_rate",
+    "half_vorticity",
+    "T",
+    "T_rot",
+    "S",
+    "N",
+    "N_xx",
+    "dissipation",
+    "q_y",
+    "dq_dy",
+    "psi6",
+    "coordination",
+    "load",
+    "N_balance",
+    "S_balance",
+    "energy_residual",
+    "N_over_T",
+    "S_over_sqrtT_gdot",
+    "Sgdot_over_T32",
+    "T_over_gdot2",
+    "dq_over_Sgdot",
+    "T_rot_over_T",
+    "inertial_number",
+    "mu",
+];
+
+fn col(name: &str) -> usize {
+    COLUMNS
+        .iter()
+        .position(|c| *c == name)
+        .expect("known column")
+}
+
+/// A span of at least this many σ of adjacent bins with |γ̇| < PLUG_GDOT_FRAC × the column-mean
+/// shear rate, or with ψ6 above threshold, between the bottom layer and `bulk_from_surface` below
+/// the surface, counts as a plug / crystalline layer.
+const PLUG_MIN_SPAN: f64 = 5.0;
+const PLUG_GDOT_FRAC: f64 = 0.1;
+
+/// Aggregate fine-slab sums (slab-major, NF per slab) into bins of `k` slabs, converting the
+/// position moments (Σ m u, Σ m u², Σ m u c_x, Σ ℓ r_y f ū) to the bin centre (exact).
+pub(crate) fn rebin(fine: &[f64], n_slabs: usize, k: usize, h: f64) -> Vec<f64> {
+    let n_bins = n_slabs.div_ceil(k);
+    let mut out = vec![0.0; n_bins * NF];
+    for s in 0..n_slabs {
+        let b = s / k;
+        let d = (s as f64 + 0.5) * h - (b as f64 + 0.5) * k as f64 * h;
+        let fs = &fine[s * NF..(s + 1) * NF];
+        let o = &mut out[b * NF..(b + 1) * NF];
+        for f in 0..NF {
+            o[f] += fs[f];
+        }
+        o[MU] += d * fs[MASS];
+        o[MUU] += 2.0 * d * fs[MU] + d * d * fs[MASS];
+        o[MXU] += d * fs[PX];
+        o[CYX_U] += d * fs[CYX];
+        o[super::sample::CYY_U] += d * fs[CYY];
+    }
+    out
+}
+
+/// Scalars needed by [`columns`].
+struct Norm {
+    n_samples: f64,
+    length: f64,
+    dy: f64,
+    cos: f64,
+    sin: f64,
+    rho_p: f64,
+}
+
+/// Central difference, one-sided at ends / next to non-finite values.
+fn derivative(f: &[f64], dy: f64) -> Vec<f64> {
+    let n = f.len();
+    (0..n)
+        .map(|b| {
+            let lo = (b > 0 && f[b - 1].is_finite()).then(|| f[b - 1]);
+            let hi = (b + 1 < n && f[b + 1].is_finite()).then(|| f[b + 1]);
+            match (lo, hi) {
+                (Some(l), Some(h)) => (h - l) / (2.0 * dy),
+                (None, Some(h)) => (h - f[b]) / dy,
+                (Some(l), None) => (f[b] - l) / dy,
+                (None, None) => f64::NAN,
+            }
+        })
+        .collect()
+}
+
+/// All profile columns from bin sums `bins` (n_bins × NF) over `norm.n_samples` samples.
+fn columns(bins: &[f64], norm: &Norm) -> Vec<Vec<f64>> {
+    let nb = bins.len() / NF;
+    let a = norm.length * norm.dy * norm.n_samples;
+    let mut c: Vec<Vec<f64>> = vec![vec![f64::NAN; nb]; COLUMNS.len()];
+    let div = |x: f64, y: f64| if y > 0.0 { x / y } else { f64::NAN };
+    // Mean-flow line per bin: (v0 at yref, slope), from the bin's own mass or the nearest bin
+    // with mass (above first, then below) for bins crossed only by branches.
+    let mut line: Vec<Option<(f64, f64, f64)>> = vec![None; nb];
+    for (b, l) in line.iter_mut().enumerate() {
+        let s = &bins[b * NF..(b + 1) * NF];
+        let m = s[MASS];
+        if m > 0.0 {
+            let yb = (b as f64 + 0.5) * norm.dy;
+            let (vx, ubar) = (s[PX] / m, s[MU] / m);
+            let suu = s[MUU] - s[MU] * s[MU] / m;
+            let sux = s[MXU] - s[MU] * s[PX] / m;
+            let g = if suu > 1e-12 * m * norm.dy * norm.dy {
+                sux / suu
+            } else {
+                0.0
+            };
+            *l = Some((vx, g, yb + ubar));
+        }
+    }
+    let load_above: Vec<f64> = {
+        let mut acc = 0.0;
+        let mut v = vec![0.0; nb];
+        for b in (0..nb).rev() {
+            v[b] = acc;
+            acc += bins[b * NF + MASS];
+        }
+        v
+    };
+    for b in 0..nb {
+        let s = &bins[b * NF..(b + 1) * NF];
+        let yb = (b as f64 + 0.5) * norm.dy;
+        let m = s[MASS];
+        let cnt = s[COUNT];
+        c[col("nu")][b] = s[AREA] / a;
+        c[col("rho")][b] = s[MASS_AREA] / a;
+        c[col("coordination")][b] = div(s[NCONTACT], cnt);
+        c[col("psi6")][b] = div(s[PSI6], cnt);
+        c[col("dissipation")][b] = s[DISS] / a;
+        c[col("load")][b] = (load_above[b] + (s[MU] + 0.5 * norm.dy * m) / norm.dy)
+            / (norm.length * norm.n_samples);
+        let (vx, vy) = (div(s[PX], m), div(s[PY], m));
+        c[col("vx")][b] = vx;
+        c[col("vy")][b] = vy;
+        c[col("spin")][b] = div(s[IW], s[INERTIA]);
+        let mut pk_xy = 0.0;
+        let mut pk_yy = 0.0;
+        let mut pk_xx = 0.0;
+        let mut qk = 0.0;
+        if m > 0.0 && cnt > 0.0 {
+            let ssx = s[MXX] - s[PX] * s[PX] / m;
+            let ssy = s[MYY] - s[PY] * s[PY] / m;
+            let suu = s[MUU] - s[MU] * s[MU] / m;
+            let sux = s[MXU] - s[MU] * s[PX] / m;
+            let resid_x = if suu > 1e-12 * m * norm.dy * norm.dy {
+                ssx - sux * sux / suu
+            } else {
+                ssx
+            };
+            c[col("T")][b] = (resid_x + ssy) / (2.0 * cnt);
+            let om = div(s[IW], s[INERTIA]);
+            c[col("T_rot")][b] = if s[INERTIA] > 0.0 {
+                (s[IWW] - s[IW] * om) / cnt
+            } else {
+                f64::NAN
+            };
+            pk_xy = s[MXY] - s[PX] * s[PY] / m;
+            pk_yy = ssy;
+            pk_xx = ssx;
+            // ½ Σ m |c − v|² (c_y − v_y), expanded in raw moments.
+            let v2 = vx * vx + vy * vy;
+            let mc2 = s[MXX] + s[MYY];
+            let trans = s[MC2CY] - vy * mc2 - 2.0 * (vx * s[MXY] + vy * s[MYY])
+                + 2.0 * vy * (vx * s[PX] + vy * s[PY])
+                + v2 * s[PY]
+                - v2 * vy * m;
+            let rot = s[IWWCY] - vy * s[IWW];
+            qk = 0.5 * (trans + rot);
+        }
+        c[col("S")][b] = -(pk_xy + s[CYX]) / a;
+        c[col("N")][b] = (pk_yy + s[CYY]) / a;
+        c[col("N_xx")][b] = (pk_xx + s[CXX]) / a;
+        // Contact energy flux minus mean-flow work along the branch parts in this bin.
+        let own = line[b];
+        let nearest = own.or_else(|| {
+            (b + 1..nb)
+                .find_map(|k| line[k])
+                .or_else(|| (0..b).rev().find_map(|k| line[k]))
+        });
+        let work = match nearest {
+            Some((v0, g, yref)) => {
+                s[CYX] * (v0 + g * (yb - yref))
+                    + g * s[CYX_U]
+                    + s[CYY] * if vy.is_finite() { vy } else { 0.0 }
+            }
+            None => f64::NAN,
+        };
+        c[col("q_y")][b] = (qk + s[QC] - work) / a;
+    }
+    let gdot = derivative(&c[col("vx")], norm.dy);
+    let dq = derivative(&c[col("q_y")], norm.dy);
+    for b in 0..nb {
+        let g = gdot[b];
+        let (s_, n_, t) = (c[col("S")][b], c[col("N")][b], c[col("T")][b]);
+        let load = c[col("load")][b];
+        c[col("shear_rate")][b] = g;
+        c[col("half_vorticity")][b] = -0.5 * g;
+        c[col("dq_dy")][b] = dq[b];
+        c[col("N_balance")][b] = n_ / (load * norm.cos);
+        c[col("S_balance")][b] = s_ / (load * norm.sin);
+        c[col("energy_residual")][b] = -dq[b] + s_ * g - c[col("dissipation")][b];
+        c[col("N_over_T")][b] = n_ / t;
+        c[col("S_over_sqrtT_gdot")][b] = s_ / (t.sqrt() * g);
+        c[col("Sgdot_over_T32")][b] = s_ * g / t.powf(1.5);
+        c[col("T_over_gdot2")][b] = t / (g * g);
+        c[col("dq_over_Sgdot")][b] = dq[b] / (s_ * g);
+        c[col("T_rot_over_T")][b] = c[col("T_rot")][b] / t;
+        c[col("inertial_number")][b] = g.abs() / (n_ / norm.rho_p).sqrt();
+        c[col("mu")][b] = s_ / n_;
+    }
+    // Non-finite where undefined (e.g. empty bins, γ̇ = 0): keep NaN, never ±inf.
+    for v in c.iter_mut().flatten() {
+        if !v.is_finite() {
+            *v = f64::NAN;
+        }
+    }
+    c
+}
+
+/// Surface height: where ν falls to half its bulk value, linearly interpolated between bin
+/// centres, scanning down from the top (the top-most crossing). The bulk value is the mean ν over
+/// the bulk region [bulk_from_base, h − bulk_from_surface] (or, for a shallow column,
+/// [bottom, h]; or all bins below h), iterated three times from the first guess
+/// h = (Σ ν Δy)/max ν.
+fn surface_height(nu: &[f64], dy: f64, st: &ProfileSettings) -> f64 {
+    let y = |b: usize| (b as f64 + 0.5) * dy;
+    let max = nu
+        .iter()
+        .cloned()
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
+    if max <= 0.0 {
+        return f64::NAN;
+    }
+    let total: f64 = nu.iter().filter(|v| v.is_finite()).sum::<f64>() * dy;
+    let mut h = total / max;
+    for _ in 0..3 {
+        let pick = |lo: f64, hi: f64| -> Vec<f64> {
+            (0..nu.len())
+                .filter(|&b| y(b) >= lo && y(b) <= hi)
+                .map(|b| nu[b])
+                .collect()
+        };
+        let mut sel = pick(st.bulk_from_base, h - st.bulk_from_surface);
+        if sel.is_empty() {
+            sel = pick(st.bottom, h);
+        }
+        if sel.is_empty() {
+            sel = pick(f64::NEG_INFINITY, h);
+        }
+        let half = 0.5 * mean(&sel);
+        if !half.is_finite() || half <= 0.0 {
+            return f64::NAN;
+        }
+        let Some(b) = (0..nu.len()).rev().find(|&b| nu[b] >= half) else {
+            return f64::NAN;
+        };
+        h = if b + 1 < nu.len() {
+            y(b) + (nu[b] - half) / (nu[b] - nu[b + 1]) * dy
+        } else {
+            y(b) + 0.5 * dy
+        };
+    }
+    h
+}
+
+/// Mean over `idx` of column values (NaN if any is NaN or idx empty).
+fn mean_over(v: &[f64], idx: &[usize]) -> f64 {
+    if idx.is_empty() {
+        return f64::NAN;
+    }
+    idx.iter().map(|&b| v[b]).sum::<f64>() / idx.len() as f64
+}
+
+/// Everything computed from one set of summed blocks.
+struct Estimate {
+    cols: Vec<Vec<f64>>,
+    surface: f64,
+}
+
 /// Profiles (one row per bin; contract columns of DESIGN.md with `_err`) and the run summary.
 pub fn compute_profiles(
     store: &SampleStore,
@@ -71,6 +427,366 @@ pub fn compute_profiles(
     ctx: &ProfileContext,
     settings: &ProfileSettings,
 ) -> Result<(Table, RunSummary), MeasureError> {
-    let _ = (store, series, ctx, settings);
-    todo!("measure owner")
+    let h = store.dy_fine;
+    let ratio = settings.dy / h;
+    let k = ratio.round();
+    if !(settings.dy.is_finite() && h > 0.0 && k >= 1.0 && (ratio - k).abs() <= 1e-9 * ratio) {
+        return Err(MeasureError::BinWidth {
+            dy: settings.dy,
+            fine: h,
+        });
+    }
+    let k = k as usize;
+    for (name, v) in [
+        ("bottom", settings.bottom),
+        ("bulk_from_base", settings.bulk_from_base),
+        ("bulk_from_surface", settings.bulk_from_surface),
+        ("psi6_crystal", settings.psi6_crystal),
+    ] {
+        if !v.is_finite() {
+            return Err(MeasureError::Config(format!("{name} = {v} must be finite")));
+        }
+    }
+    if !(ctx.theta_deg.is_finite() && ctx.theta_deg > 0.0 && ctx.theta_deg < 90.0) {
+        return Err(MeasureError::Config(format!(
+            "theta_deg = {} not in (0, 90)",
+            ctx.theta_deg
+        )));
+    }
+    if store.n_blocks < 2 {
+        return Err(MeasureError::NotEnoughData(format!(
+            "{} complete block(s) stored; block errors need at least 2",
+            store.n_blocks
+        )));
+    }
+    if !(store.length.is_finite() && store.length > 0.0) || store.samples_per_block == 0 {
+        return Err(MeasureError::Corrupt(format!(
+            "length = {}, samples_per_block = {}",
+            store.length, store.samples_per_block
+        )));
+    }
+    let ns = store.n_slabs;
+    let fields: Vec<&[f64]> = FIELDS
+        .iter()
+        .map(|f| match store.fields.get(*f) {
+            Some(v) if v.len() == store.n_blocks * ns => Ok(v.as_slice()),
+            Some(v) => Err(MeasureError::Corrupt(format!(
+                "field `{f}` has {} values, expected n_blocks·n_slabs = {}",
+                v.len(),
+                store.n_blocks * ns
+            ))),
+            None => Err(MeasureError::Corrupt(format!("field `{f}` missing"))),
+        })
+        .collect::<Result<_, _>>()?;
+
+    let mut notes: Vec<String> = Vec::new();
+    // Series restricted to the averaging window.
+    let block_tau = store.block_tau();
+    let (w0, w1) = (
+        store.t_first,
+        store.t_first + store.n_blocks as f64 * block_tau,
+    );
+    let eps = 0.5 * store.sample_dt;
+    let mut window: Vec<SeriesSample> = series
+        .iter()
+        .filter(|s| s.t >= w0 - eps && s.t < w1 - eps)
+        .copied()
+        .collect();
+    if window.len() < 8 && series.len() >= 8 {
+        notes.push(format!(
+            "series has {} samples inside the averaging window {w0}–{w1} τ; using all {}",
+            window.len(),
+            series.len()
+        ));
+        window = series.to_vec();
+    }
+    // Correlation time (integrated, of ke and vx_mean) and block grouping.
+    let corr_tau = if window.len() >= 8 {
+        let dt = (window[window.len() - 1].t - window[0].t) / (window.len() - 1) as f64;
+        let ke: Vec<f64> = window.iter().map(|s| s.ke).collect();
+        let vx: Vec<f64> = window.iter().map(|s| s.vx_mean).collect();
+        let t = integrated_autocorr(&ke).max(integrated_autocorr(&vx));
+        if t.is_finite() {
+            t * dt
+        } else {
+            0.0
+        }
+    } else {
+        notes
+            .push("no usable time series: correlation time not measured, blocks not merged".into());
+        f64::NAN
+    };
+    let nbk = store.n_blocks;
+    let want = if corr_tau.is_finite() {
+        (2.0 * corr_tau / block_tau).ceil().max(1.0)
+    } else {
+        1.0
+    };
+    let mut n_groups = ((nbk as f64 / want).floor() as usize).max(1);
+    let min_groups = nbk.min(4);
+    if n_groups < min_groups {
+        n_groups = min_groups;
+        notes.push(format!(
+            "blocks shorter than 2 correlation times ({corr_tau:.3} τ) even after merging to {n_groups} \
+             groups: errors are underestimated; average longer"
+        ));
+    }
+    let ranges = group_ranges(nbk, n_groups);
+    let group_tau = nbk as f64 / n_groups as f64 * block_tau;
+    if n_groups < nbk {
+        notes.push(format!(
+            "stored blocks of {block_tau} τ merged into {n_groups} groups of ≈{group_tau:.3} τ \
+             (≥ 2 × correlation time {corr_tau:.3} τ)"
+        ));
+    }
+
+    // Per-group fine sums (slab-major) and total.
+    let mut groups: Vec<Vec<f64>> = Vec::with_capacity(n_groups);
+    for r in &ranges {
+        let mut g = vec![0.0; ns * NF];
+        for b in r.clone() {
+            for (f, col) in fields.iter().enumerate() {
+                for s in 0..ns {
+                    g[s * NF + f] += col[b * ns + s];
+                }
+            }
+        }
+        groups.push(g);
+    }
+    let mut total = vec![0.0; ns * NF];
+    for g in &groups {
+        for (t, v) in total.iter_mut().zip(g) {
+            *t += v;
+        }
+    }
+    // Bins up to the highest one holding any disk area.
+    let n_bins_all = ns.div_ceil(k);
+    let top_slab = (0..ns).rev().find(|&s| total[s * NF + AREA] > 0.0);
+    let Some(top_slab) = top_slab else {
+        return Err(MeasureError::NotEnoughData(
+            "no disk area in any slab".into(),
+        ));
+    };
+    let n_bins = (top_slab / k + 1).min(n_bins_all);
+
+    let theta = ctx.theta_deg.to_radians();
+    let area_sum: f64 = (0..ns).map(|s| total[s * NF + AREA]).sum();
+    let massa_sum: f64 = (0..ns).map(|s| total[s * NF + MASS_AREA]).sum();
+    let rho_p = massa_sum / area_sum;
+    let spb = store.samples_per_block as f64;
+    let estimate = |sums: &[f64], n_blocks: usize| -> Estimate {
+        let bins = rebin(sums, ns, k, h);
+        let norm = Norm {
+            n_samples: n_blocks as f64 * spb,
+            length: store.length,
+            dy: settings.dy,
+            cos: theta.cos(),
+            sin: theta.sin(),
+            rho_p,
+        };
+        let mut cols = columns(&bins, &norm);
+        for c in cols.iter_mut() {
+            c.truncate(n_bins);
+        }
+        let surface = surface_height(&cols[col("nu")], settings.dy, settings);
+        Estimate { cols, surface }
+    };
+    let full = estimate(&total, nbk);
+    let reps: Vec<Estimate> = (0..n_groups)
+        .map(|g| {
+            let sums: Vec<f64> = total.iter().zip(&groups[g]).map(|(t, x)| t - x).collect();
+            estimate(&sums, nbk - ranges[g].len())
+        })
+        .collect();
+
+    // Errors.
+    let errs: Vec<Vec<f64>> = (0..COLUMNS.len())
+        .map(|c| {
+            (0..n_bins)
+                .map(|b| {
+                    let r: Vec<f64> = reps.iter().map(|e| e.cols[c][b]).collect();
+                    jackknife_err(&r)
+                })
+                .collect()
+        })
+        .collect();
+    let surface = full.surface;
+    let surface_err = jackknife_err(&reps.iter().map(|e| e.surface).collect::<Vec<_>>());
+
+    // Regions.
+    let y: Vec<f64> = (0..n_bins)
+        .map(|b| (b as f64 + 0.5) * settings.dy)
+        .collect();
+    let bulk_lo = settings.bulk_from_base;
+    let bulk_hi = surface - settings.bulk_from_surface;
+    let region: Vec<String> = y
+        .iter()
+        .map(|&yy| {
+            if yy <= settings.bottom {
+                "bottom"
+            } else if yy >= bulk_lo && yy <= bulk_hi {
+                "bulk"
+            } else if yy > surface {
+                "surface"
+            } else {
+                "other"
+            }
+            .to_string()
+        })
+        .collect();
+    let bulk_idx: Vec<usize> = (0..n_bins).filter(|&b| region[b] == "bulk").collect();
+    if bulk_idx.is_empty() {
+        notes.push(format!(
+            "empty bulk region [{bulk_lo}, {bulk_hi}] σ (surface {surface:.3} σ): no bulk means"
+        ));
+    }
+    let mut bulk = BTreeMap::new();
+    if !bulk_idx.is_empty() {
+        for (c, name) in COLUMNS.iter().enumerate() {
+            let v = mean_over(&full.cols[c], &bulk_idx);
+            let r: Vec<f64> = reps
+                .iter()
+                .map(|e| mean_over(&e.cols[c], &bulk_idx))
+                .collect();
+            bulk.insert(name.to_string(), (v, jackknife_err(&r)));
+        }
+        if let Some(&v) = bulk.get("mu") {
+            bulk.insert("S_over_N".into(), v);
+        }
+        // Energy balance closure relative to the production S γ̇ (ratio of bulk means).
+        let rel = |cols: &[Vec<f64>]| {
+            let res = mean_over(&cols[col("energy_residual")], &bulk_idx);
+            let prod: Vec<f64> = (0..n_bins)
+                .map(|b| cols[col("S")][b] * cols[col("shear_rate")][b])
+                .collect();
+            res / mean_over(&prod, &bulk_idx)
+        };
+        let r: Vec<f64> = reps.iter().map(|e| rel(&e.cols)).collect();
+        bulk.insert(
+            "energy_residual_over_Sgdot".into(),
+            (rel(&full.cols), jackknife_err(&r)),
+        );
+    }
+
+    // Crystal / plug detection between the bottom layer and bulk_from_surface below the surface.
+    let span_idx: Vec<usize> = (0..n_bins)
+        .filter(|&b| y[b] > settings.bottom && y[b] <= bulk_hi)
+        .collect();
+    let gcol = &full.cols[col("shear_rate")];
+    let vxc = &full.cols[col("vx")];
+    let vfin: Vec<f64> = vxc.iter().cloned().filter(|v| v.is_finite()).collect();
+    let gref = if vfin.is_empty() || surface.is_nan() || surface <= 0.0 {
+        f64::NAN
+    } else {
+        (vfin.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            - vfin.iter().cloned().fold(f64::INFINITY, f64::min))
+            / surface
+    };
+    let longest = |pred: &dyn Fn(usize) -> bool| -> f64 {
+        let (mut best, mut run) = (0usize, 0usize);
+        let mut prev: Option<usize> = None;
+        for &b in &span_idx {
+            if pred(b) {
+                run = if prev == Some(b.wrapping_sub(1)) {
+                    run + 1
+                } else {
+                    1
+                };
+                prev = Some(b);
+                best = best.max(run);
+            } else {
+                run = 0;
+                prev = None;
+            }
+        }
+        best as f64 * settings.dy
+    };
+    let psi = &full.cols[col("psi6")];
+    let crystal_span = longest(&|b| psi[b] > settings.psi6_crystal);
+    let plug_span = longest(&|b| gcol[b].abs() < PLUG_GDOT_FRAC * gref);
+    let bulk_psi = bulk.get("psi6").map_or(f64::NAN, |v| v.0);
+    let crystallized = bulk_psi > settings.psi6_crystal
+        || crystal_span >= PLUG_MIN_SPAN
+        || plug_span >= PLUG_MIN_SPAN;
+    notes.push(format!(
+        "order: bulk ⟨|ψ6|⟩ = {bulk_psi:.3} (threshold {}), longest span with ψ6 above it {crystal_span} σ, \
+         longest span with |γ̇| < {PLUG_GDOT_FRAC} × column mean {gref:.4} τ⁻¹: {plug_span} σ \
+         (plug/crystal when ≥ {PLUG_MIN_SPAN} σ)",
+        settings.psi6_crystal
+    ));
+
+    // Steadiness.
+    let sv = steadiness(&window);
+    let steady = SteadyVerdictSummary {
+        steady: sv.steady,
+        drift: sv.drift,
+        drift_err: sv.drift_err,
+        detail: sv.detail,
+    };
+
+    let mass_line: f64 = (0..n_bins_all)
+        .map(|b| {
+            (0..k)
+                .map(|j| b * k + j)
+                .filter(|&s| s < ns)
+                .map(|s| total[s * NF + MASS_AREA])
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / (nbk as f64 * spb * store.length);
+    let expected = store.total_mass / store.length;
+    let mass_ratio = mass_line / expected;
+    if store.n_clipped > 0 {
+        notes.push(format!(
+            "{} disk/contact samples fell outside the slab range",
+            store.n_clipped
+        ));
+    }
+
+    // Table.
+    let mut t = Table::new();
+    let push = |t: &mut Table, name: &str, v: Vec<f64>| {
+        t.push_f64(name, v)
+            .map_err(|e| MeasureError::Corrupt(e.to_string()))
+    };
+    push(&mut t, "y", y.clone())?;
+    t.push_str("region", region)
+        .map_err(|e| MeasureError::Corrupt(e.to_string()))?;
+    for (c, name) in COLUMNS.iter().enumerate() {
+        push(&mut t, name, full.cols[c].clone())?;
+        push(&mut t, &format!("{name}_err"), errs[c].clone())?;
+    }
+    let md = &mut t.metadata;
+    md.insert("profile.dy".into(), format!("{:?}", settings.dy));
+    md.insert("profile.dy_fine".into(), format!("{h:?}"));
+    md.insert("profile.block_tau".into(), format!("{group_tau:?}"));
+    md.insert("profile.corr_tau".into(), format!("{corr_tau:?}"));
+    md.insert("profile.n_groups".into(), n_groups.to_string());
+    md.insert(
+        "profile.error_method".into(),
+        "jackknife over groups of consecutive blocks (leave one group out)".into(),
+    );
+    md.insert(
+        "profile.units".into(),
+        "y σ; nu 1; rho m/σ²; vx,vy √(gσ); spin,shear_rate √(g/σ); T,T_rot m g σ; S,N,N_xx m g/σ; \
+         dissipation m g^{3/2} σ^{-3/2}; q_y m g^{3/2} σ^{-1/2}; load m/σ; derived columns dimensionless"
+            .into(),
+    );
+    md.insert("profile.notes".into(), notes.join("\n"));
+
+    let summary = RunSummary {
+        surface,
+        surface_err,
+        bulk_lo,
+        bulk_hi,
+        bottom_hi: settings.bottom,
+        steady,
+        crystallized,
+        block_tau: group_tau,
+        corr_tau,
+        n_blocks: n_groups,
+        bulk,
+        mass_ratio,
+    };
+    Ok((t, summary))
 }
