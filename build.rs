@@ -9,10 +9,7 @@ use std::path::Path;
 /// Files (or directories, recursively) whose content defines each stage.
 const STAGES: &[(&str, &[&str])] = &[
     // Simulation stage: the engine and the in-run sampler that writes the stored sums.
-    (
-        "SIM",
-        &["src/dem", "src/measure/sample.rs", "src/study/simulate.rs"],
-    ),
+    ("SIM", &["src/dem", "src/measure/sample.rs", "src/study/simulate.rs"]),
     // Profile stage: everything that turns stored sums into profiles.
     ("PROFILE", &["src/measure"]),
 ];

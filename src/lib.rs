@@ -2,13 +2,13 @@
 //! compared with the Jenkins–Richman kinetic theory (Mitarai & Nakanishi, PRL 94, 128001 (2005)).
 //!
 //! Data flow (one way): manifest → plan → simulate → measure → store → report.
-pub mod bench;
-pub mod cache;
-pub mod cli;
 pub mod dem;
 pub mod measure;
 pub mod report;
-pub mod store;
-pub mod study;
 pub mod table;
 pub mod theory;
+pub mod cache;
+pub mod cli;
+pub mod store;
+pub mod study;
+pub mod bench;

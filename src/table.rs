@@ -34,11 +34,7 @@ impl Column {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum TableError {
     #[error("column `{name}` has {got} rows, the table has {want}")]
-    Length {
-        name: String,
-        got: usize,
-        want: usize,
-    },
+    Length { name: String, got: usize, want: usize },
     #[error("column `{0}` appears twice")]
     Duplicate(String),
     #[error("tables to concatenate differ: {0}")]
@@ -69,10 +65,7 @@ impl Table {
         &self.names
     }
     pub fn columns(&self) -> impl Iterator<Item = (&str, &Column)> {
-        self.names
-            .iter()
-            .map(String::as_str)
-            .zip(self.columns.iter())
+        self.names.iter().map(String::as_str).zip(self.columns.iter())
     }
     /// Append a column; its length must match the table's (any length for the first column).
     pub fn push(&mut self, name: impl Into<String>, col: Column) -> Result<(), TableError> {
@@ -81,11 +74,7 @@ impl Table {
             return Err(TableError::Duplicate(name));
         }
         if !self.columns.is_empty() && col.len() != self.n_rows() {
-            return Err(TableError::Length {
-                name,
-                got: col.len(),
-                want: self.n_rows(),
-            });
+            return Err(TableError::Length { name, got: col.len(), want: self.n_rows() });
         }
         self.names.push(name);
         self.columns.push(col);
@@ -101,10 +90,7 @@ impl Table {
         self.push(name, Column::Str(v))
     }
     pub fn get(&self, name: &str) -> Option<&Column> {
-        self.names
-            .iter()
-            .position(|n| n == name)
-            .map(|i| &self.columns[i])
+        self.names.iter().position(|n| n == name).map(|i| &self.columns[i])
     }
     pub fn f64(&self, name: &str) -> Option<&[f64]> {
         match self.get(name)? {
@@ -127,10 +113,7 @@ impl Table {
     /// Prepend constant columns (e.g. the grid coordinates of a run) to every row.
     pub fn with_constant_columns(&self, consts: &[(&str, Column)]) -> Result<Table, TableError> {
         let n = self.n_rows();
-        let mut out = Table {
-            metadata: self.metadata.clone(),
-            ..Table::default()
-        };
+        let mut out = Table { metadata: self.metadata.clone(), ..Table::default() };
         for (name, c) in consts {
             let col = match c {
                 Column::F64(v) => Column::F64(vec![v[0]; n]),
@@ -150,10 +133,7 @@ impl Table {
         let Some(first) = tables.first() else {
             return Ok(Table::new());
         };
-        let mut out = Table {
-            metadata: first.metadata.clone(),
-            ..Table::default()
-        };
+        let mut out = Table { metadata: first.metadata.clone(), ..Table::default() };
         for (name, c) in first.columns() {
             out.names.push(name.to_string());
             out.columns.push(c.empty_like());
@@ -186,14 +166,8 @@ mod tests {
     fn push_checks_length_and_duplicates() {
         let mut t = Table::new();
         t.push_f64("y", vec![0.5, 1.5]).unwrap();
-        assert!(matches!(
-            t.push_f64("nu", vec![0.1]),
-            Err(TableError::Length { .. })
-        ));
-        assert!(matches!(
-            t.push_f64("y", vec![0.1, 0.2]),
-            Err(TableError::Duplicate(_))
-        ));
+        assert!(matches!(t.push_f64("nu", vec![0.1]), Err(TableError::Length { .. })));
+        assert!(matches!(t.push_f64("y", vec![0.1, 0.2]), Err(TableError::Duplicate(_))));
         assert_eq!(t.n_rows(), 2);
     }
 
@@ -201,9 +175,7 @@ mod tests {
     fn concat_and_constants() {
         let mut a = Table::new();
         a.push_f64("y", vec![0.5, 1.5]).unwrap();
-        let a = a
-            .with_constant_columns(&[("bc", Column::Str(vec!["BC1".into()]))])
-            .unwrap();
+        let a = a.with_constant_columns(&[("bc", Column::Str(vec!["BC1".into()]))]).unwrap();
         let b = a.clone();
         let c = Table::concat(&[a, b]).unwrap();
         assert_eq!(c.n_rows(), 4);

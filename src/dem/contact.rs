@@ -28,9 +28,8 @@ impl ContactLaw {
     }
     /// Normal restitution e = exp(−π γ_n / √(4 k_n/m_eff − γ_n²)) of a pair of effective mass m_eff.
     pub fn restitution(&self, m_eff: f64) -> f64 {
-        (-std::f64::consts::PI * self.gamma_n
-            / (4.0 * self.kn / m_eff - self.gamma_n.powi(2)).sqrt())
-        .exp()
+        (-std::f64::consts::PI * self.gamma_n / (4.0 * self.kn / m_eff - self.gamma_n.powi(2)).sqrt())
+            .exp()
     }
     /// Collision time t_c = π / √(k_n/m_eff − γ_n²/4).
     pub fn collision_time(&self, m_eff: f64) -> f64 {

@@ -96,12 +96,7 @@ pub struct Controls {
 
 impl Default for Controls {
     fn default() -> Self {
-        Controls {
-            dt: 1e-4,
-            skin: 0.3,
-            min_steps_per_collision: 20.0,
-            max_overlap: 0.1,
-        }
+        Controls { dt: 1e-4, skin: 0.3, min_steps_per_collision: 20.0, max_overlap: 0.1 }
     }
 }
 

@@ -19,11 +19,7 @@ pub struct ReportSettings {
 
 impl Default for ReportSettings {
     fn default() -> Self {
-        ReportSettings {
-            density_tol: 0.005,
-            dq_ratio_max: 0.1,
-            stress_ratio_tol: 0.02,
-        }
+        ReportSettings { density_tol: 0.005, dq_ratio_max: 0.1, stress_ratio_tol: 0.02 }
     }
 }
 
@@ -79,10 +75,7 @@ pub struct Invariant {
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
     #[error("writing {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    Io { path: String, source: std::io::Error },
     #[error("drawing {figure}: {msg}")]
     Figure { figure: String, msg: String },
 }
