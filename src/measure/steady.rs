@@ -61,7 +61,15 @@ pub fn steadiness(series: &[SeriesSample]) -> SteadyVerdict {
     let (dv, ev, lv) = half_drift(&vx);
     let ok = |d: f64, e: f64| d.is_finite() && (d.abs() <= 3.0 * e || d.abs() <= DRIFT_FLOOR);
     let steady = ok(dk, ek) && ok(dv, ev);
-    let z = |d: f64, e: f64| if e > 0.0 { d.abs() / e } else { f64::INFINITY };
+    let z = |d: f64, e: f64| {
+        if e > 0.0 {
+            d.abs() / e
+        } else if d == 0.0 {
+            0.0
+        } else {
+            f64::INFINITY
+        }
+    };
     let (drift, drift_err) = if z(dk, ek) >= z(dv, ev) {
         (dk, ek)
     } else {
