@@ -668,3 +668,86 @@ fn steadiness_flags_drift_not_noise() {
     assert!(t0 >= 100.0 - 1e-9, "{t0}");
     assert!(steady_since(&mixed[..2500], 100.0).is_none());
 }
+
+#[test]
+fn kinetic_moments_match_brute_force() {
+    // Random velocities with a mean shear, no contacts. Every kinetic column of each unit bin
+    // against a direct per-particle computation (centre attribution): T about the bin's
+    // least-squares line v_x = α + β y; S, N, q_y about the bin mean.
+    let l = 10.0;
+    let (sc, p, _) = random_frame(21, 400, l, 10.0, true);
+    let st = store_of(&sc, &p, &[], 2, 0.25);
+    let (t, _) = compute_profiles(&st, &[], &ctx(l, p.len()), &settings(1.0)).unwrap();
+    let nb = colv(&t, "y").len();
+    for b in 0..nb {
+        let idx: Vec<usize> = (0..p.len())
+            .filter(|&k| p.y[k].floor() as usize == b)
+            .collect();
+        if idx.len() < 3 {
+            continue;
+        }
+        let n = idx.len() as f64;
+        let mean = |f: &dyn Fn(usize) -> f64| idx.iter().map(|&k| f(k)).sum::<f64>() / n;
+        let (vx, vy, ym) = (mean(&|k| p.vx[k]), mean(&|k| p.vy[k]), mean(&|k| p.y[k]));
+        let beta = mean(&|k| (p.y[k] - ym) * (p.vx[k] - vx)) / mean(&|k| (p.y[k] - ym).powi(2));
+        let tt =
+            0.5 * mean(&|k| (p.vx[k] - vx - beta * (p.y[k] - ym)).powi(2) + (p.vy[k] - vy).powi(2));
+        let a = l * 1.0;
+        let s = -n * mean(&|k| (p.vx[k] - vx) * (p.vy[k] - vy)) / a;
+        let nn = n * mean(&|k| (p.vy[k] - vy).powi(2)) / a;
+        let q = n * mean(&|k| {
+            let c2 = (p.vx[k] - vx).powi(2) + (p.vy[k] - vy).powi(2);
+            0.5 * (c2 + 0.1 * p.omega[k].powi(2)) * (p.vy[k] - vy)
+        }) / a;
+        let w = mean(&|k| p.omega[k]);
+        let trot = 0.1 * mean(&|k| (p.omega[k] - w).powi(2));
+        let chk = |name: &str, want: f64| {
+            let got = colv(&t, name)[b];
+            assert!(
+                (got - want).abs() < 1e-10 * want.abs().max(1.0),
+                "{name} bin {b}: {got} vs {want}"
+            );
+        };
+        chk("vx", vx);
+        chk("vy", vy);
+        chk("T", tt);
+        chk("S", s);
+        chk("N", nn);
+        chk("q_y", q);
+        chk("spin", w);
+        chk("T_rot", trot);
+    }
+}
+
+#[test]
+fn slabs_grow_between_frames() {
+    // A disk thrown high in a later block: every block is padded to the largest slab count, and
+    // each block keeps all the mass.
+    let sc = scene(5.0, vec![]);
+    let mut s = Sampler::new(
+        SamplerConfig {
+            dy_fine: 0.25,
+            samples_per_block: 2,
+        },
+        0.05,
+    );
+    for k in 0..6 {
+        let p = particles(&[(1.0, 1.0), (2.0, 1.5 + 3.0 * k as f64)]);
+        s.record(&Frame {
+            t: k as f64 * 0.05,
+            step: k,
+            scene: &sc,
+            particles: &p,
+            contacts: &[],
+        });
+    }
+    let st = s.finish();
+    assert_eq!(st.n_blocks, 3);
+    // Top edge of the highest disk at 16.5 + 0.5 = 17: slabs 0..=68.
+    assert_eq!(st.n_slabs, (17.0f64 / 0.25).floor() as usize + 1);
+    let mass = st.field("mass_area").unwrap();
+    for b in 0..3 {
+        let m: f64 = mass[b * st.n_slabs..(b + 1) * st.n_slabs].iter().sum();
+        assert!((m - 4.0).abs() < TOL, "block {b}: {m}");
+    }
+}
