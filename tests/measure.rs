@@ -331,10 +331,10 @@ fn collisional_energy_flux_exact() {
     let st = store_of(&sc, &p, &c, 2, 0.25);
     let (t, _) = compute_profiles(&st, &[], &ctx(l, p.len()), &settings(1.0)).unwrap();
     // Contact point velocity u = c + ω ẑ × (x_c − x_centre); x_c on the line of centres at
-    // distance R − δ/2 from each centre.
+    // distance R from each centre (the engine's lever arm).
     let d = (r[0] * r[0] + r[1] * r[1]).sqrt();
     let nrm = [r[0] / d, r[1] / d];
-    let arm = 0.5 - 0.02 / 2.0;
+    let arm = 0.5;
     let cross = |w: f64, v: [f64; 2]| [-w * v[1], w * v[0]];
     let ui = {
         let a = [-arm * nrm[0], -arm * nrm[1]];

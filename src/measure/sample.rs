@@ -30,9 +30,11 @@
 //! From [`ContactView`]: r = branch = x_i − x_j (for a base partner, from the base disk's centre),
 //! f = force on i from j. Compressive stress Π_αβ = [Σ m c′_α c′_β + Σ_c r_α f_β]/A (Irving–Kirkwood
 //! with the sign flipped so that pressure is positive); contact pairs are counted once.
-//! Contact-point velocities: a_i = −(R_i − δ/2) n is the vector from i's centre to the contact point
-//! (n points from j to i), a_j = +(R_j − δ/2) n, u = c + w ẑ × a with ẑ × (a_x, a_y) = (−a_y, a_x);
-//! a base disk has u_j = 0.
+//! Contact-point velocities: a_i = −R_i n is the lever arm from i's centre to the contact point
+//! (n points from j to i), a_j = +R_j n, u = c + w ẑ × a with ẑ × (a_x, a_y) = (−a_y, a_x); a base
+//! disk has u_j = 0. The lever arm R (not R − δ/2) is the engine's: its torque on i is a_i × f
+//! = −R_i F_t and its tangential slip velocity is (u_i − u_j)·t, so f·(u_i − u_j) is exactly the
+//! power the contact gives to the pair and the ½P-at-each-centre bookkeeping closes.
 use crate::dem::{ContactView, Frame};
 use crate::table::{Column, Table};
 use std::collections::BTreeMap;
@@ -537,7 +539,7 @@ impl Sampler {
         let yi = p.y[i];
         let yj = yi - r[1];
         // Contact-point velocities (module doc for signs).
-        let ai = -(p.radius[i] - 0.5 * c.overlap);
+        let ai = -p.radius[i];
         let ui = [
             p.vx[i] - p.omega[i] * ai * n[1],
             p.vy[i] + p.omega[i] * ai * n[0],
@@ -545,7 +547,7 @@ impl Sampler {
         let uj = if c.base {
             [0.0, 0.0]
         } else if j < p.len() {
-            let aj = p.radius[j] - 0.5 * c.overlap;
+            let aj = p.radius[j];
             [
                 p.vx[j] - p.omega[j] * aj * n[1],
                 p.vy[j] + p.omega[j] * aj * n[0],
