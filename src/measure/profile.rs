@@ -724,17 +724,39 @@ pub fn compute_profiles(
         detail: sv.detail,
     };
 
-    let mass_line: f64 = (0..n_bins_all)
-        .map(|b| {
-            (0..k)
-                .map(|j| b * k + j)
-                .filter(|&s| s < ns)
-                .map(|s| total[s * NF + MASS_AREA])
-                .sum::<f64>()
-        })
+    // Mass per unit length from the output ρ column (checks normalisation and that no populated
+    // bin was dropped).
+    let mass_line: f64 = full.cols[col("rho")]
+        .iter()
+        .filter(|v| v.is_finite())
         .sum::<f64>()
-        / (nbk as f64 * spb * store.length);
+        * settings.dy;
     let expected = store.total_mass / store.length;
+    // Global power balance: total dissipation over the work of gravity, Σ P / Σ m g·c; 1 in
+    // steady flow (the energy of the whole column is constant), above 1 while it decelerates.
+    // A check of the engine's per-contact `power` independent of any binning.
+    let gx = theta.sin();
+    let gy = -theta.cos();
+    let power_ratio = |sums: &[f64]| {
+        let (mut d, mut w) = (0.0, 0.0);
+        for s in 0..ns {
+            d += sums[s * NF + DISS];
+            w += gx * sums[s * NF + PX] + gy * sums[s * NF + PY];
+        }
+        d / w
+    };
+    let pr = power_ratio(&total);
+    let pr_reps: Vec<f64> = (0..n_groups)
+        .map(|g| {
+            let sums: Vec<f64> = total.iter().zip(&groups[g]).map(|(t, x)| t - x).collect();
+            power_ratio(&sums)
+        })
+        .collect();
+    let pr_err = jackknife_err(&pr_reps);
+    bulk.insert("dissipation_over_gravity_work".into(), (pr, pr_err));
+    notes.push(format!(
+        "global power balance: total dissipation / work of gravity = {pr:.5} ± {pr_err:.5}"
+    ));
     let mass_ratio = mass_line / expected;
     if store.n_clipped > 0 {
         notes.push(format!(

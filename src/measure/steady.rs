@@ -4,7 +4,9 @@
 //! `ke` and the mean velocity `vx_mean`, within the noise: |Δ| ≤ 3 σ_Δ, where σ_Δ combines the
 //! block-average standard errors of the two half-means (blocks of ≥ 2 integrated correlation
 //! times, at least 5 per half). A drift below [`DRIFT_FLOOR`] (relative) is accepted even when the
-//! noise is smaller still: far below the precision of every profile check downstream.
+//! noise is smaller still: far below the precision of every profile check downstream. A drift
+//! above [`DRIFT_MAX`] is never steady, however noisy the series (a noisy window must not pass a
+//! 10 % change of the kinetic energy as "within the noise").
 use super::blocks::{block_error, integrated_autocorr};
 use crate::dem::SeriesSample;
 
@@ -20,6 +22,9 @@ pub struct SteadyVerdict {
 
 /// Relative drift between halves always accepted as steady (0.5 %).
 pub const DRIFT_FLOOR: f64 = 0.005;
+
+/// Relative drift between halves never accepted as steady (5 %).
+pub const DRIFT_MAX: f64 = 0.05;
 
 /// Samples needed for a verdict (fewer: not steady, "not enough samples").
 const MIN_SAMPLES: usize = 20;
@@ -59,7 +64,9 @@ pub fn steadiness(series: &[SeriesSample]) -> SteadyVerdict {
     let vx: Vec<f64> = series.iter().map(|s| s.vx_mean).collect();
     let (dk, ek, lk) = half_drift(&ke);
     let (dv, ev, lv) = half_drift(&vx);
-    let ok = |d: f64, e: f64| d.is_finite() && (d.abs() <= 3.0 * e || d.abs() <= DRIFT_FLOOR);
+    let ok = |d: f64, e: f64| {
+        d.is_finite() && (d.abs() <= 3.0 * e || d.abs() <= DRIFT_FLOOR) && d.abs() <= DRIFT_MAX
+    };
     let steady = ok(dk, ek) && ok(dv, ev);
     let z = |d: f64, e: f64| {
         if e > 0.0 {
@@ -83,7 +90,7 @@ pub fn steadiness(series: &[SeriesSample]) -> SteadyVerdict {
         detail: format!(
             "window {t0:.3}–{t1:.3} τ, {} samples: second-minus-first-half relative drift \
              ke {dk:+.4} ± {ek:.4} (blocks of {lk} samples), vx_mean {dv:+.4} ± {ev:.4} (blocks of {lv}); \
-             steady when |drift| ≤ 3σ or ≤ {DRIFT_FLOOR}",
+             steady when |drift| ≤ max(3σ, {DRIFT_FLOOR}) and ≤ {DRIFT_MAX}",
             series.len()
         ),
     }
