@@ -46,7 +46,7 @@
 use super::blocks::{group_ranges, integrated_autocorr, jackknife_err, mean};
 use super::sample::{
     AREA, COUNT, CXX, CYX, CYX_U, CYY, DISS, FIELDS, INERTIA, IW, IWW, IWWCY, MASS, MASS_AREA,
-    MC2CY, MU, MUU, MXU, MXX, MXY, MYY, NCONTACT, NF, PSI6, PX, PY, QC,
+    MC2CY, MU, MUU, MXU, MXX, MXY, MYY, NCONTACT, NF, PSI6, PX, PY, QC, WDISS,
 };
 use super::steady::steadiness;
 use super::{MeasureError, SampleStore};
@@ -145,6 +145,7 @@ pub const COLUMNS: &[&str] = &[
     "N",
     "N_xx",
     "dissipation",
+    "dissipation_work",
     "q_y",
     "dq_dy",
     "psi6",
@@ -153,6 +154,7 @@ pub const COLUMNS: &[&str] = &[
     "N_balance",
     "S_balance",
     "energy_residual",
+    "energy_residual_work",
     "N_over_T",
     "S_over_sqrtT_gdot",
     "Sgdot_over_T32",
@@ -269,6 +271,7 @@ fn columns(bins: &[f64], norm: &Norm) -> Vec<Vec<f64>> {
         c[col("coordination")][b] = div(s[NCONTACT], cnt);
         c[col("psi6")][b] = div(s[PSI6], cnt);
         c[col("dissipation")][b] = s[DISS] / a;
+        c[col("dissipation_work")][b] = s[WDISS] / a;
         c[col("load")][b] = (load_above[b] + (s[MU] + 0.5 * norm.dy * m) / norm.dy)
             / (norm.length * norm.n_samples);
         let (vx, vy) = (div(s[PX], m), div(s[PY], m));
@@ -341,6 +344,7 @@ fn columns(bins: &[f64], norm: &Norm) -> Vec<Vec<f64>> {
         c[col("N_balance")][b] = n_ / (load * norm.cos);
         c[col("S_balance")][b] = s_ / (load * norm.sin);
         c[col("energy_residual")][b] = -dq[b] + s_ * g - c[col("dissipation")][b];
+        c[col("energy_residual_work")][b] = -dq[b] + s_ * g - c[col("dissipation_work")][b];
         c[col("N_over_T")][b] = n_ / t;
         c[col("S_over_sqrtT_gdot")][b] = s_ / (t.sqrt() * g);
         c[col("Sgdot_over_T32")][b] = s_ * g / t.powf(1.5);
@@ -654,18 +658,20 @@ pub fn compute_profiles(
             bulk.insert("S_over_N".into(), v);
         }
         // Energy balance closure relative to the production S γ̇ (ratio of bulk means).
-        let rel = |cols: &[Vec<f64>]| {
-            let res = mean_over(&cols[col("energy_residual")], &bulk_idx);
+        let rel = |cols: &[Vec<f64>], res: &str| {
+            let res = mean_over(&cols[col(res)], &bulk_idx);
             let prod: Vec<f64> = (0..n_bins)
                 .map(|b| cols[col("S")][b] * cols[col("shear_rate")][b])
                 .collect();
             res / mean_over(&prod, &bulk_idx)
         };
-        let r: Vec<f64> = reps.iter().map(|e| rel(&e.cols)).collect();
-        bulk.insert(
-            "energy_residual_over_Sgdot".into(),
-            (rel(&full.cols), jackknife_err(&r)),
-        );
+        for (key, res) in [
+            ("energy_residual_over_Sgdot", "energy_residual"),
+            ("energy_residual_work_over_Sgdot", "energy_residual_work"),
+        ] {
+            let r: Vec<f64> = reps.iter().map(|e| rel(&e.cols, res)).collect();
+            bulk.insert(key.into(), (rel(&full.cols, res), jackknife_err(&r)));
+        }
     }
 
     // Crystal / plug detection between the bottom layer and bulk_from_surface below the surface.
@@ -737,26 +743,31 @@ pub fn compute_profiles(
     // A check of the engine's per-contact `power` independent of any binning.
     let gx = theta.sin();
     let gy = -theta.cos();
-    let power_ratio = |sums: &[f64]| {
+    let power_ratio = |sums: &[f64], field: usize| {
         let (mut d, mut w) = (0.0, 0.0);
         for s in 0..ns {
-            d += sums[s * NF + DISS];
+            d += sums[s * NF + field];
             w += gx * sums[s * NF + PX] + gy * sums[s * NF + PY];
         }
         d / w
     };
-    let pr = power_ratio(&total);
-    let pr_reps: Vec<f64> = (0..n_groups)
-        .map(|g| {
-            let sums: Vec<f64> = total.iter().zip(&groups[g]).map(|(t, x)| t - x).collect();
-            power_ratio(&sums)
-        })
-        .collect();
-    let pr_err = jackknife_err(&pr_reps);
-    bulk.insert("dissipation_over_gravity_work".into(), (pr, pr_err));
-    notes.push(format!(
-        "global power balance: total dissipation / work of gravity = {pr:.5} ± {pr_err:.5}"
-    ));
+    for (name, field) in [
+        ("dissipation_over_gravity_work", DISS),
+        ("dissipation_work_over_gravity_work", WDISS),
+    ] {
+        let pr = power_ratio(&total, field);
+        let pr_reps: Vec<f64> = (0..n_groups)
+            .map(|g| {
+                let sums: Vec<f64> = total.iter().zip(&groups[g]).map(|(t, x)| t - x).collect();
+                power_ratio(&sums, field)
+            })
+            .collect();
+        let pr_err = jackknife_err(&pr_reps);
+        bulk.insert(name.into(), (pr, pr_err));
+        notes.push(format!(
+            "global power balance: {name} = {pr:.5} ± {pr_err:.5}"
+        ));
+    }
     let mass_ratio = mass_line / expected;
     if store.n_clipped > 0 {
         notes.push(format!(

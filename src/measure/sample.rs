@@ -121,6 +121,7 @@ pub const FIELDS: &[&str] = &[
     "qc",        // Σ ℓ ½ r_y f·(u_i + u_j)  (collisional energy flux, total)
     "diss",      // Σ P/2 at each of the two centres (base disk centre for base contacts)
     "ncontact",  // Σ contacts of each flowing disk, at its centre (coordination Z = ncontact/count)
+    "wdiss",     // Σ ½(−f·(u_i − u_j)) at each of the two centres (work-based dissipation)
 ];
 
 /// Index of a field in [`FIELDS`].
@@ -128,7 +129,7 @@ pub(crate) fn field_index(name: &str) -> Option<usize> {
     FIELDS.iter().position(|f| *f == name)
 }
 
-pub(crate) const NF: usize = 27;
+pub(crate) const NF: usize = 28;
 const _: () = assert!(FIELDS.len() == NF);
 
 // Field indices (must match FIELDS).
@@ -159,6 +160,7 @@ pub(crate) const CYY_U: usize = 23;
 pub(crate) const QC: usize = 24;
 pub(crate) const DISS: usize = 25;
 pub(crate) const NCONTACT: usize = 26;
+pub(crate) const WDISS: usize = 27;
 
 /// Hard cap on the number of slabs (a disk thrown absurdly high is lumped into the top slab and
 /// counted in `n_clipped`, rather than allocating without bound).
@@ -556,12 +558,20 @@ impl Sampler {
             return;
         };
         let flux = 0.5 * r[1] * (f[0] * (ui[0] + uj[0]) + f[1] * (ui[1] + uj[1]));
+        // Work-based dissipation: the power the contact takes from the pair, −f·(u_i − u_j). Its
+        // instantaneous value includes elastic storage (either sign), but its time average is
+        // the energy actually dissipated by the integrated trajectory (springs start and end
+        // relaxed; energy dropped when the history is reset counts as dissipated), exactly the
+        // quantity that closes the energy balance with the flux above.
+        let wd = -(f[0] * (ui[0] - uj[0]) + f[1] * (ui[1] - uj[1]));
         // Dissipation and contact count: half at each centre.
         let ki = self.slab_of(yi, false);
         let kj = self.slab_of(yj, !c.base);
         self.ensure(ki.max(kj));
         self.add(ki, DISS, 0.5 * c.power);
         self.add(kj, DISS, 0.5 * c.power);
+        self.add(ki, WDISS, 0.5 * wd);
+        self.add(kj, WDISS, 0.5 * wd);
         self.add(ki, NCONTACT, 1.0);
         if !c.base {
             self.add(kj, NCONTACT, 1.0);
