@@ -597,7 +597,7 @@ fn psi6_on_constructed_states() {
         .collect();
     assert!(psi6_of(&sq, l).abs() < TOL);
     // Hexagonal lattice with random displacements of rms 0.05σ per component (a hot crystal) stays
-    // above the default threshold 0.7; a disordered state is far below it.
+    // above the default threshold 0.75; a disordered state is far below it.
     let mut r = Lcg(11);
     let hot: Vec<(f64, f64)> = hex
         .iter()

@@ -226,6 +226,7 @@ fn check_balances(t: &Table, s: &RunSummary, series: &[SeriesSample], theta: f64
     let bulk = |k: &str| s.bulk.get(k).copied().unwrap_or_else(|| panic!("bulk {k}"));
     eprintln!("{s:#?}");
     eprintln!("{}", t.metadata["profile.notes"]);
+    eprintln!("blocking: {}", t.metadata["profile.blocking"]);
     let (nb, nbe) = bulk("N_balance");
     let (sb, sbe) = bulk("S_balance");
     let (mu, mue) = bulk("S_over_N");

@@ -71,16 +71,17 @@ pub struct ProfileSettings {
 
 impl Default for ProfileSettings {
     /// Δy = 1σ, bottom layer y ≤ 10, bulk 15σ from the base and from the surface (the paper's
-    /// regions for H = 50), crystalline when ⟨|ψ6|⟩ > 0.7: a hexagonal crystal with thermal
-    /// displacements stays above ≈ 0.8 while a sheared dense disk liquid stays well below (see the
-    /// constructed states in tests/measure.rs and the flow test's measured bulk value).
+    /// regions for H = 50), crystalline when ⟨|ψ6|⟩ > 0.75, midway between the measured values
+    /// of the two states: a hexagonal lattice with rms displacements 0.05σ gives 0.92
+    /// (tests/measure.rs), the sheared dense flow at θ = 22° (ν ≈ 0.75, H = 20 and 50) gives
+    /// 0.60–0.62 in the bulk (tests/measure_flow.rs).
     fn default() -> Self {
         ProfileSettings {
             dy: 1.0,
             bottom: 10.0,
             bulk_from_base: 15.0,
             bulk_from_surface: 15.0,
-            psi6_crystal: 0.7,
+            psi6_crystal: 0.75,
         }
     }
 }
@@ -116,6 +117,11 @@ pub struct RunSummary {
     /// Bulk averages (value, uncertainty) of profile columns and derived ratios, by column name
     /// (at least: nu, T_over_gdot2, dq_over_Sgdot, T_rot_over_T, S_over_N, psi6, shear_rate, T,
     /// N_over_T, S_over_sqrtT_gdot, Sgdot_over_T32, inertial_number, mu).
+    /// Measurement adds: every profile column (mean over the bulk bins), `S_over_N` (= mu),
+    /// `energy_residual_over_Sgdot` and `energy_residual_work_over_Sgdot` (bulk mean of
+    /// −∂q + Sγ̇ − Γ over bulk mean of Sγ̇, with the engine's and the work-based Γ), and the global
+    /// `dissipation_over_gravity_work`, `dissipation_work_over_gravity_work` (whole column:
+    /// Σ Γ / Σ m g·c, 1 in steady flow).
     pub bulk: BTreeMap<String, (f64, f64)>,
     /// Mass per unit length measured / expected (N m / L).
     pub mass_ratio: f64,
@@ -425,6 +431,14 @@ struct Estimate {
 }
 
 /// Profiles (one row per bin; contract columns of DESIGN.md with `_err`) and the run summary.
+///
+/// Rows: bins of width `settings.dy` from y = 0 up to the highest bin holding disk area; columns
+/// `y`, `region`, then every name of [`COLUMNS`] followed by `<name>_err`. Table metadata:
+/// `profile.dy`, `profile.dy_fine`, `profile.block_tau` (group length used for errors),
+/// `profile.corr_tau`, `profile.n_groups`, `profile.blocking` (error of the bulk T and S against
+/// group length), `profile.error_method`, `profile.units`, `profile.notes` (merging, order and
+/// power-balance diagnostics). `series` may be the whole run's series: the part inside the
+/// averaging window (from the store's `t_first`) is used.
 pub fn compute_profiles(
     store: &SampleStore,
     series: &[SeriesSample],
@@ -545,18 +559,23 @@ pub fn compute_profiles(
     }
 
     // Per-group fine sums (slab-major) and total.
-    let mut groups: Vec<Vec<f64>> = Vec::with_capacity(n_groups);
-    for r in &ranges {
-        let mut g = vec![0.0; ns * NF];
-        for b in r.clone() {
-            for (f, col) in fields.iter().enumerate() {
-                for s in 0..ns {
-                    g[s * NF + f] += col[b * ns + s];
+    let sum_groups = |ranges: &[std::ops::Range<usize>]| -> Vec<Vec<f64>> {
+        ranges
+            .iter()
+            .map(|r| {
+                let mut g = vec![0.0; ns * NF];
+                for b in r.clone() {
+                    for (f, col) in fields.iter().enumerate() {
+                        for s in 0..ns {
+                            g[s * NF + f] += col[b * ns + s];
+                        }
+                    }
                 }
-            }
-        }
-        groups.push(g);
-    }
+                g
+            })
+            .collect()
+    };
+    let groups = sum_groups(&ranges);
     let mut total = vec![0.0; ns * NF];
     for g in &groups {
         for (t, v) in total.iter_mut().zip(g) {
@@ -639,10 +658,37 @@ pub fn compute_profiles(
         })
         .collect();
     let bulk_idx: Vec<usize> = (0..n_bins).filter(|&b| region[b] == "bulk").collect();
+    let mut blocking = String::new();
     if bulk_idx.is_empty() {
         notes.push(format!(
             "empty bulk region [{bulk_lo}, {bulk_hi}] σ (surface {surface:.3} σ): no bulk means"
         ));
+    }
+    // Blocking check: jackknife errors of the bulk means of T and S for groups of 1, 2, 4, …
+    // stored blocks (while ≥ 4 groups remain); they should plateau once groups exceed the
+    // correlation time. Recorded in the metadata beside the group length actually used.
+    if !bulk_idx.is_empty() {
+        let mut lines = Vec::new();
+        let mut f = 1usize;
+        while nbk / f >= 4 {
+            let rr = group_ranges(nbk, nbk / f);
+            let gs = sum_groups(&rr);
+            let (mut rt, mut rs) = (Vec::new(), Vec::new());
+            for (g, r) in gs.iter().zip(&rr) {
+                let sums: Vec<f64> = total.iter().zip(g).map(|(t, x)| t - x).collect();
+                let e = estimate(&sums, nbk - r.len());
+                rt.push(mean_over(&e.cols[col("T")], &bulk_idx));
+                rs.push(mean_over(&e.cols[col("S")], &bulk_idx));
+            }
+            lines.push(format!(
+                "{:.3} τ: err(T) {:.3e}, err(S) {:.3e}",
+                f as f64 * block_tau,
+                jackknife_err(&rt),
+                jackknife_err(&rs)
+            ));
+            f *= 2;
+        }
+        blocking = lines.join("; ");
     }
     let mut bulk = BTreeMap::new();
     if !bulk_idx.is_empty() {
@@ -795,6 +841,7 @@ pub fn compute_profiles(
     md.insert("profile.block_tau".into(), format!("{group_tau:?}"));
     md.insert("profile.corr_tau".into(), format!("{corr_tau:?}"));
     md.insert("profile.n_groups".into(), n_groups.to_string());
+    md.insert("profile.blocking".into(), blocking);
     md.insert(
         "profile.error_method".into(),
         "jackknife over groups of consecutive blocks (leave one group out)".into(),
