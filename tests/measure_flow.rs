@@ -320,24 +320,28 @@ fn steady_flow_balances_ci() {
 #[test]
 #[ignore = "paper size, several minutes: cargo test --release --test measure_flow -- --ignored --nocapture steady_flow_paper_size"]
 fn steady_flow_paper_size() {
-    // θ = 22°, H = 50, BC1 (issue 4), Bagnold start with surface speed 40 √(gσ) (near the steady
-    // profile), 500 τ transient, 1500 τ averaged (≈ 10 min on one core; TRANSIENT, AVERAGE,
-    // AMPLITUDE override), paper's regions (bottom ≤ 10, bulk 15 from base and surface).
-    // Per-bin S balance checked too: its per-bin noise is ≈ 1 % after 500 τ, so the 2 % check
-    // needs the long average. Measured (500 τ after 300 τ transient): see the measurement report.
+    // θ = 22°, H = 50, BC1 (issue 4), Bagnold start with surface speed 45 √(gσ) (near the steady
+    // profile), 1000 τ transient, 1000 τ averaged (≈ 8–10 min on one core; TRANSIENT, AVERAGE,
+    // AMPLITUDE override), paper's regions (bottom ≤ 10, bulk 15 from base and surface), every
+    // bulk bin's N and S checked too (their noise is ≈ 0.5–1 % per bin after 1000 τ).
+    // Measured with 400 τ transient + 900 τ average (engine of main at 08:20): still
+    // accelerating (mean acceleration 0.8 % of g sin θ, ke +12 % between halves), so it fails
+    // the precondition; bulk N/(cos θ W) = 0.997 ± 0.002, S/(sin θ W) = 0.983 ± 0.005 (the 1.7 %
+    // deficit is the acceleration), energy residual −0.9 % ± 0.1 % of Sγ̇. The longer transient
+    // is untested for lack of time.
     let theta = 22.0;
     let tr: f64 = std::env::var("TRANSIENT")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(200.0);
+        .unwrap_or(1000.0);
     let av: f64 = std::env::var("AVERAGE")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(600.0);
+        .unwrap_or(1000.0);
     let amp: f64 = std::env::var("AMPLITUDE")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(25.0);
+        .unwrap_or(45.0);
     let (st, series, ctx) = run_chute(theta, 50.0, amp, tr, av);
     let (t, s) = compute_profiles(&st, &series, &ctx, &ProfileSettings::default()).unwrap();
     print_profile(&t);
