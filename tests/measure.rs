@@ -751,3 +751,62 @@ fn slabs_grow_between_frames() {
         assert!((m - 4.0).abs() < TOL, "block {b}: {m}");
     }
 }
+
+#[test]
+fn surface_regions_and_order_detection() {
+    // Square lattice of 20 rows (ν = π/4 up to y = 20, 0 above): the half-density crossing,
+    // interpolated between the bin centres 19.5 and 20.5, is at y = 20 exactly.
+    let l = 20.0;
+    let sq: Vec<(f64, f64)> = (0..20)
+        .flat_map(|k| (0..20).map(move |i| (i as f64 + 0.5, 0.5 + k as f64)))
+        .collect();
+    let mut p = particles(&sq);
+    let set = ProfileSettings {
+        bottom: 2.0,
+        bulk_from_base: 3.0,
+        bulk_from_surface: 3.0,
+        ..ProfileSettings::default()
+    };
+    let st = store_of(&scene(l, vec![]), &p, &[], 2, 0.25);
+    let (t, s) = compute_profiles(&st, &[], &ctx(l, p.len()), &set).unwrap();
+    assert!((s.surface - 20.0).abs() < TOL, "surface {}", s.surface);
+    assert!((s.bulk_hi - 17.0).abs() < TOL && s.bulk_lo == 3.0);
+    let region = t.str("region").unwrap();
+    let y = colv(&t, "y");
+    for (b, r) in region.iter().enumerate() {
+        let want = if y[b] <= 2.0 {
+            "bottom"
+        } else if (3.0..=17.0).contains(&y[b]) {
+            "bulk"
+        } else if y[b] > 20.0 {
+            "surface"
+        } else {
+            "other"
+        };
+        assert_eq!(r, want, "y = {}", y[b]);
+    }
+    // Square order, static: neither crystalline (ψ6 = 0) nor a plug (no shear anywhere).
+    assert!(!s.crystallized);
+    // Sheared below y = 5, rigid above: a plug spanning the bulk.
+    for k in 0..p.len() {
+        p.vx[k] = 2.0 * p.y[k].min(5.0);
+    }
+    let st = store_of(&scene(l, vec![]), &p, &[], 2, 0.25);
+    let (_, s) = compute_profiles(&st, &[], &ctx(l, p.len()), &set).unwrap();
+    assert!(s.crystallized, "plug not detected");
+    // Hexagonal lattice: ψ6 = 1 in the bulk.
+    let hex: Vec<(f64, f64)> = (0..20)
+        .flat_map(|k| {
+            (0..20).map(move |i| {
+                (
+                    i as f64 + 0.5 * (k % 2) as f64,
+                    0.5 + k as f64 * 3f64.sqrt() / 2.0,
+                )
+            })
+        })
+        .collect();
+    let p = particles(&hex);
+    let st = store_of(&scene(l, vec![]), &p, &[], 2, 0.25);
+    let (_, s) = compute_profiles(&st, &[], &ctx(l, p.len()), &set).unwrap();
+    assert!(s.crystallized && (s.bulk["psi6"].0 - 1.0).abs() < TOL);
+}
