@@ -58,9 +58,9 @@ use std::collections::BTreeMap;
 /// Profile settings (manifest `[measure]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProfileSettings {
-    /// Bin width Δy [σ], a multiple of the stored resolution.
+    /// Bin width Δy (σ), a multiple of the stored resolution.
     pub dy: f64,
-    /// Bottom layer: y ≤ bottom [σ] (paper: 10).
+    /// Bottom layer: y ≤ bottom (σ) (paper: 10).
     pub bottom: f64,
     /// Bulk: from `bulk_from_base` above the base to `bulk_from_surface` below the surface (15, 15).
     pub bulk_from_base: f64,
@@ -100,17 +100,17 @@ pub struct ProfileContext {
 /// Per-run results beside the profile: regions, steadiness, order, bulk means with errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
-    /// Measured surface height [σ] and its uncertainty.
+    /// Measured surface height (σ) and its uncertainty.
     pub surface: f64,
     pub surface_err: f64,
-    /// Bulk region [bulk_lo, bulk_hi] and bottom layer top [σ].
+    /// Bulk region `[bulk_lo, bulk_hi]` and bottom layer top (σ).
     pub bulk_lo: f64,
     pub bulk_hi: f64,
     pub bottom_hi: f64,
     pub steady: SteadyVerdictSummary,
     /// True when a crystalline plug or layer was detected (ψ6 above threshold in the bulk).
     pub crystallized: bool,
-    /// Block length used for errors and the measured correlation time [τ].
+    /// Block length used for errors and the measured correlation time (τ).
     pub block_tau: f64,
     pub corr_tau: f64,
     pub n_blocks: usize,

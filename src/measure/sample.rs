@@ -42,7 +42,7 @@ use std::collections::BTreeMap;
 /// Sampler settings (resolved from the manifest's `[measure]`/`[run]` sections).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SamplerConfig {
-    /// Fine slab width stored [σ]; profile bins are multiples of it (default 0.25).
+    /// Fine slab width stored (σ); profile bins are multiples of it (default 0.25).
     pub dy_fine: f64,
     /// Number of samples per stored time block.
     pub samples_per_block: usize,
@@ -176,14 +176,14 @@ pub struct SampleStore {
     pub n_slabs: usize,
     pub n_blocks: usize,
     pub samples_per_block: usize,
-    /// Time between samples [τ].
+    /// Time between samples (τ).
     pub sample_dt: f64,
-    /// Slope length L [σ] and number of flowing disks, for normalisation.
+    /// Slope length L (σ) and number of flowing disks, for normalisation.
     pub length: f64,
     pub n_flow: usize,
     /// Named sums, each of length n_blocks·n_slabs, block-major.
     pub fields: std::collections::BTreeMap<String, Vec<f64>>,
-    /// Time of the first sample [τ] (the averaging window is t_first + [0, n_blocks·block)).
+    /// Time of the first sample (τ) (the averaging window is t_first + `[0, n_blocks·block)`).
     pub t_first: f64,
     /// Total mass of the flowing disks (Σ m at the first sample).
     pub total_mass: f64,
@@ -203,7 +203,7 @@ fn meta_parse<T: std::str::FromStr>(t: &Table, key: &str) -> Result<T, super::Me
 }
 
 impl SampleStore {
-    /// Block length [τ].
+    /// Block length (τ).
     pub fn block_tau(&self) -> f64 {
         self.samples_per_block as f64 * self.sample_dt
     }
