@@ -65,17 +65,19 @@ pub const SIM_FORMAT: &str = "granstudy-sim-format-1";
 /// Version of what the profile stage stores.
 pub const PROFILE_FORMAT: &str = "granstudy-profile-format-1";
 
-/// Fingerprint of the simulation stage: build.rs's hash of the engine, sampler and
-/// `study/simulate.rs` sources, plus `measure/steady.rs` (it decides where an `"auto"` transient
-/// ends, so it changes simulation results; build.rs does not list it), the stored format, and the
-/// test salt.
-pub fn sim_fingerprint() -> String {
-    sha256_parts(&[
-        env!("GRANSTUDY_SIM_FINGERPRINT"),
-        include_str!("../measure/steady.rs"),
-        SIM_FORMAT,
-        &salt(),
-    ])
+/// Fingerprint of the simulation stage of `spec`: build.rs's hash of the engine, sampler and
+/// `study/simulate.rs` sources, the stored format, and the test salt. For an `"auto"` transient
+/// also `measure/steady.rs` and `measure/blocks.rs`: they decide where the transient ends, so they
+/// change the result, but build.rs does not list them (and a fixed-transient run must not be
+/// recomputed when they change).
+pub fn sim_fingerprint(spec: &crate::study::RunSpec) -> String {
+    let auto = spec.run.transient == crate::study::manifest::Transient::Auto;
+    let (steady, blocks) = if auto {
+        (include_str!("../measure/steady.rs"), include_str!("../measure/blocks.rs"))
+    } else {
+        ("", "")
+    };
+    sha256_parts(&[env!("GRANSTUDY_SIM_FINGERPRINT"), steady, blocks, SIM_FORMAT, &salt()])
 }
 
 /// Fingerprint of the profile stage: build.rs's hash of the measurement sources, the stored
@@ -90,7 +92,7 @@ pub fn profile_fingerprint() -> String {
 
 /// Simulation-stage key of a spec.
 pub fn sim_key(spec: &crate::study::RunSpec) -> String {
-    sha256_parts(&[&spec.sim_json(), &sim_fingerprint()])
+    sha256_parts(&[&spec.sim_json(), &sim_fingerprint(spec)])
 }
 
 /// Profile-stage key of a spec whose simulation key is `sim_key`.

@@ -232,7 +232,7 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<Co
         out.steps as f64 * spec.run.dt,
         out.particle_steps / wall.max(1e-9)
     ));
-    Ok((wall, info, cache::sim_fingerprint()))
+    Ok((wall, info, cache::sim_fingerprint(spec)))
 }
 
 /// Read a sim entry's series.
@@ -781,14 +781,14 @@ fn why_missing(spec: &RunSpec, cached: &[(RunSpec, String)]) -> String {
     let sim = spec.sim_json();
     if cached
         .iter()
-        .any(|(s, fp)| s.sim_json() == sim && *fp != cache::sim_fingerprint())
+        .any(|(s, fp)| s.sim_json() == sim && *fp != cache::sim_fingerprint(spec))
     {
         return "engine fingerprint changed (same parameters cached with other code)".into();
     }
     let mine = spec.leaves();
     let mut best: Option<(usize, Vec<String>)> = None;
     for (s, fp) in cached {
-        if *fp != cache::sim_fingerprint() {
+        if *fp != cache::sim_fingerprint(spec) {
             continue;
         }
         let theirs = s.leaves();
