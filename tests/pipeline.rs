@@ -277,6 +277,9 @@ fn interrupted_run_leaves_no_partial_entry() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_millis(1500));
+    // Meanwhile `plan` sees the point as running elsewhere (its lock is held).
+    let plan = env.ok(&["plan", "study.toml"]);
+    assert!(plan.contains("running elsewhere (locked)"), "{plan}");
     let st = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
