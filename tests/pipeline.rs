@@ -211,10 +211,10 @@ fn concurrent_runs_compute_each_point_once() {
     );
     assert!(oa.status.success(), "{ta}");
     assert!(ob.status.success(), "{tb}");
-    let (sa, _, ra) = counts(&ta);
-    let (sb, _, rb) = counts(&tb);
+    let (sa, pa, _) = counts(&ta);
+    let (sb, pb, _) = counts(&tb);
     assert_eq!(sa + sb, 2, "each point simulated exactly once:\n{ta}\n{tb}");
-    assert_eq!(ra + rb + sa + sb, 4, "{ta}\n{tb}");
+    assert_eq!(pa + pb, 2, "each point profiled exactly once:\n{ta}\n{tb}");
     assert_eq!(env.sim_entries().len(), 2);
 }
 

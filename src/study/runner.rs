@@ -302,11 +302,13 @@ fn compute_profile(
 }
 
 /// Per point: (sim computed, profile computed); `None` when another process holds a lock.
+/// Per point: whether this call computed the simulation, and the profile outcome (`None`: a
+/// lock held by another process stopped us before the profile; retry, blocking, later).
 fn do_point(
     point: &Point,
     ctx: &Ctx<'_>,
     blocking: bool,
-) -> Result<Option<(bool, bool)>, RunError> {
+) -> Result<(bool, Option<bool>), RunError> {
     let label = point.label();
     let sk = cache::sim_key(&point.spec);
     let sim = ctx.get(
@@ -318,7 +320,7 @@ fn do_point(
         &point.spec,
     )?;
     let sim_computed = match sim {
-        Got::Busy => return Ok(None),
+        Got::Busy => return Ok((false, None)),
         Got::Reused => false,
         Got::Computed => true,
     };
@@ -332,9 +334,9 @@ fn do_point(
         &point.spec,
     )?;
     Ok(match prof {
-        Got::Busy => None,
-        Got::Reused => Some((sim_computed, false)),
-        Got::Computed => Some((sim_computed, true)),
+        Got::Busy => (sim_computed, None),
+        Got::Reused => (sim_computed, Some(false)),
+        Got::Computed => (sim_computed, Some(true)),
     })
 }
 
@@ -444,6 +446,9 @@ fn run_study_inner(
     let done = AtomicUsize::new(0);
     let failures = std::sync::Mutex::new(Vec::<String>::new());
     let interrupted = AtomicBool::new(false);
+    let touched: Vec<AtomicBool> = (0..plan.points.len())
+        .map(|_| AtomicBool::new(false))
+        .collect();
     let handle = |i: usize, blocking: bool| -> bool {
         if stop.load(Ordering::SeqCst) {
             interrupted.store(true, Ordering::SeqCst);
@@ -451,25 +456,21 @@ fn run_study_inner(
         }
         let p = &plan.points[i];
         match do_point(p, &ctx, blocking) {
-            Ok(None) => return false,
-            Ok(Some((s, pr))) => {
+            Ok((s, pr)) => {
+                // A simulation computed before a busy profile stage still counts (once).
                 if s {
                     sim_n.fetch_add(1, Ordering::SeqCst);
+                    touched[i].store(true, Ordering::SeqCst);
+                    rep.log(&format!("point {i} ({}): computed sim", p.label()));
                 }
+                let Some(pr) = pr else { return false };
                 if pr {
                     prof_n.fetch_add(1, Ordering::SeqCst);
+                    touched[i].store(true, Ordering::SeqCst);
+                    rep.log(&format!("point {i} ({}): computed profile", p.label()));
                 }
-                if !s && !pr {
+                if !touched[i].load(Ordering::SeqCst) {
                     reused.fetch_add(1, Ordering::SeqCst);
-                }
-                if s || pr {
-                    rep.log(&format!(
-                        "point {} ({}): computed{}{}",
-                        i,
-                        p.label(),
-                        if s { " sim" } else { "" },
-                        if pr { " profile" } else { "" }
-                    ));
                 }
                 done.fetch_add(1, Ordering::SeqCst);
             }
