@@ -73,11 +73,20 @@ pub const PROFILE_FORMAT: &str = "granstudy-profile-format-1";
 pub fn sim_fingerprint(spec: &crate::study::RunSpec) -> String {
     let auto = spec.run.transient == crate::study::manifest::Transient::Auto;
     let (steady, blocks) = if auto {
-        (include_str!("../measure/steady.rs"), include_str!("../measure/blocks.rs"))
+        (
+            include_str!("../measure/steady.rs"),
+            include_str!("../measure/blocks.rs"),
+        )
     } else {
         ("", "")
     };
-    sha256_parts(&[env!("GRANSTUDY_SIM_FINGERPRINT"), steady, blocks, SIM_FORMAT, &salt()])
+    sha256_parts(&[
+        env!("GRANSTUDY_SIM_FINGERPRINT"),
+        steady,
+        blocks,
+        SIM_FORMAT,
+        &salt(),
+    ])
 }
 
 /// Fingerprint of the profile stage: build.rs's hash of the measurement sources, the stored

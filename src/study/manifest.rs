@@ -569,7 +569,10 @@ fn range_issues(p: &PointSections) -> Vec<Issue> {
             "run.steady_window",
             r.steady_window,
             r.steady_window <= r.transient_max,
-            &format!("must be ≤ run.transient_max = {} for an \"auto\" transient", r.transient_max),
+            &format!(
+                "must be ≤ run.transient_max = {} for an \"auto\" transient",
+                r.transient_max
+            ),
         );
     }
     check(
