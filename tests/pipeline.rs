@@ -446,3 +446,45 @@ fn theory_subcommand_prints_the_kinetic_functions() {
     let o = env.run(&["theory", "--nu", "1.5"]);
     assert!(!o.status.success());
 }
+
+#[test]
+fn sigkill_at_any_moment_never_leaves_a_complete_looking_partial_entry() {
+    // Kill -9 the run at spread-out moments (simulation, Parquet writing, commit, report), 6 trials;
+    // after each, every entry that exists verifies, and the study finally completes with outputs
+    // byte-identical to an uninterrupted run's.
+    let clean = Env::new(&smoke_text());
+    clean.ok(&["run", "study.toml", "--no-report", "--plain"]);
+    let env = Env::new(&smoke_text());
+    for delay_ms in [30u64, 120, 220, 300, 380, 450] {
+        let mut child = env
+            .cmd(&["run", "study.toml", "--jobs", "2", "--no-report", "--plain"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        let _ = child.kill(); // SIGKILL
+        let _ = child.wait();
+        let verify = env.run(&["cache", "verify"]);
+        assert!(
+            verify.status.success(),
+            "after a kill at {delay_ms} ms: {}",
+            String::from_utf8_lossy(&verify.stdout)
+        );
+        // Wipe the finished entries now and then so later kills hit the simulation again.
+        if delay_ms % 200 == 120 {
+            let _ = std::fs::remove_dir_all(env.path().join("cache"));
+        }
+    }
+    env.ok(&["run", "study.toml", "--no-report", "--plain"]);
+    for f in [
+        "reports/smoke/profiles.parquet",
+        "reports/smoke/series.parquet",
+    ] {
+        assert_eq!(
+            std::fs::read(env.path().join(f)).unwrap(),
+            std::fs::read(clean.path().join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+}
