@@ -1,4 +1,5 @@
 //! Studies: manifest → plan (grid of fully resolved RunSpecs) → simulate → profile → outputs.
+pub mod checkpoint;
 pub mod manifest;
 pub mod plan;
 pub mod progress;

@@ -2,7 +2,8 @@
 //! one single-threaded run per point), the profile stage, study outputs and the report.
 use super::plan::{Coord, Plan, Point, RunSpec};
 use super::progress::Reporter;
-use super::simulate::{simulate, SimError};
+use super::checkpoint;
+use super::simulate::{run_sim, SimError};
 use super::tables;
 use crate::cache::{self, Cache, Lookup, Meta, Stage};
 use crate::measure::{self, ProfileContext, ProfileSettings, RunSummary, SampleStore};
@@ -164,7 +165,13 @@ impl Ctx<'_> {
         };
         // Under the lock: another process may have finished it meanwhile.
         match self.cache.lookup(stage, key) {
-            Lookup::Complete(_) => return Ok(Got::Reused),
+            Lookup::Complete(_) => {
+                if stage == Stage::Sim {
+                    // Left by a run killed between its commit and the removal below.
+                    checkpoint::remove(&checkpoint::path(self.cache, key));
+                }
+                return Ok(Got::Reused);
+            }
             Lookup::Corrupt(_) => self.cache.remove(&lock)?,
             Lookup::Missing => {}
         }
@@ -175,19 +182,77 @@ impl Ctx<'_> {
         let (wall, info, fp) = compute(tmp.path())?;
         self.cache
             .commit(tmp, base_meta(stage, key, spec, fp, wall, info))?;
+        if stage == Stage::Sim {
+            // Only now: a kill before the commit resumes from the checkpoint.
+            checkpoint::remove(&checkpoint::path(self.cache, key));
+        }
         Ok(Got::Computed)
     }
 }
 
-/// Compute the simulation stage into `dir`.
+/// Compute the simulation stage into `dir` (the caller holds the entry's lock), resuming from the
+/// entry's checkpoint when there is a valid one. Checkpoints are written every
+/// [`checkpoint::interval`] of wall time and when the stop flag is set (SIGTERM/SIGINT); a corrupt
+/// or foreign checkpoint is reported and ignored (the run starts over).
 fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<Computed, RunError> {
     let label = point.label();
     let t0 = Instant::now();
+    let spec = &point.spec;
+    let ck_path = checkpoint::path(ctx.cache, key);
+    let (resume, wall_before, resumes) = match checkpoint::load(&ck_path, key, spec) {
+        Ok(Some((h, st))) => {
+            ctx.rep.log(&format!(
+                "{label}: resuming from checkpoint at t = {} τ (step {}, resume {})",
+                h.t,
+                h.steps,
+                h.resumes + 1
+            ));
+            (Some(st), h.wall_s, h.resumes + 1)
+        }
+        Ok(None) => (None, 0.0, 0),
+        Err(e) => {
+            ctx.rep.log(&format!(
+                "{label}: ignoring unusable checkpoint ({e}): starting over"
+            ));
+            checkpoint::remove(&ck_path);
+            (None, 0.0, 0)
+        }
+    };
     let mut pp = ctx.rep.start(&label);
     let stop = ctx.stop;
-    let res = simulate(&point.spec, &mut |p| {
+    let every = checkpoint::interval();
+    let mut last_ck = Instant::now();
+    let mut n_ck = 0u64;
+    let rep = ctx.rep;
+    let res = run_sim(spec, resume, &mut |p, st| {
         pp.update(p);
-        !stop.load(Ordering::SeqCst)
+        let stopping = stop.load(Ordering::SeqCst);
+        if stopping || every.is_some_and(|d| last_ck.elapsed() >= d) {
+            let h = checkpoint::Header {
+                key: key.into(),
+                granstudy_version: VERSION.into(),
+                codec: checkpoint::codec(),
+                wall_s: wall_before + t0.elapsed().as_secs_f64(),
+                resumes,
+                t: p.t,
+                steps: p.steps,
+                created_unix: cache::now_unix(),
+            };
+            match checkpoint::save(&ck_path, &h, st) {
+                Ok(bytes) => {
+                    n_ck += 1;
+                    if stopping {
+                        rep.log(&format!(
+                            "{label}: checkpoint written at t = {} τ (step {}, {bytes} bytes)",
+                            p.t, p.steps
+                        ));
+                    }
+                }
+                Err(e) => rep.log(&format!("{label}: could not write a checkpoint: {e}")),
+            }
+            last_ck = Instant::now();
+        }
+        !stopping
     });
     let out = match res {
         Ok(o) => o,
@@ -197,14 +262,15 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<Co
         }
         Err(SimError::Dem(e)) => {
             pp.finish(&format!("{label}: failed: {e}"));
+            // The checkpoint would only fail the same way again.
+            checkpoint::remove(&ck_path);
             return Err(RunError::Sim {
                 point: label,
                 source: e,
             });
         }
     };
-    let wall = t0.elapsed().as_secs_f64();
-    let spec = &point.spec;
+    let wall = wall_before + t0.elapsed().as_secs_f64();
     let mut samples = out.samples.to_table();
     file_meta(&mut samples, spec, key, "sim");
     samples
@@ -219,6 +285,9 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<Co
     store::write_table(&snaps, &dir.join("snapshots.parquet"))?;
     let mut info = tables::sim_info(&out);
     info["throughput"] = serde_json::json!(out.particle_steps / wall.max(1e-9));
+    // Run control only (meta.json is not result data): how this entry was computed.
+    info["resumes"] = serde_json::json!(resumes);
+    info["checkpoints_written"] = serde_json::json!(n_ck);
     let steady = match out.transient.steady_reached {
         Some(true) => format!(", steady after {:.0} τ", out.transient.length),
         Some(false) => format!(

@@ -112,183 +112,289 @@ pub fn simulate(
     spec: &RunSpec,
     progress: &mut dyn FnMut(&SimProgress) -> bool,
 ) -> Result<SimOutput, SimError> {
-    let (chute, controls) = engine_inputs(spec);
-    let (scene, mut particles) = dem::scene::build_chute(&chute)?;
-    // I = f m σ², σ the disk's diameter (f = 0.1: κ = 4I/(mσ²) = 0.4, PHYSICS.md).
-    let f = spec.model.inertia_factor;
-    for i in 0..particles.len() {
-        let d = 2.0 * particles.radius[i];
-        particles.inertia[i] = f * particles.mass[i] * d * d;
-    }
-    let n_flow = particles.len();
-    let sim = Simulation::new(scene, spec.contact_law(), particles, controls)?;
-    let r = &spec.run;
-    let dt = r.dt;
-    let n_series = steps_of(r.series_dt, dt).max(1);
-    let n_snap = steps_of(r.snapshot_dt, dt).max(1);
-    let n_sample = steps_of(r.sample_dt, dt).max(1);
-    let n_avg_samples = steps_of(r.average, dt) / n_sample;
-    let samples_per_block = (r.block / r.sample_dt).round().max(1.0) as usize;
+    run_sim(spec, None, &mut |p, _| progress(p))
+}
 
-    let mut series = vec![sim.series_sample()];
-    let mut snapshots = vec![Snapshot {
-        t: sim.time(),
-        particles: sim.particles().clone(),
-    }];
+/// Where the control flow of a run stands (the part of a checkpoint beyond the engine, the
+/// recorded series and the snapshots).
+pub enum StageState {
+    /// In the transient. `checks`/`verdict`: the steadiness checks made so far (auto only);
+    /// `target`: the step the current advance runs to (auto: the check to make there), `None`
+    /// between advances.
+    Transient {
+        checks: usize,
+        verdict: Option<SteadyVerdict>,
+        target: Option<u64>,
+    },
+    /// Averaging from step `start`, after the transient described by `transient`.
+    Average {
+        transient: TransientRecord,
+        start: u64,
+        sampler: Sampler,
+    },
+}
 
-    // Advance to `target`, recording series and snapshots on their absolute schedules, and
-    // samples at the given steps.
-    struct Run<'a> {
-        sim: Simulation,
-        series: &'a mut Vec<SeriesSample>,
-        snapshots: &'a mut Vec<Snapshot>,
-        n_series: u64,
-        n_snap: u64,
-        n_flow: usize,
+/// The complete state of a running simulation at a series sample: with the spec, everything
+/// needed to continue it bit-identically ([`run_sim`] with `Some(state)`).
+pub struct SimState {
+    pub sim: Simulation,
+    pub series: Vec<SeriesSample>,
+    pub snapshots: Vec<Snapshot>,
+    pub n_flow: usize,
+    pub stage: StageState,
+}
+
+/// Step counts of a spec's schedule.
+struct Schedule {
+    dt: f64,
+    n_series: u64,
+    n_snap: u64,
+    n_sample: u64,
+    n_avg_samples: u64,
+    samples_per_block: usize,
+}
+
+impl Schedule {
+    fn of(spec: &RunSpec) -> Self {
+        let r = &spec.run;
+        let dt = r.dt;
+        let n_sample = steps_of(r.sample_dt, dt).max(1);
+        Schedule {
+            dt,
+            n_series: steps_of(r.series_dt, dt).max(1),
+            n_snap: steps_of(r.snapshot_dt, dt).max(1),
+            n_sample,
+            n_avg_samples: steps_of(r.average, dt) / n_sample,
+            samples_per_block: (r.block / r.sample_dt).round().max(1.0) as usize,
+        }
     }
-    impl Run<'_> {
-        fn advance(
-            &mut self,
-            target: u64,
-            t_end: f64,
-            phase: Phase,
-            mut sampler: Option<(&mut Sampler, u64, u64)>,
-            progress: &mut dyn FnMut(&SimProgress) -> bool,
-        ) -> Result<(), SimError> {
-            loop {
-                let now = self.sim.steps();
-                if now >= target {
-                    return Ok(());
+}
+
+/// Hook called at every series sample with the progress and the full state (to checkpoint it);
+/// returning `false` stops the run.
+pub type Hook<'a> = dyn FnMut(&SimProgress, &SimState) -> bool + 'a;
+
+impl SimState {
+    /// The state at t = 0: chute built, first series sample and snapshot recorded.
+    pub fn start(spec: &RunSpec) -> Result<Self, SimError> {
+        let (chute, controls) = engine_inputs(spec);
+        let (scene, mut particles) = dem::scene::build_chute(&chute)?;
+        // I = f m σ², σ the disk's diameter (f = 0.1: κ = 4I/(mσ²) = 0.4, PHYSICS.md).
+        let f = spec.model.inertia_factor;
+        for i in 0..particles.len() {
+            let d = 2.0 * particles.radius[i];
+            particles.inertia[i] = f * particles.mass[i] * d * d;
+        }
+        let n_flow = particles.len();
+        let sim = Simulation::new(scene, spec.contact_law(), particles, controls)?;
+        let series = vec![sim.series_sample()];
+        let snapshots = vec![Snapshot {
+            t: sim.time(),
+            particles: sim.particles().clone(),
+        }];
+        Ok(SimState {
+            sim,
+            series,
+            snapshots,
+            n_flow,
+            stage: StageState::Transient {
+                checks: 0,
+                verdict: None,
+                target: None,
+            },
+        })
+    }
+
+    /// Current phase.
+    pub fn phase(&self) -> Phase {
+        match self.stage {
+            StageState::Transient { .. } => Phase::Transient,
+            StageState::Average { .. } => Phase::Average,
+        }
+    }
+
+    /// Advance to `target`, recording series and snapshots on their absolute schedules, and (when
+    /// averaging) samples every `n_sample` steps after the start. Re-entrant: every event is a
+    /// function of the absolute step, so continuing a restored state repeats nothing and skips
+    /// nothing.
+    fn advance(
+        &mut self,
+        target: u64,
+        t_end: f64,
+        sc: &Schedule,
+        hook: &mut Hook<'_>,
+    ) -> Result<(), SimError> {
+        let phase = self.phase();
+        loop {
+            let now = self.sim.steps();
+            if now >= target {
+                return Ok(());
+            }
+            let next_mult = |n: u64| (now / n + 1) * n;
+            let mut next = target.min(next_mult(sc.n_series)).min(next_mult(sc.n_snap));
+            if let StageState::Average { start, .. } = &self.stage {
+                let k = (now.saturating_sub(*start)) / sc.n_sample + 1;
+                next = next.min(start + k * sc.n_sample);
+            }
+            self.sim.step(next - now)?;
+            let s = self.sim.steps();
+            if let StageState::Average { start, sampler, .. } = &mut self.stage {
+                if s > *start && (s - *start).is_multiple_of(sc.n_sample) {
+                    sampler.record(&self.sim.frame());
                 }
-                let next_mult = |n: u64| (now / n + 1) * n;
-                let mut next = target
-                    .min(next_mult(self.n_series))
-                    .min(next_mult(self.n_snap));
-                if let Some((_, start, every)) = &sampler {
-                    let k = (now.saturating_sub(*start)) / every + 1;
-                    next = next.min(start + k * every);
-                }
-                self.sim.step(next - now)?;
-                let s = self.sim.steps();
-                if let Some((sm, start, every)) = sampler.as_mut() {
-                    if s > *start && (s - *start).is_multiple_of(*every) {
-                        sm.record(&self.sim.frame());
-                    }
-                }
-                if s.is_multiple_of(self.n_snap) {
-                    self.snapshots.push(Snapshot {
-                        t: self.sim.time(),
-                        particles: self.sim.particles().clone(),
-                    });
-                }
-                if s.is_multiple_of(self.n_series) {
-                    self.series.push(self.sim.series_sample());
-                    let p = SimProgress {
-                        t: self.sim.time(),
-                        t_end,
-                        phase,
-                        steps: s,
-                        n_flow: self.n_flow,
-                    };
-                    if !progress(&p) {
-                        return Err(SimError::Interrupted);
-                    }
+            }
+            if s.is_multiple_of(sc.n_snap) {
+                self.snapshots.push(Snapshot {
+                    t: self.sim.time(),
+                    particles: self.sim.particles().clone(),
+                });
+            }
+            if s.is_multiple_of(sc.n_series) {
+                self.series.push(self.sim.series_sample());
+                let p = SimProgress {
+                    t: self.sim.time(),
+                    t_end,
+                    phase,
+                    steps: s,
+                    n_flow: self.n_flow,
+                };
+                if !hook(&p, self) {
+                    return Err(SimError::Interrupted);
                 }
             }
         }
     }
-    let mut run = Run {
-        sim,
-        series: &mut series,
-        snapshots: &mut snapshots,
-        n_series,
-        n_snap,
-        n_flow,
+}
+
+/// Run one spec from the start (`resume = None`) or from a state handed to `hook` by an earlier
+/// run of the same spec; both end with bit-identical outputs. `hook` is called at every series
+/// sample; returning `false` stops the run (→ [`SimError::Interrupted`]).
+pub fn run_sim(
+    spec: &RunSpec,
+    resume: Option<SimState>,
+    hook: &mut Hook<'_>,
+) -> Result<SimOutput, SimError> {
+    let mut st = match resume {
+        Some(s) => s,
+        None => SimState::start(spec)?,
     };
+    let r = &spec.run;
+    let sc = Schedule::of(spec);
+    let dt = sc.dt;
 
     // Transient.
-    let transient = match r.transient {
-        Transient::Fixed(t) => {
-            let n = steps_of(t, dt);
-            run.advance(n, t + r.average, Phase::Transient, None, progress)?;
-            TransientRecord {
-                auto: false,
-                length: run.sim.time(),
-                steady_reached: None,
-                verdict: None,
-                checks: 0,
-            }
-        }
-        Transient::Auto => {
-            let n_check = steps_of(r.steady_check, dt).max(1);
-            let n_max = steps_of(r.transient_max, dt);
-            let n_window = steps_of(r.steady_window, dt);
-            let mut checks = 0;
-            let mut verdict = None;
-            let mut steady = false;
-            loop {
-                let now = run.sim.steps();
-                if now >= n_max {
-                    break;
+    if let StageState::Transient { .. } = st.stage {
+        let transient = match r.transient {
+            Transient::Fixed(t) => {
+                let n = steps_of(t, dt);
+                st.advance(n, t + r.average, &sc, hook)?;
+                TransientRecord {
+                    auto: false,
+                    length: st.sim.time(),
+                    steady_reached: None,
+                    verdict: None,
+                    checks: 0,
                 }
-                let target = ((now / n_check + 1) * n_check).min(n_max);
-                let t_end = (target as f64 * dt + r.steady_check).min(r.transient_max) + r.average;
-                run.advance(target, t_end, Phase::Transient, None, progress)?;
-                let s = run.sim.steps();
-                if s >= n_window {
-                    let t0 = (s - n_window) as f64 * dt;
-                    let i0 = run.series.partition_point(|x| x.t < t0 - 0.5 * dt);
-                    let v = measure::steadiness(&run.series[i0..]);
-                    checks += 1;
-                    steady = v.steady;
-                    verdict = Some(v);
-                    if steady {
-                        break;
+            }
+            Transient::Auto => {
+                let n_check = steps_of(r.steady_check, dt).max(1);
+                let n_max = steps_of(r.transient_max, dt);
+                let n_window = steps_of(r.steady_window, dt);
+                loop {
+                    let StageState::Transient { target, .. } = &mut st.stage else {
+                        unreachable!("in the transient")
+                    };
+                    let tg = match *target {
+                        Some(tg) => tg,
+                        None => {
+                            let now = st.sim.steps();
+                            if now >= n_max {
+                                break;
+                            }
+                            let tg = ((now / n_check + 1) * n_check).min(n_max);
+                            *target = Some(tg);
+                            tg
+                        }
+                    };
+                    let t_end = (tg as f64 * dt + r.steady_check).min(r.transient_max) + r.average;
+                    st.advance(tg, t_end, &sc, hook)?;
+                    let s = st.sim.steps();
+                    let StageState::Transient {
+                        target,
+                        checks,
+                        verdict,
+                    } = &mut st.stage
+                    else {
+                        unreachable!("in the transient")
+                    };
+                    *target = None;
+                    if s >= n_window {
+                        let t0 = (s - n_window) as f64 * dt;
+                        let i0 = st.series.partition_point(|x| x.t < t0 - 0.5 * dt);
+                        let v = measure::steadiness(&st.series[i0..]);
+                        *checks += 1;
+                        let steady = v.steady;
+                        *verdict = Some(v);
+                        if steady {
+                            break;
+                        }
                     }
                 }
+                let StageState::Transient {
+                    checks, verdict, ..
+                } = &st.stage
+                else {
+                    unreachable!("in the transient")
+                };
+                TransientRecord {
+                    auto: true,
+                    length: st.sim.time(),
+                    steady_reached: Some(verdict.as_ref().is_some_and(|v| v.steady)),
+                    verdict: verdict.clone(),
+                    checks: *checks,
+                }
             }
-            TransientRecord {
-                auto: true,
-                length: run.sim.time(),
-                steady_reached: Some(steady),
-                verdict,
-                checks,
-            }
-        }
-    };
+        };
+        st.stage = StageState::Average {
+            transient,
+            start: st.sim.steps(),
+            sampler: Sampler::new(
+                SamplerConfig {
+                    dy_fine: spec.measure.dy_fine,
+                    samples_per_block: sc.samples_per_block,
+                },
+                r.sample_dt,
+            ),
+        };
+    }
 
     // Averaging.
-    let start = run.sim.steps();
-    let end = start + n_avg_samples * n_sample;
-    let t_end = end as f64 * dt;
-    let mut sampler = Sampler::new(
-        SamplerConfig {
-            dy_fine: spec.measure.dy_fine,
-            samples_per_block,
-        },
-        r.sample_dt,
-    );
-    run.advance(
-        end,
-        t_end,
-        Phase::Average,
-        Some((&mut sampler, start, n_sample)),
-        progress,
-    )?;
-    let last_snap = run.snapshots.last().map(|s| s.t);
-    if last_snap != Some(run.sim.time()) {
+    let StageState::Average { start, .. } = st.stage else {
+        unreachable!("averaging follows the transient")
+    };
+    let end = start + sc.n_avg_samples * sc.n_sample;
+    st.advance(end, end as f64 * dt, &sc, hook)?;
+    let last_snap = st.snapshots.last().map(|s| s.t);
+    if last_snap != Some(st.sim.time()) {
         let s = Snapshot {
-            t: run.sim.time(),
-            particles: run.sim.particles().clone(),
+            t: st.sim.time(),
+            particles: st.sim.particles().clone(),
         };
-        run.snapshots.push(s);
+        st.snapshots.push(s);
     }
-    let steps = run.sim.steps();
+    let steps = st.sim.steps();
+    let StageState::Average {
+        transient, sampler, ..
+    } = st.stage
+    else {
+        unreachable!("averaging follows the transient")
+    };
+    let n_flow = st.n_flow;
     Ok(SimOutput {
         samples: sampler.finish(),
-        series,
+        series: st.series,
         transient,
-        snapshots,
+        snapshots: st.snapshots,
         steps,
         n_flow,
         particle_steps: n_flow as f64 * steps as f64,

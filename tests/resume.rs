@@ -1,0 +1,234 @@
+//! Checkpoint and resume (issue 7, item 3): a run interrupted at any series sample and resumed
+//! from its checkpoint ends BIT-IDENTICAL to an uninterrupted run. Compared: the three Parquet
+//! tables of the simulation stage (samples, series, snapshots: decoded, every value by bit
+//! pattern, metadata included), the profile stage's profile.parquet (decoded) and summary.toml
+//! (bytes), and the study's profiles/series.parquet. Not compared: meta.json (wall time, host,
+//! creation time, resume count: run control, not results).
+mod resume_common;
+use granstudy::study::checkpoint;
+use granstudy::study::simulate::{run_sim, SimOutput, SimState, StageState};
+use granstudy::study::{tables, Plan, RunSpec};
+use resume_common::*;
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn spec_of(text: &str) -> RunSpec {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("s.toml");
+    std::fs::write(&p, text).unwrap();
+    Plan::load(&p).unwrap().points[0].spec.clone()
+}
+
+fn assert_outputs_bitwise(a: &SimOutput, b: &SimOutput, what: &str) {
+    assert_tables_bitwise(
+        &a.samples.to_table(),
+        &b.samples.to_table(),
+        &format!("{what}: samples"),
+    );
+    let len = a.transient.length;
+    assert_tables_bitwise(
+        &tables::series_table(&a.series, len),
+        &tables::series_table(&b.series, len),
+        &format!("{what}: series"),
+    );
+    assert_tables_bitwise(
+        &tables::snapshots_table(&a.snapshots),
+        &tables::snapshots_table(&b.snapshots),
+        &format!("{what}: snapshots"),
+    );
+    // TransientRecord holds f64: compare its Debug form (exact for finite values) and the bits.
+    assert_eq!(format!("{:?}", a.transient), format!("{:?}", b.transient), "{what}");
+    assert_eq!(a.transient.length.to_bits(), b.transient.length.to_bits());
+    assert_eq!((a.steps, a.n_flow), (b.steps, b.n_flow), "{what}");
+}
+
+/// Run `spec`, stopping at each series-sample index in `stops` (ascending), passing the state
+/// through the checkpoint file format (bytes → checksum → decode) and resuming.
+fn run_with_stops(spec: &RunSpec, stops: &[usize], kinds: &mut Vec<&'static str>) -> SimOutput {
+    let mut state: Option<SimState> = None;
+    let mut calls = 0usize;
+    for &k in stops {
+        let mut saved: Option<Vec<u8>> = None;
+        let r = run_sim(spec, state.take(), &mut |_, st| {
+            calls += 1;
+            if calls == k {
+                kinds.push(match &st.stage {
+                    StageState::Transient { target: Some(t), .. } if *t == st.sim.steps() => {
+                        "transient, at a pending steadiness check"
+                    }
+                    StageState::Transient { .. } => "transient",
+                    StageState::Average { .. } => "average",
+                });
+                let h = checkpoint::Header {
+                    key: "k".into(),
+                    granstudy_version: String::new(),
+                    codec: checkpoint::codec(),
+                    wall_s: 0.0,
+                    resumes: 0,
+                    t: 0.0,
+                    steps: st.sim.steps(),
+                    created_unix: 0,
+                };
+                saved = Some(checkpoint::file_bytes(&h, &checkpoint::encode_state(st)));
+                return false;
+            }
+            true
+        });
+        assert!(r.is_err(), "stop {k} was after the end of the run");
+        let bytes = saved.expect("stopped with a checkpoint");
+        let (_, payload) = checkpoint::parse_file(&bytes, "k").unwrap();
+        state = Some(checkpoint::decode_state(payload, spec).unwrap());
+    }
+    run_sim(spec, state, &mut |_, _| true).unwrap()
+}
+
+#[test]
+fn resumed_runs_are_bit_identical_fixed_and_auto_transient() {
+    let t0 = Instant::now();
+    // Fixed transient (the smoke point, shortened): 5 τ transient, 6 τ averaging, series every
+    // 0.1 τ → 110 series samples; stops in the transient, at its last sample (the switch to
+    // averaging), inside averaging and at the very last sample.
+    let fixed = smoke_text()
+        .replace("average = 10.0", "average = 6.0")
+        .replace("[22.0, 24.0]", "[22.0]");
+    let spec = spec_of(&fixed);
+    let clean = granstudy::study::simulate::simulate(&spec, &mut |_| true).unwrap();
+    let n_series = clean.series.len() - 1; // calls of the hook (t = 0 is not one)
+    let mut kinds = Vec::new();
+    let out = run_with_stops(&spec, &[3, 50, 51, 77, n_series], &mut kinds);
+    assert_outputs_bitwise(&clean, &out, "fixed transient");
+    assert!(kinds.contains(&"transient") && kinds.contains(&"average"), "{kinds:?}");
+
+    // Auto transient: checks every 1 τ (every 10th series sample) over a 2 τ window, at most 6 τ.
+    let auto = fixed
+        .replace("transient = 5.0", "transient = \"auto\"\ntransient_max = 6.0\nsteady_window = 2.0\nsteady_check = 1.0")
+        .replace("average = 6.0", "average = 3.0");
+    let spec = spec_of(&auto);
+    let clean = granstudy::study::simulate::simulate(&spec, &mut |_| true).unwrap();
+    assert!(clean.transient.auto && clean.transient.checks >= 1, "{:?}", clean.transient);
+    let mut kinds = Vec::new();
+    // 10, 20, 30: exactly at check steps (the check is pending in the saved state).
+    let out = run_with_stops(&spec, &[5, 10, 20, 21, 30], &mut kinds);
+    assert_outputs_bitwise(&clean, &out, "auto transient");
+    assert!(
+        kinds.contains(&"transient, at a pending steadiness check"),
+        "{kinds:?}"
+    );
+    eprintln!("in-process resume test: {:.1} s", t0.elapsed().as_secs_f64());
+}
+
+struct Env {
+    dir: tempfile::TempDir,
+}
+
+impl Env {
+    fn new(manifest: &str) -> Env {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("study.toml"), manifest).unwrap();
+        Env { dir }
+    }
+    fn path(&self) -> &Path {
+        self.dir.path()
+    }
+    fn cmd(&self, args: &[&str], interval: &str) -> Command {
+        let mut c = Command::new(BIN);
+        c.current_dir(self.path())
+            .args(args)
+            .env_remove("GRANSTUDY_FINGERPRINT_SALT")
+            .env(checkpoint::INTERVAL_ENV, interval);
+        c
+    }
+}
+
+const RUN: &[&str] = &["run", "study.toml", "--jobs", "1", "--no-report", "--plain"];
+
+fn text_of(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn sigterm_checkpoints_and_the_next_run_resumes_bit_identically() {
+    let t0 = Instant::now();
+    // One point, ~30 τ: long enough (≈ 1–3 s) for a SIGTERM to land inside the simulation.
+    let manifest = smoke_text()
+        .replace("average = 10.0", "average = 25.0")
+        .replace("[22.0, 24.0]", "[22.0]");
+    let clean = Env::new(&manifest);
+    let o = clean.cmd(RUN, "off").output().unwrap();
+    assert!(o.status.success(), "{}", text_of(&o));
+
+    let env = Env::new(&manifest);
+    // Periodic checkpoints off: the one we resume from is the SIGTERM's.
+    let child = env
+        .cmd(RUN, "off")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+    let st = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let o = child.wait_with_output().unwrap();
+    let text = text_of(&o);
+    assert_eq!(o.status.code(), Some(130), "{text}");
+    assert!(text.contains("checkpoint written at t ="), "{text}");
+    let cache = env.path().join("cache");
+    assert!(entries(&cache, "sim").is_empty(), "no sim entry may exist yet");
+    assert_eq!(checkpoints(&cache).len(), 1, "{text}");
+
+    let o = env.cmd(RUN, "off").output().unwrap();
+    let text = text_of(&o);
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains("resuming from checkpoint at t ="), "{text}");
+    assert!(checkpoints(&cache).is_empty(), "the checkpoint is removed once complete");
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(entries(&cache, "sim")[0].join("meta.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(meta["info"]["resumes"], 1, "{meta}");
+
+    let n = assert_caches_bitwise(&clean.path().join("cache"), &cache);
+    for f in ["profiles.parquet", "series.parquet"] {
+        let p = Path::new("reports/smoke").join(f);
+        assert_parquet_bitwise(&clean.path().join(&p), &env.path().join(&p));
+    }
+    assert!(n > 10_000, "compared only {n} values");
+    eprintln!(
+        "SIGTERM + resume: {n} cached values compared bitwise, {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
+}
+
+#[test]
+fn a_corrupt_checkpoint_is_ignored_and_the_run_starts_over() {
+    let manifest = smoke_text().replace("[22.0, 24.0]", "[22.0]");
+    let env = Env::new(&manifest);
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("s.toml");
+    std::fs::write(&p, &manifest).unwrap();
+    let plan = Plan::load(&p).unwrap();
+    let key = granstudy::cache::sim_key(&plan.points[0].spec);
+    let cache = granstudy::cache::Cache::new(env.path().join("cache"));
+    let ck = checkpoint::path(&cache, &key);
+    std::fs::create_dir_all(ck.parent().unwrap()).unwrap();
+    std::fs::write(&ck, b"granstudy-sim-checkpoint-v1\0 garbage").unwrap();
+    let o = env.cmd(RUN, "off").output().unwrap();
+    let text = text_of(&o);
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains("ignoring unusable checkpoint"), "{text}");
+    assert!(!ck.exists());
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(cache.entry_dir(granstudy::cache::Stage::Sim, &key).join("meta.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(meta["info"]["resumes"], 0, "{meta}");
+}
