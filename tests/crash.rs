@@ -14,8 +14,14 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// Trials (kills). Each costs its random delay (≤ 1.2 s, mean ≈ 0.6 s) plus a `cache verify`.
-const TRIALS: usize = 36;
+/// Trials (kills). Each costs its random delay (≤ 1 s, mean ≈ 0.5 s) plus a `cache verify`.
+const TRIALS: usize = 40;
+
+/// The smoke study with 20 τ of averaging (≈ 1 s per cold run on 2 cores), so that most kills
+/// land inside a simulation.
+fn manifest() -> String {
+    smoke_text().replace("average = 10.0", "average = 20.0")
+}
 
 fn cmd(dir: &Path, args: &[&str], interval: &str) -> Command {
     let mut c = Command::new(BIN);
@@ -41,20 +47,20 @@ fn compare_outputs(clean: &Path, dir: &Path) -> usize {
 fn sigkill_at_random_moments_then_resume_is_bit_identical() {
     let t_start = Instant::now();
     let clean = tempfile::tempdir().unwrap();
-    std::fs::write(clean.path().join("study.toml"), smoke_text()).unwrap();
+    std::fs::write(clean.path().join("study.toml"), manifest()).unwrap();
     let o = cmd(clean.path(), RUN, "off").output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let clean_sims = entries(&clean.path().join("cache"), "sim");
 
     let env = tempfile::tempdir().unwrap();
     let dir = env.path();
-    std::fs::write(dir.join("study.toml"), smoke_text()).unwrap();
+    std::fs::write(dir.join("study.toml"), manifest()).unwrap();
     let plan = Plan::load(&dir.join("study.toml")).unwrap();
     let cache = Cache::new(dir.join("cache"));
     let mut rng = Rng(0x5eed_2026);
     let (mut resumed, mut completed, mut ck_seen, mut entries_checked) = (0, 0, 0, 0);
     for trial in 0..TRIALS {
-        let delay = rng.range(20, 1200);
+        let delay = rng.range(20, 1000);
         // Checkpoint intervals from "every series sample" to 0.3 s.
         let interval = ["0", "0.05", "0.1", "0.3"][rng.range(0, 4) as usize];
         let log = dir.join(format!("trial-{trial}.log"));
@@ -71,7 +77,10 @@ fn sigkill_at_random_moments_then_resume_is_bit_identical() {
         if text.contains("resuming from checkpoint at t =") {
             resumed += 1;
         }
-        assert!(!text.contains("ignoring unusable checkpoint"), "trial {trial}: {text}");
+        assert!(
+            !text.contains("ignoring unusable checkpoint"),
+            "trial {trial}: {text}"
+        );
         let v = cmd(dir, &["cache", "verify"], "off").output().unwrap();
         assert!(
             v.status.success(),

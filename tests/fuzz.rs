@@ -213,7 +213,12 @@ fn entry_files(root: &Path) -> Vec<(Stage, String, PathBuf, String)> {
         for e in entries(&root.join("cache"), name) {
             let key = e.file_name().unwrap().to_string_lossy().to_string();
             for f in std::fs::read_dir(&e).unwrap().flatten() {
-                v.push((stage, key.clone(), e.clone(), f.file_name().to_string_lossy().to_string()));
+                v.push((
+                    stage,
+                    key.clone(),
+                    e.clone(),
+                    f.file_name().to_string_lossy().to_string(),
+                ));
             }
         }
     }
@@ -299,7 +304,10 @@ fn fix_checksum(dir: &Path, name: &str) {
     let sum = granstudy::cache::hex(&sha2::Sha256::digest(&b));
     meta.files.insert(
         name.into(),
-        granstudy::cache::FileSum { sha256: sum, bytes: b.len() as u64 },
+        granstudy::cache::FileSum {
+            sha256: sum,
+            bytes: b.len() as u64,
+        },
     );
     std::fs::write(&mp, serde_json::to_string_pretty(&meta).unwrap()).unwrap();
 }
@@ -365,15 +373,39 @@ proptest! {
     }
 }
 
-const NAMES: &[&str] = &["block", "slab", "count", "mass", "area", "t", "ke", "phase", "junk", "cyx"];
+const NAMES: &[&str] = &[
+    "block", "slab", "count", "mass", "area", "t", "ke", "phase", "junk", "cyx",
+];
 const KEYS: &[&str] = &[
-    "sample.format", "sample.dy_fine", "sample.n_slabs", "sample.n_blocks",
-    "sample.samples_per_block", "sample.sample_dt", "sample.length", "sample.n_flow",
-    "sample.t_first", "sample.total_mass", "sample.n_clipped",
+    "sample.format",
+    "sample.dy_fine",
+    "sample.n_slabs",
+    "sample.n_blocks",
+    "sample.samples_per_block",
+    "sample.sample_dt",
+    "sample.length",
+    "sample.n_flow",
+    "sample.t_first",
+    "sample.total_mass",
+    "sample.n_clipped",
 ];
 const VALUES: &[&str] = &[
-    "", "0", "1", "2", "3", "-1", "1e308", "NaN", "inf", "0.25", "granstudy.sample.v1", "x",
-    "18446744073709551615", "200001", "0.05", "1e-320",
+    "",
+    "0",
+    "1",
+    "2",
+    "3",
+    "-1",
+    "1e308",
+    "NaN",
+    "inf",
+    "0.25",
+    "granstudy.sample.v1",
+    "x",
+    "18446744073709551615",
+    "200001",
+    "0.05",
+    "1e-320",
 ];
 
 fn random_table() -> impl Strategy<Value = Table> {
@@ -388,9 +420,17 @@ fn random_table() -> impl Strategy<Value = Table> {
             let mut t = Table::new();
             for (n, ty) in cols {
                 let col = match ty {
-                    0 => Column::F64((0..rows).map(|_| f64::from_bits(rng.next() >> (rng.next() % 64))).collect()),
+                    0 => Column::F64(
+                        (0..rows)
+                            .map(|_| f64::from_bits(rng.next() >> (rng.next() % 64)))
+                            .collect(),
+                    ),
                     1 => Column::I64((0..rows).map(|_| rng.range(0, 4) as i64 - 1).collect()),
-                    _ => Column::Str((0..rows).map(|_| ["transient", "average", ""][rng.range(0, 3) as usize].into()).collect()),
+                    _ => Column::Str(
+                        (0..rows)
+                            .map(|_| ["transient", "average", ""][rng.range(0, 3) as usize].into())
+                            .collect(),
+                    ),
                 };
                 let _ = t.push(NAMES[n], col);
             }

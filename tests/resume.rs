@@ -38,7 +38,11 @@ fn assert_outputs_bitwise(a: &SimOutput, b: &SimOutput, what: &str) {
         &format!("{what}: snapshots"),
     );
     // TransientRecord holds f64: compare its Debug form (exact for finite values) and the bits.
-    assert_eq!(format!("{:?}", a.transient), format!("{:?}", b.transient), "{what}");
+    assert_eq!(
+        format!("{:?}", a.transient),
+        format!("{:?}", b.transient),
+        "{what}"
+    );
     assert_eq!(a.transient.length.to_bits(), b.transient.length.to_bits());
     assert_eq!((a.steps, a.n_flow), (b.steps, b.n_flow), "{what}");
 }
@@ -54,9 +58,9 @@ fn run_with_stops(spec: &RunSpec, stops: &[usize], kinds: &mut Vec<&'static str>
             calls += 1;
             if calls == k {
                 kinds.push(match &st.stage {
-                    StageState::Transient { target: Some(t), .. } if *t == st.sim.steps() => {
-                        "transient, at a pending steadiness check"
-                    }
+                    StageState::Transient {
+                        target: Some(t), ..
+                    } if *t == st.sim.steps() => "transient, at a pending steadiness check",
                     StageState::Transient { .. } => "transient",
                     StageState::Average { .. } => "average",
                 });
@@ -98,15 +102,25 @@ fn resumed_runs_are_bit_identical_fixed_and_auto_transient() {
     let mut kinds = Vec::new();
     let out = run_with_stops(&spec, &[3, 50, 51, 77, n_series], &mut kinds);
     assert_outputs_bitwise(&clean, &out, "fixed transient");
-    assert!(kinds.contains(&"transient") && kinds.contains(&"average"), "{kinds:?}");
+    assert!(
+        kinds.contains(&"transient") && kinds.contains(&"average"),
+        "{kinds:?}"
+    );
 
     // Auto transient: checks every 1 τ (every 10th series sample) over a 2 τ window, at most 6 τ.
     let auto = fixed
-        .replace("transient = 5.0", "transient = \"auto\"\ntransient_max = 6.0\nsteady_window = 2.0\nsteady_check = 1.0")
+        .replace(
+            "transient = 5.0",
+            "transient = \"auto\"\ntransient_max = 6.0\nsteady_window = 2.0\nsteady_check = 1.0",
+        )
         .replace("average = 6.0", "average = 3.0");
     let spec = spec_of(&auto);
     let clean = granstudy::study::simulate::simulate(&spec, &mut |_| true).unwrap();
-    assert!(clean.transient.auto && clean.transient.checks >= 1, "{:?}", clean.transient);
+    assert!(
+        clean.transient.auto && clean.transient.checks >= 1,
+        "{:?}",
+        clean.transient
+    );
     let mut kinds = Vec::new();
     // 10, 20, 30: exactly at check steps (the check is pending in the saved state).
     let out = run_with_stops(&spec, &[5, 10, 20, 21, 30], &mut kinds);
@@ -115,7 +129,10 @@ fn resumed_runs_are_bit_identical_fixed_and_auto_transient() {
         kinds.contains(&"transient, at a pending steadiness check"),
         "{kinds:?}"
     );
-    eprintln!("in-process resume test: {:.1} s", t0.elapsed().as_secs_f64());
+    eprintln!(
+        "in-process resume test: {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
 }
 
 struct Env {
@@ -154,9 +171,9 @@ fn text_of(o: &std::process::Output) -> String {
 #[test]
 fn sigterm_checkpoints_and_the_next_run_resumes_bit_identically() {
     let t0 = Instant::now();
-    // One point, ~30 τ: long enough (≈ 1–3 s) for a SIGTERM to land inside the simulation.
+    // One point, 65 τ (≈ 1–2 s): long enough for a SIGTERM to land inside the simulation.
     let manifest = smoke_text()
-        .replace("average = 10.0", "average = 25.0")
+        .replace("average = 10.0", "average = 60.0")
         .replace("[22.0, 24.0]", "[22.0]");
     let clean = Env::new(&manifest);
     let o = clean.cmd(RUN, "off").output().unwrap();
@@ -170,25 +187,46 @@ fn sigterm_checkpoints_and_the_next_run_resumes_bit_identically() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(700));
+    // Signal 400 ms after the simulation started (its "start" log line).
+    let mut child = child;
+    let mut err = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut text = String::new();
+    loop {
+        let mut line = String::new();
+        use std::io::BufRead;
+        if err.read_line(&mut line).unwrap() == 0 {
+            panic!("the run ended before it started simulating: {text}");
+        }
+        text.push_str(&line);
+        if line.starts_with("start ") {
+            break;
+        }
+    }
+    std::thread::sleep(Duration::from_millis(400));
     let st = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()
         .unwrap();
     assert!(st.success());
-    let o = child.wait_with_output().unwrap();
-    let text = text_of(&o);
-    assert_eq!(o.status.code(), Some(130), "{text}");
+    std::io::Read::read_to_string(&mut err, &mut text).unwrap();
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "{text}");
     assert!(text.contains("checkpoint written at t ="), "{text}");
     let cache = env.path().join("cache");
-    assert!(entries(&cache, "sim").is_empty(), "no sim entry may exist yet");
+    assert!(
+        entries(&cache, "sim").is_empty(),
+        "no sim entry may exist yet"
+    );
     assert_eq!(checkpoints(&cache).len(), 1, "{text}");
 
     let o = env.cmd(RUN, "off").output().unwrap();
     let text = text_of(&o);
     assert!(o.status.success(), "{text}");
     assert!(text.contains("resuming from checkpoint at t ="), "{text}");
-    assert!(checkpoints(&cache).is_empty(), "the checkpoint is removed once complete");
+    assert!(
+        checkpoints(&cache).is_empty(),
+        "the checkpoint is removed once complete"
+    );
     let meta: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(entries(&cache, "sim")[0].join("meta.json")).unwrap(),
     )
@@ -226,8 +264,12 @@ fn a_corrupt_checkpoint_is_ignored_and_the_run_starts_over() {
     assert!(text.contains("ignoring unusable checkpoint"), "{text}");
     assert!(!ck.exists());
     let meta: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(cache.entry_dir(granstudy::cache::Stage::Sim, &key).join("meta.json"))
-            .unwrap(),
+        &std::fs::read_to_string(
+            cache
+                .entry_dir(granstudy::cache::Stage::Sim, &key)
+                .join("meta.json"),
+        )
+        .unwrap(),
     )
     .unwrap();
     assert_eq!(meta["info"]["resumes"], 0, "{meta}");

@@ -763,7 +763,9 @@ impl Sampler {
             if n % NF as u64 != 0 || n > (MAX_SLABS * NF) as u64 || n > (b.len() / 8) as u64 {
                 return Err(bad("block length"));
             }
-            (0..n).map(|_| u().map(f64::from_bits)).collect::<Result<Vec<f64>, _>>()
+            (0..n)
+                .map(|_| u().map(f64::from_bits))
+                .collect::<Result<Vec<f64>, _>>()
         };
         let cur = fs(&mut u)?;
         let cur_samples = u()? as usize;
@@ -791,7 +793,6 @@ impl Sampler {
         if has_t > 1 {
             return Err(bad("t_first flag"));
         }
-        drop(u);
         if pos != b.len() {
             return Err(bad("trailing data"));
         }

@@ -392,8 +392,7 @@ pub fn parse_file<'a>(b: &'a [u8], key: &str) -> Result<(Header, &'a [u8]), Stri
         d: body,
         pos: MAGIC.len(),
     };
-    let header: Header =
-        serde_json::from_slice(r.bytes()?).map_err(|e| format!("header: {e}"))?;
+    let header: Header = serde_json::from_slice(r.bytes()?).map_err(|e| format!("header: {e}"))?;
     if header.key != key {
         return Err(format!("written for key {}, not {key}", header.key));
     }

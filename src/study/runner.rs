@@ -1,8 +1,8 @@
 //! Running a study: cache look-up, parallel computation of missing points (a dedicated rayon pool,
 //! one single-threaded run per point), the profile stage, study outputs and the report.
+use super::checkpoint;
 use super::plan::{Coord, Plan, Point, RunSpec};
 use super::progress::Reporter;
-use super::checkpoint;
 use super::simulate::{run_sim, SimError};
 use super::tables;
 use crate::cache::{self, Cache, Lookup, Meta, Stage};

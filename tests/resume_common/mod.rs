@@ -71,7 +71,13 @@ pub fn result_files(entry: &Path) -> Vec<String> {
 /// value by value (bitwise), other files (summary.toml) byte for byte. Returns values compared.
 pub fn assert_entry_bitwise(a: &Path, b: &Path) -> usize {
     let (fa, fb) = (result_files(a), result_files(b));
-    assert_eq!(fa, fb, "{} vs {}: different files", a.display(), b.display());
+    assert_eq!(
+        fa,
+        fb,
+        "{} vs {}: different files",
+        a.display(),
+        b.display()
+    );
     let mut n = 0;
     for f in fa {
         if f.ends_with(".parquet") {
@@ -90,7 +96,11 @@ pub fn assert_entry_bitwise(a: &Path, b: &Path) -> usize {
 /// Entry directories `<root>/<stage>/<kk>/<key>` of a cache (complete or not).
 pub fn entries(cache: &Path, stage: &str) -> Vec<PathBuf> {
     let mut out = Vec::new();
-    for sh in std::fs::read_dir(cache.join(stage)).into_iter().flatten().flatten() {
+    for sh in std::fs::read_dir(cache.join(stage))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
         for e in std::fs::read_dir(sh.path()).into_iter().flatten().flatten() {
             let n = e.file_name().to_string_lossy().to_string();
             if e.path().is_dir() && !n.contains('.') {
@@ -105,7 +115,11 @@ pub fn entries(cache: &Path, stage: &str) -> Vec<PathBuf> {
 /// Checkpoint files `<root>/sim/<kk>/<key>.ckpt`.
 pub fn checkpoints(cache: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
-    for sh in std::fs::read_dir(cache.join("sim")).into_iter().flatten().flatten() {
+    for sh in std::fs::read_dir(cache.join("sim"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
         for e in std::fs::read_dir(sh.path()).into_iter().flatten().flatten() {
             if e.file_name().to_string_lossy().ends_with(".ckpt") {
                 out.push(e.path());
@@ -121,7 +135,11 @@ pub fn assert_caches_bitwise(a: &Path, b: &Path) -> usize {
     let mut n = 0;
     for stage in ["sim", "profile"] {
         let (ea, eb) = (entries(a, stage), entries(b, stage));
-        let names = |v: &[PathBuf]| v.iter().map(|p| p.file_name().unwrap().to_owned()).collect::<Vec<_>>();
+        let names = |v: &[PathBuf]| {
+            v.iter()
+                .map(|p| p.file_name().unwrap().to_owned())
+                .collect::<Vec<_>>()
+        };
         assert_eq!(names(&ea), names(&eb), "{stage} entries differ");
         for (x, y) in ea.iter().zip(&eb) {
             n += assert_entry_bitwise(x, y);
