@@ -6,7 +6,6 @@ use super::invariants::Analysis;
 use super::{ReportError, StudyResults};
 use crate::theory::kinetic::{self, KineticParams, NU_C};
 use plotters::coord::ranged1d::{Ranged, ValueFormatter};
-use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -21,30 +20,32 @@ pub struct Figure {
 }
 
 #[derive(Debug, Clone)]
-struct FigSpec {
-    rows: usize,
-    cols: usize,
-    size: (u32, u32),
-    panels: Vec<Panel>,
+pub(super) struct FigSpec {
+    pub(super) rows: usize,
+    pub(super) cols: usize,
+    pub(super) size: (u32, u32),
+    pub(super) panels: Vec<Panel>,
 }
 
 #[derive(Debug, Clone, Default)]
-struct Panel {
-    title: String,
-    xlabel: String,
-    ylabel: String,
-    logy: bool,
-    xrange: Option<(f64, f64)>,
-    yrange: Option<(f64, f64)>,
-    series: Vec<Series>,
+pub(super) struct Panel {
+    pub(super) title: String,
+    pub(super) xlabel: String,
+    pub(super) ylabel: String,
+    pub(super) logy: bool,
+    /// Logarithmic x axis (cost axes span decades).
+    pub(super) logx: bool,
+    pub(super) xrange: Option<(f64, f64)>,
+    pub(super) yrange: Option<(f64, f64)>,
+    pub(super) series: Vec<Series>,
     /// Text shown in the panel when it has no data (why).
-    empty_note: String,
+    pub(super) empty_note: String,
     /// Put the legend at the lower right (where it hides no data).
-    legend_lower_right: bool,
+    pub(super) legend_lower_right: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Shape {
+pub(super) enum Shape {
     Circle,
     Triangle,
     Square,
@@ -52,21 +53,30 @@ enum Shape {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Kind {
-    Line { dashed: bool, width: u32 },
-    Marker { shape: Shape, filled: bool },
+pub(super) enum Kind {
+    Line {
+        dashed: bool,
+        width: u32,
+    },
+    Marker {
+        shape: Shape,
+        filled: bool,
+    },
+    /// A translucent band from y = lo to y = hi: `pts` are (x, hi, lo, _), sorted by x; a lo ≤ 0
+    /// on a log axis is drawn from the bottom of the panel.
+    Band,
 }
 
 #[derive(Debug, Clone)]
-struct Series {
-    label: String,
-    color: RGBColor,
-    kind: Kind,
+pub(super) struct Series {
+    pub(super) label: String,
+    pub(super) color: RGBColor,
+    pub(super) kind: Kind,
     /// (x, y, y error, x error); errors ≤ 0 or NaN mean none.
-    pts: Vec<(f64, f64, f64, f64)>,
+    pub(super) pts: Vec<(f64, f64, f64, f64)>,
 }
 
-const PALETTE: [RGBColor; 8] = [
+pub(super) const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -77,6 +87,35 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(227, 119, 194),
 ];
 const GREY: RGBColor = RGBColor(90, 90, 90);
+
+/// Draw a figure from its panels (used by other report modules, e.g. the convergence section).
+pub(super) fn make_figure(
+    name: &str,
+    title: &str,
+    caption: &str,
+    spec: FigSpec,
+) -> Result<Figure, ReportError> {
+    register_font();
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, spec.size).into_drawing_area();
+        draw_spec(&root, &spec).map_err(|msg| ReportError::Figure {
+            figure: name.into(),
+            msg,
+        })?;
+        root.present().map_err(|e| ReportError::Figure {
+            figure: name.into(),
+            msg: e.to_string(),
+        })?;
+    }
+    Ok(Figure {
+        name: name.into(),
+        title: title.into(),
+        caption: caption.into(),
+        svg,
+        spec,
+    })
+}
 
 fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
@@ -215,6 +254,7 @@ pub fn draw_all(study: &StudyResults, an: &Analysis) -> Result<Vec<Figure>, Repo
             spec,
         });
     }
+    out.extend(super::convergence::figures(study)?);
     Ok(out)
 }
 
@@ -255,6 +295,13 @@ fn ranges(p: &Panel) -> ((f64, f64), (f64, f64)) {
                 }
             }
             xs.push(x);
+            if matches!(s.kind, Kind::Band) {
+                ys.push(y);
+                if ye > 0.0 || !p.logy {
+                    ys.push(ye);
+                }
+                continue;
+            }
             if xe > 0.0 {
                 xs.push(x - xe);
                 xs.push(x + xe);
@@ -270,6 +317,9 @@ fn ranges(p: &Panel) -> ((f64, f64), (f64, f64)) {
     }
     if p.logy {
         ys.retain(|y| *y > 0.0);
+    }
+    if p.logx {
+        xs.retain(|x| *x > 0.0);
     }
     let span = |v: &[f64], log: bool| -> (f64, f64) {
         let lo = v
@@ -300,7 +350,7 @@ fn ranges(p: &Panel) -> ((f64, f64), (f64, f64)) {
         }
     };
     (
-        p.xrange.unwrap_or_else(|| span(&xs, false)),
+        p.xrange.unwrap_or_else(|| span(&xs, p.logx)),
         p.yrange.unwrap_or_else(|| span(&ys, p.logy)),
     )
 }
@@ -319,26 +369,42 @@ fn draw_panel<DB: DrawingBackend>(
         .margin(12)
         .x_label_area_size(48)
         .y_label_area_size(78);
-    if p.logy {
-        let mut chart = cb
-            .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
-            .map_err(|e| e.to_string())?;
-        fill_chart(&mut chart, p, (y0, y1))
-    } else {
-        let mut chart = cb
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| e.to_string())?;
-        fill_chart(&mut chart, p, (y0, y1))
+    match (p.logx, p.logy) {
+        (false, true) => {
+            let mut chart = cb
+                .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+                .map_err(|e| e.to_string())?;
+            fill_chart(&mut chart, p, (y0, y1))
+        }
+        (false, false) => {
+            let mut chart = cb
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(|e| e.to_string())?;
+            fill_chart(&mut chart, p, (y0, y1))
+        }
+        (true, true) => {
+            let mut chart = cb
+                .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+                .map_err(|e| e.to_string())?;
+            fill_chart(&mut chart, p, (y0, y1))
+        }
+        (true, false) => {
+            let mut chart = cb
+                .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+                .map_err(|e| e.to_string())?;
+            fill_chart(&mut chart, p, (y0, y1))
+        }
     }
 }
 
-fn fill_chart<'a, DB, Y>(
-    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, Y>>,
+fn fill_chart<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
     p: &Panel,
     (y0, y1): (f64, f64),
 ) -> Result<(), String>
 where
     DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
     Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
@@ -361,6 +427,47 @@ where
     for s in &p.series {
         let color = s.color;
         match s.kind {
+            Kind::Band => {
+                let pts: Vec<(f64, f64, f64)> = s
+                    .pts
+                    .iter()
+                    .filter(|q| q.0 >= xa && q.0 <= xb && q.1.is_finite())
+                    .map(|q| {
+                        let lo = if q.2.is_finite() && (q.2 > 0.0 || !p.logy) {
+                            q.2.max(y0)
+                        } else {
+                            y0
+                        };
+                        (q.0, q.1.clamp(y0, y1), lo.min(y1))
+                    })
+                    .collect();
+                if pts.is_empty() {
+                    continue;
+                }
+                any_data = true;
+                // A single x gets a narrow sliver of ±1 % of the x span so it stays visible.
+                let mut poly: Vec<(f64, f64)> = Vec::new();
+                if pts.len() == 1 {
+                    let w = 0.01 * (xb - xa);
+                    let (x, hi, lo) = pts[0];
+                    poly = vec![(x - w, hi), (x + w, hi), (x + w, lo), (x - w, lo)];
+                } else {
+                    poly.extend(pts.iter().map(|q| (q.0, q.1)));
+                    poly.extend(pts.iter().rev().map(|q| (q.0, q.2)));
+                }
+                let anno = chart
+                    .draw_series(std::iter::once(Polygon::new(
+                        poly,
+                        color.mix(0.18).filled(),
+                    )))
+                    .map_err(e)?;
+                if !s.label.is_empty() {
+                    any_label = true;
+                    anno.label(s.label.as_str()).legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 5), (x + 22, y + 5)], color.mix(0.18).filled())
+                    });
+                }
+            }
             Kind::Line { dashed, width } => {
                 let pts: Vec<(f64, f64)> = s
                     .pts

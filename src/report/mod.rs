@@ -9,9 +9,11 @@ use crate::table::Table;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+pub mod convergence;
 pub mod data;
 pub mod figures;
 pub mod invariants;
+pub mod regime;
 pub mod render;
 pub mod stats;
 pub mod synthetic;

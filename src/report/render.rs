@@ -334,6 +334,9 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
                 "no".into()
             },
             format!("{:.1}", r.wall_s),
+            super::regime::classify_run(r).map_or("n/a (series too short)".into(), |v| {
+                v.regime.as_str().to_string()
+            }),
         ]);
     }
     b.push(Block::Table(
@@ -349,15 +352,21 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
             "steady",
             "crystallised",
             "wall [s]",
+            "regime",
         ]
         .iter()
         .map(|s| s.to_string())
         .collect(),
         rows,
     ));
+    if let Some(c) = super::convergence::analyse(study) {
+        convergence_blocks(&mut b, &c, figs);
+    }
     b.push(Block::H(2, "Figures".into()));
-    for i in 0..figs.len() {
-        b.push(Block::Fig(i));
+    for (i, f) in figs.iter().enumerate() {
+        if !f.name.starts_with("conv_") {
+            b.push(Block::Fig(i));
+        }
     }
     b.push(Block::H(2, "Kinetic theory used".into()));
     let p = KineticParams::default();
@@ -553,6 +562,7 @@ pub fn summary_json(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Val
                 "corr_tau": num(r.summary.corr_tau),
                 "n_blocks": r.summary.n_blocks,
                 "mass_ratio": num(r.summary.mass_ratio),
+                "regime": super::regime::classify_run(r).map(|v| json!({"regime": v.regime.as_str(), "v_end": num(v.v_end), "change": num(v.change), "change_err": num(v.change_err), "detail": v.detail})),
                 "T_rot_factor": an.run_trot_factor.get(&r.key).map(|(f, e)| json!({"value": num(*f), "err": num(*e)})),
                 "bulk": bulk,
                 "spec": spec,
@@ -577,5 +587,67 @@ pub fn summary_json(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Val
         },
         "figures": figs.iter().map(|f| json!({"name": f.name, "title": f.title, "svg": format!("figures/{}.svg", f.name), "png": format!("figures/{}.png", f.name)})).collect::<Vec<_>>(),
         "manifest": study.manifest_text,
+        "convergence": super::convergence::analyse(study).map(|c| super::convergence::to_json(&c)),
     })
+}
+
+/// The "Speed against error" section (studies that sweep a numerical setting).
+fn convergence_blocks(b: &mut Vec<Block>, c: &super::convergence::Convergence, figs: &[Figure]) {
+    use super::convergence::{table, NOISE_K};
+    b.push(Block::H(2, "Speed against error".into()));
+    b.push(Block::P(format!(
+        "Cost (CPU seconds of the single-threaded simulation stage, and particle-steps) against the error of bulk ν, T/γ̇², S/N and the bulk velocity profile, each relative to the most precise (most expensive) setting of its one-dimensional sweep. ✓/✗: inside/outside the noise ({NOISE_K}σ of the combined block-average uncertainty of the difference; profile: χ²/n ≤ 1 + {NOISE_K}√(2/n)); P: on the sweep's Pareto front. A setting is recommended when it and every more precise setting of its sweep are steady, not crystallised and inside the noise in every quantity."
+    )));
+    let mut summary = Vec::new();
+    for f in &c.families {
+        b.push(Block::H(3, format!("{} — {}", f.name, f.context)));
+        let (h, rows) = table(f);
+        b.push(Block::Table(h, rows));
+        b.push(Block::P(f.statement.clone()));
+        summary.push(format!("{}: {}", f.name, f.statement));
+        if !f.orders.is_empty() {
+            let rows: Vec<Vec<String>> = f
+                .orders
+                .iter()
+                .map(|o| {
+                    vec![
+                        o.quantity.clone(),
+                        o.n_points.to_string(),
+                        if o.order.is_finite() {
+                            format!("{:.2} ({:.2}–{:.2})", o.order, o.order_lo, o.order_hi)
+                        } else if o.noise_dominated {
+                            "none: noise dominates".into()
+                        } else {
+                            "n/a".into()
+                        },
+                        o.detail.clone(),
+                    ]
+                })
+                .collect();
+            b.push(Block::P("Measured order of convergence in dt (fit x(dt) = x₀ + C dt^p over the dt sweep at fixed k_n; 1σ interval from Δχ² = 1):".into()));
+            b.push(Block::Table(
+                vec![
+                    "quantity".into(),
+                    "dt settings".into(),
+                    "order p (1σ)".into(),
+                    "detail".into(),
+                ],
+                rows,
+            ));
+        }
+    }
+    if !c.unassigned.is_empty() {
+        b.push(Block::P(format!(
+            "Runs in no one-dimensional sweep (not compared): {}.",
+            c.unassigned.join("; ")
+        )));
+    }
+    if !summary.is_empty() {
+        b.push(Block::P(format!("Recommendations: {}", summary.join(" "))));
+    }
+    for (i, f) in figs.iter().enumerate() {
+        if f.name.starts_with("conv_") {
+            b.push(Block::Fig(i));
+        }
+    }
 }

@@ -429,3 +429,124 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
         particle_steps: 1e9,
     }
 }
+
+/// Numerical settings of one point of a synthetic convergence study.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NumSettings {
+    pub kn: f64,
+    pub dt: f64,
+    pub average: f64,
+    pub length: f64,
+    pub dy: f64,
+}
+
+/// The settings of `studies/convergence.toml`: base (k_n = 2×10⁵, dt = 10⁻⁴, average 500, L = 20,
+/// Δy = 1) plus one-dimensional sweeps of k_n (dt ∝ k_n^{-1/2}), dt, average, L and Δy.
+pub fn convergence_settings() -> Vec<NumSettings> {
+    let base = NumSettings {
+        kn: 2e5,
+        dt: 1e-4,
+        average: 500.0,
+        length: 20.0,
+        dy: 1.0,
+    };
+    let mut v = vec![base];
+    for kn in [2e4, 6e4, 6e5, 2e6] {
+        v.push(NumSettings {
+            kn,
+            dt: 1e-4 * (2e5f64 / kn).sqrt(),
+            ..base
+        });
+    }
+    for dt in [2e-4, 5e-5, 2.5e-5] {
+        v.push(NumSettings { dt, ..base });
+    }
+    for average in [250.0, 1000.0] {
+        v.push(NumSettings { average, ..base });
+    }
+    for length in [40.0, 100.0] {
+        v.push(NumSettings { length, ..base });
+    }
+    for dy in [0.5, 2.0] {
+        v.push(NumSettings { dy, ..base });
+    }
+    v
+}
+
+/// A synthetic convergence study: the consistent θ = 22° run, repeated at every setting of
+/// [`convergence_settings`], with bulk ν, T/γ̇², S/N and the whole v_x profile multiplied by
+/// 1 + `shift(settings)` (exactly, no extra noise, so the expected verdicts follow from the
+/// formula), bulk 1σ errors `rel_err`·|value|·√(500/average)·√(20/L), cost = H·L·(300 +
+/// average)/dt particle-steps at 5×10⁷ particle-steps per CPU second.
+pub fn convergence_study(shift: &dyn Fn(&NumSettings) -> f64, rel_err: f64) -> StudyResults {
+    let o = SynthOptions {
+        name: "convergence-synthetic".into(),
+        thetas: vec![22.0],
+        ..SynthOptions::default()
+    };
+    let base = synthetic_study(&o).runs.remove(0);
+    let mut runs = Vec::new();
+    for (i, s) in convergence_settings().iter().enumerate() {
+        let mut r = base.clone();
+        let f = 1.0 + shift(s);
+        let err_scale = (500.0 / s.average).sqrt() * (20.0 / s.length).sqrt();
+        for q in ["nu", "T_over_gdot2", "S_over_N"] {
+            let v0 = RunViewLite(&base).bulk(q);
+            r.summary
+                .bulk
+                .insert(q.into(), (v0 * f, rel_err * (v0 * f).abs() * err_scale));
+        }
+        let mut tb = Table::new();
+        for (name, col) in base.profile.columns() {
+            let mut col = col.clone();
+            if name == "vx" {
+                if let crate::table::Column::F64(v) = &mut col {
+                    for x in v.iter_mut() {
+                        *x *= f;
+                    }
+                }
+            }
+            tb.push(name, col).unwrap();
+        }
+        r.profile = tb;
+        r.key = format!("conv{i:02}{:012x}", (s.kn * s.dt * 1e9) as u64 + i as u64);
+        r.coords.extend([
+            ("model.kn".to_string(), format!("{}", s.kn)),
+            ("run.dt".to_string(), format!("{}", s.dt)),
+            ("run.average".to_string(), format!("{}", s.average)),
+            ("scene.L".to_string(), format!("{}", s.length)),
+            ("measure.dy".to_string(), format!("{}", s.dy)),
+        ]);
+        // A flat 200 τ series (400 samples) with a ±2 % wiggle: a steady flow for the regime column.
+        let mut series = Table::new();
+        let ts: Vec<f64> = (0..400).map(|k| k as f64 * 0.5).collect();
+        let ke: Vec<f64> = ts
+            .iter()
+            .map(|t| 300.0 * (1.0 + 0.02 * (1.7 * t).sin()))
+            .collect();
+        series.push_f64("t", ts).unwrap();
+        series.push_f64("ke", ke).unwrap();
+        r.series = series;
+        r.particle_steps = 50.0 * s.length * ((300.0 + s.average) / s.dt).round();
+        r.wall_s = r.particle_steps / 5e7;
+        runs.push(r);
+    }
+    StudyResults {
+        name: "convergence-synthetic".into(),
+        description: "synthetic convergence study (known errors)".into(),
+        manifest_text: "# synthetic\n[study]\nname = \"convergence-synthetic\"\n".into(),
+        settings: ReportSettings::default(),
+        runs,
+        missing: Vec::new(),
+    }
+}
+
+/// Bulk value of a quantity of a synthetic run (summary first, else bulk-bin mean).
+struct RunViewLite<'a>(&'a RunResult);
+impl RunViewLite<'_> {
+    fn bulk(&self, q: &str) -> f64 {
+        super::data::RunView::new(self.0)
+            .bulk(q)
+            .map_or(f64::NAN, |v| v.0)
+    }
+}
