@@ -12,6 +12,7 @@
 //! - nobase: full law, the base disks removed (the pile starts to fall freely: over 0.2 τ it drops
 //!   ½ g cos θ t² ≈ 0.02 σ and keeps its contacts);
 //! - mu0_nobase: both reductions.
+//!
 //! Each repeat rebuilds every variant from the same snapshot (fresh contact history for all).
 use granstudy::bench::{flowing_scene, paper_law, BenchConfig};
 use granstudy::dem::{ContactLaw, Particles, Scene, Simulation};
