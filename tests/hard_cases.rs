@@ -202,6 +202,15 @@ fn steep_slope_keeps_accelerating() {
     let ke: Vec<f64> = ser.iter().map(|x| x.ke).collect();
     let v = classify(&t, &ke).expect("enough samples");
     assert_eq!(v.regime, Regime::Accelerating, "{}", v.detail);
+    // The measurement's steadiness rule on the window a run would average (the last half).
+    let verdict = granstudy::measure::steadiness(&ser[ser.len() / 2..]);
+    eprintln!("steadiness at 30°: {verdict:?}");
+    assert!(!verdict.steady, "30° reported steady: {}", verdict.detail);
+    assert!(
+        verdict.drift > 0.05,
+        "drift {} should be a clear rise",
+        verdict.drift
+    );
 }
 
 /// "Near θ_stop my small pile does something": the classification gives a definite answer
