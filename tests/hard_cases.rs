@@ -234,6 +234,20 @@ fn near_stop_angle_regime_is_definite_and_reported() {
         }
         answers.push((theta, v.regime, t, ke));
     }
+    // Started slowly (Bagnold profile, surface speed 1 σ/τ) the same pile at 19° must stop: θ_stop
+    // of a pile this thin lies above 21° (measured: from this start H = 10 stops at 20° and 21°
+    // within 100 τ; at 19° it is still decelerating at 60 τ — so 120 τ —, while the energetic collapse of the loose random start above can keep it
+    // moving — the history dependence near θ_stop that the report must state, not average).
+    {
+        let (sc, p) = chute(19.0, 10.0, 10.0, 1, StartState::Bagnold { amplitude: 1.0 });
+        let mut s = sim(sc, p, 2e5);
+        let ser = run(&mut s, 120.0, 0.5).expect("stable");
+        let t: Vec<f64> = ser.iter().map(|x| x.t).collect();
+        let ke: Vec<f64> = ser.iter().map(|x| x.ke).collect();
+        let v = classify(&t, &ke).expect("verdict");
+        eprintln!("θ = 19, slow start: {}", v.detail);
+        assert_eq!(v.regime, Regime::Stopped, "{}", v.detail);
+    }
     // The report prints it: a study whose run carries this series names the regime in its table.
     use granstudy::report::synthetic::{synthetic_study, SynthOptions};
     let mut st = synthetic_study(&SynthOptions {

@@ -51,7 +51,8 @@ pub struct RegimeVerdict {
     pub regime: Regime,
     /// Mean RMS speed √(2 ke) over the last tenth of the series.
     pub v_end: f64,
-    /// Relative change of ke across the judged half from the trend fit, and its 1σ.
+    /// Change of ke across the judged half from the straight-line fit (slope × span), relative to
+    /// the half's mean ke, and its 1σ (a decay to rest can exceed −100 % on this scale).
     pub change: f64,
     pub change_err: f64,
     pub detail: String,
@@ -99,12 +100,12 @@ pub fn classify(t: &[f64], ke: &[f64]) -> Option<RegimeVerdict> {
         Regime::Flowing
     };
     let detail = format!(
-        "{}: RMS speed at the end {:.3e} √(gσ); ke changes by {:+.1} % ± {:.1} % over the last half ({:.0} τ)",
+        "{}: RMS speed at the end {:.3e} √(gσ); trend of ke over the last half ({:.0} τ): {:+.1} % ± {:.1} % of its mean",
         regime.as_str(),
         v_end,
+        span,
         100.0 * change,
-        100.0 * change_err,
-        span
+        100.0 * change_err
     );
     Some(RegimeVerdict {
         regime,
