@@ -362,8 +362,9 @@ pub fn fit_order(quantity: &str, pts: &[(f64, f64, f64)]) -> OrderFit {
         detail: String::new(),
     };
     if n < 3 || pts.iter().any(|q| !(q.2.is_finite() && q.2 > 0.0)) {
-        out.detail =
-            format!("not evaluated: {n} dt settings with finite errors (3 needed for x₀ + C dt^p)");
+        out.detail = format!(
+            "not evaluated: {n} usable dt settings with finite errors (3 needed for x₀ + C dt^p; unsteady or crystallised runs are left out)"
+        );
         return out;
     }
     let x: Vec<f64> = pts.iter().map(|q| q.1).collect();
@@ -659,9 +660,28 @@ fn fmt_sci(x: f64) -> String {
     }
 }
 
+/// The reasons of an exclusion without their parenthesised details ("not steady; crystallised").
+fn brief(w: &str) -> String {
+    let mut out = String::new();
+    let mut depth = 0usize;
+    for c in w.chars() {
+        match c {
+            '(' => depth += 1,
+            ')' => depth = depth.saturating_sub(1),
+            _ if depth == 0 => out.push(c),
+            _ => {}
+        }
+    }
+    out.split(';')
+        .map(|r| r.trim())
+        .filter(|r| !r.is_empty())
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 fn failing(s: &Setting) -> String {
     if let Some(w) = &s.exclusion {
-        return format!("{} is not usable ({w})", s.label);
+        return format!("{} is not usable ({})", s.label, brief(w));
     }
     let bad: Vec<String> = s
         .errors
@@ -687,9 +707,9 @@ fn statement(axis: &str, st: &[Setting], ri: usize, rec: Option<usize>) -> Strin
     let r = &st[ri];
     let Some(k) = rec else {
         return format!(
-            "No recommendation: the reference {} is not usable ({}).",
+            "No recommendation: the reference {} is not usable ({}; details in the Runs table and summary.json).",
             r.label,
-            r.exclusion.clone().unwrap_or_default()
+            brief(r.exclusion.as_deref().unwrap_or_default())
         );
     };
     let what = match axis {
@@ -832,7 +852,7 @@ pub fn table(f: &Family) -> (Vec<String>, Vec<Vec<String>>) {
                 });
             }
             row.push(match &s.exclusion {
-                Some(w) => format!("not usable: {w}"),
+                Some(w) => format!("not usable: {}", brief(w)),
                 None if s.inside => "yes".into(),
                 None => "no".into(),
             });
@@ -1098,6 +1118,14 @@ mod tests {
         }
         let j = serde_json::to_string(&to_json(&c)).unwrap();
         assert!(j.contains("\"noise_dominated\":true") && j.contains("\"order\":null"));
+    }
+
+    #[test]
+    fn brief_drops_parenthesised_details() {
+        assert_eq!(
+            brief("not steady (window 1–2 τ: a (b); c); crystallised (ψ6 above threshold)"),
+            "not steady; crystallised"
+        );
     }
 
     #[test]
