@@ -5,7 +5,8 @@
 # The daemons are stopped by their pids on exit.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bin="$(pwd)/${CARGO_TARGET_DIR:-target}/release/granstudy"
+# The binary under test: $GRANSTUDY_BIN (set by tests/external.rs), else the release build.
+bin="${GRANSTUDY_BIN:-$(pwd)/${CARGO_TARGET_DIR:-target}/release/granstudy}"
 [ -x "$bin" ] || bin="${CARGO_TARGET_DIR:-target}/release/granstudy"
 work="$(mktemp -d /tmp/granstudy-slurm-smoke.XXXXXX)"
 cluster="$work/cluster"
