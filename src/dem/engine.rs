@@ -417,7 +417,7 @@ impl Simulation {
         let np = self.p.len();
         for _ in 0..n {
             // First half kick and drift. `bad` collects non-finite positions and disks below the
-            // floor without a branch per disk: s − s is 0 only for finite s.
+            // floor without a branch per disk: the sum of the values is finite only if each is.
             let mut vmax2: f64 = 0.0;
             let mut bad = false;
             {
@@ -455,7 +455,7 @@ impl Simulation {
                     }
                     vmax2 = vmax2.max(a * a + b * b);
                     let s = xn + yn;
-                    bad |= (s - s != 0.0) | (yn < floor);
+                    bad |= !s.is_finite() | (yn < floor);
                 }
             }
             if bad {
@@ -498,7 +498,7 @@ impl Simulation {
                         w[i] = c;
                         s += c;
                     }
-                    bad |= s - s != 0.0;
+                    bad |= !s.is_finite();
                 }
             }
             self.steps += 1;

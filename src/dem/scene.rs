@@ -203,7 +203,7 @@ pub fn build_chute(spec: &ChuteSpec) -> Result<(Scene, Particles), crate::dem::D
         return Err(invalid("depth", h, "the depth H must be positive"));
     }
     let n = (h * l).round();
-    if n < 1.0 || n > 1e8 {
+    if !(1.0..=1e8).contains(&n) {
         return Err(invalid(
             "depth",
             h,
