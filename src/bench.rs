@@ -63,6 +63,13 @@ pub struct BenchResult {
     pub repeats: usize,
     /// Nanoseconds per particle-step (best repeat).
     pub ns_per_particle_step: f64,
+    /// State diagnostics: steps between neighbour-list rebuilds, listed pairs and contacts per
+    /// disk, and the flow state (KE per disk, mean v_x) at the end of the timing.
+    pub steps_per_rebuild: f64,
+    pub pairs_per_disk: f64,
+    pub contacts_per_disk: f64,
+    pub ke_per_disk: f64,
+    pub vx_mean: f64,
 }
 
 /// The paper's contact law with e = 0.92 for a disk pair (γ_n ≈ 33.56), k_t = 2k_n/7, μ = 0.5.
@@ -127,7 +134,13 @@ pub fn run_bench(
         ));
         let mut sim = flowing_scene(cfg, l, paper_law())?;
         let n = sim.particles().len();
+        let rb0 = sim.rebuilds();
         let mut r = throughput(&mut sim, cfg.measure_steps, cfg.repeats)?;
+        let steps_per_rebuild =
+            (cfg.measure_steps * r.len() as u64) as f64 / (sim.rebuilds() - rb0).max(1) as f64;
+        let pairs_per_disk = sim.listed_pairs() as f64 / n as f64;
+        let contacts_per_disk = sim.frame().contacts.len() as f64 / n as f64;
+        let s = sim.series_sample();
         r.sort_by(f64::total_cmp);
         let best = *r.last().unwrap();
         let med = r[r.len() / 2];
@@ -143,6 +156,11 @@ pub fn run_bench(
             median_particle_steps_per_s: med,
             repeats: r.len(),
             ns_per_particle_step: 1e9 / best,
+            steps_per_rebuild,
+            pairs_per_disk,
+            contacts_per_disk,
+            ke_per_disk: s.ke,
+            vx_mean: s.vx_mean,
         };
         progress(&format!(
             "L = {l}, N = {n}: best {:.2} M particle-steps/s, median {:.2} M ({:.2} ns per particle-step)",

@@ -90,8 +90,15 @@ pub struct Simulation {
     fx: Vec<f64>,
     fy: Vec<f64>,
     tq: Vec<f64>,
-    inv_m: Vec<f64>,
-    inv_i: Vec<f64>,
+    /// Internal (half-step) velocities and spins u = v_{k−1/2} (v_0 at step 0).
+    vxh: Vec<f64>,
+    vyh: Vec<f64>,
+    wh: Vec<f64>,
+    /// ½dt/m, ½dt/I, dt/m, dt/I (kick factors).
+    hdt_im: Vec<f64>,
+    hdt_ii: Vec<f64>,
+    dt_im: Vec<f64>,
+    dt_ii: Vec<f64>,
     gxm: Vec<f64>,
     gym: Vec<f64>,
     base_x: Vec<f64>,
@@ -110,6 +117,8 @@ pub struct Simulation {
     /// torque, so neither history nor rotation is integrated (ω stays constant, exactly).
     fric: bool,
     kern: Kernel,
+    /// The CPU has AVX2 (the drift pass uses it; results are bit-identical either way).
+    avx2: bool,
     error: Option<DemError>,
     contacts: Vec<ContactView>,
 }
@@ -339,8 +348,13 @@ impl Simulation {
         };
         let [gx, gy] = scene.gravity;
         Ok(Simulation {
-            inv_m: p.mass.iter().map(|m| 1.0 / m).collect(),
-            inv_i: p.inertia.iter().map(|m| 1.0 / m).collect(),
+            vxh: p.vx.clone(),
+            vyh: p.vy.clone(),
+            wh: p.omega.clone(),
+            dt_im: p.mass.iter().map(|m| controls.dt / m).collect(),
+            dt_ii: p.inertia.iter().map(|m| controls.dt / m).collect(),
+            hdt_im: p.mass.iter().map(|m| 0.5 * controls.dt / m).collect(),
+            hdt_ii: p.inertia.iter().map(|m| 0.5 * controls.dt / m).collect(),
             gxm: p.mass.iter().map(|m| m * gx).collect(),
             gym: p.mass.iter().map(|m| m * gy).collect(),
             fx: vec![0.0; n],
@@ -363,6 +377,16 @@ impl Simulation {
             mono,
             fric,
             kern,
+            avx2: {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    std::is_x86_feature_detected!("avx2")
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    false
+                }
+            },
             error: None,
             contacts: Vec::new(),
         })
@@ -410,56 +434,73 @@ impl Simulation {
 
     fn run<const M: bool, const F: bool>(&mut self, n: u64) -> Result<(), DemError> {
         let dt = self.controls.dt;
-        let hdt = 0.5 * dt;
         let l = self.scene.length;
         let floor = self.scene.floor.unwrap_or(f64::NEG_INFINITY);
         let half_skin = 0.5 * self.controls.skin;
         let np = self.p.len();
+        let mut result = Ok(());
         for _ in 0..n {
-            // First half kick and drift. `bad` collects non-finite positions and disks below the
-            // floor without a branch per disk: the sum of the values is finite only if each is.
-            let mut vmax2: f64 = 0.0;
-            let mut bad = false;
-            {
+            // Kick and drift in one pass (leapfrog form of velocity Verlet): the internal
+            // velocities u are v_{k−1/2}, so u += (dt/m) F_k gives v_{k+1/2} in one step; the very
+            // first step uses ½dt (u_0 = v_0). The full-step velocities v_k = u + (½dt/m) F_k are
+            // computed for observers only (`sync_external`), never fed back, so observation
+            // cannot change the trajectory. `bad` collects non-finite values and disks below
+            // the floor without a branch per disk (a NaN/inf force or velocity makes x or y
+            // non-finite in this same pass).
+            let first = self.steps == 0;
+            let d = DriftArgs {
+                dt,
+                l,
+                floor,
+                c_mono: if first { self.hdt_im[0] } else { self.dt_im[0] },
+            };
+            let fac_m = if first {
+                &self.hdt_im[..np]
+            } else {
+                &self.dt_im[..np]
+            };
+            let (vmax2, mut bad) = {
                 let p = &mut self.p;
-                let (x, y, vx, vy, w) = (
+                let (x, y, vx, vy, fx, fy) = (
                     &mut p.x[..np],
                     &mut p.y[..np],
-                    &mut p.vx[..np],
-                    &mut p.vy[..np],
-                    &mut p.omega[..np],
+                    &mut self.vxh[..np],
+                    &mut self.vyh[..np],
+                    &mut self.fx[..np],
+                    &mut self.fy[..np],
                 );
-                let (fx, fy, tq, im, ii) = (
-                    &self.fx[..np],
-                    &self.fy[..np],
-                    &self.tq[..np],
-                    &self.inv_m[..np],
-                    &self.inv_i[..np],
-                );
-                for i in 0..np {
-                    let a = vx[i] + hdt * fx[i] * im[i];
-                    let b = vy[i] + hdt * fy[i] * im[i];
-                    vx[i] = a;
-                    vy[i] = b;
-                    let mut xn = x[i] + dt * a;
-                    if xn >= l {
-                        xn -= l;
-                    } else if xn < 0.0 {
-                        xn += l;
+                let (gx, gy) = (&self.gxm[..np], &self.gym[..np]);
+                #[cfg(target_arch = "x86_64")]
+                {
+                    if self.avx2 {
+                        // SAFETY: `avx2` is set only when the CPU reports AVX2 (checked at
+                        // construction). Same IEEE operations, so the same bits as the plain path.
+                        unsafe { drift_avx2::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy) }
+                    } else {
+                        drift::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy)
                     }
-                    x[i] = xn;
-                    let yn = y[i] + dt * b;
-                    y[i] = yn;
-                    if F {
-                        w[i] += hdt * tq[i] * ii[i];
-                    }
-                    vmax2 = vmax2.max(a * a + b * b);
-                    let s = xn + yn;
-                    bad |= !s.is_finite() | (yn < floor);
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    drift::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy)
+                }
+            };
+            if F {
+                let fac_i = if first {
+                    &self.hdt_ii[..np]
+                } else {
+                    &self.dt_ii[..np]
+                };
+                for ((w, tq), &c) in self.wh[..np].iter_mut().zip(&mut self.tq[..np]).zip(fac_i) {
+                    let u = *w + *tq * c;
+                    *w = u;
+                    *tq = 0.0;
+                    bad |= !u.is_finite();
                 }
             }
             if bad {
-                return Err(self.position_error());
+                result = Err(self.position_error());
+                break;
             }
             self.disp += vmax2.sqrt() * dt;
             self.since_rebuild += 1;
@@ -473,46 +514,54 @@ impl Simulation {
                 self.n_rebuilds += 1;
             }
             let over = self.forces::<M, F>();
-            if over {
-                return Err(self.overlap_error((self.steps + 1) as f64 * dt, self.steps + 1));
-            }
-            let mut bad = false;
-            {
-                let p = &mut self.p;
-                let (vx, vy, w) = (&mut p.vx[..np], &mut p.vy[..np], &mut p.omega[..np]);
-                let (fx, fy, tq, im, ii) = (
-                    &self.fx[..np],
-                    &self.fy[..np],
-                    &self.tq[..np],
-                    &self.inv_m[..np],
-                    &self.inv_i[..np],
-                );
-                for i in 0..np {
-                    let a = vx[i] + hdt * fx[i] * im[i];
-                    let b = vy[i] + hdt * fy[i] * im[i];
-                    vx[i] = a;
-                    vy[i] = b;
-                    let mut s = a + b;
-                    if F {
-                        let c = w[i] + hdt * tq[i] * ii[i];
-                        w[i] = c;
-                        s += c;
-                    }
-                    bad |= !s.is_finite();
-                }
-            }
             self.steps += 1;
-            if bad {
-                return Err(self.velocity_error());
+            if over {
+                result = Err(self.overlap_error(self.steps as f64 * dt, self.steps));
+                break;
             }
         }
-        Ok(())
+        self.sync_external();
+        result
+    }
+
+    /// Full-step velocities and spins for observers: v_k = u + (½dt/m) F_k (u_0 = v_0 at step 0).
+    fn sync_external(&mut self) {
+        let np = self.p.len();
+        if self.steps == 0 {
+            self.p.vx.copy_from_slice(&self.vxh);
+            self.p.vy.copy_from_slice(&self.vyh);
+            self.p.omega.copy_from_slice(&self.wh);
+            return;
+        }
+        for i in 0..np {
+            self.p.vx[i] = self.vxh[i] + self.fx[i] * self.hdt_im[i];
+            self.p.vy[i] = self.vyh[i] + self.fy[i] * self.hdt_im[i];
+        }
+        if self.fric {
+            for i in 0..np {
+                self.p.omega[i] = self.wh[i] + self.tq[i] * self.hdt_ii[i];
+            }
+        }
     }
 
     fn position_error(&self) -> DemError {
         let (t, step) = ((self.steps + 1) as f64 * self.controls.dt, self.steps + 1);
         let floor = self.scene.floor.unwrap_or(f64::NEG_INFINITY);
         for i in 0..self.p.len() {
+            for (q, v) in [
+                ("x velocity", self.vxh[i]),
+                ("y velocity", self.vyh[i]),
+                ("spin", self.wh[i]),
+            ] {
+                if !v.is_finite() {
+                    return DemError::NonFinite {
+                        t,
+                        step,
+                        particle: i,
+                        quantity: q,
+                    };
+                }
+            }
             if !self.p.x[i].is_finite() {
                 return DemError::NonFinite {
                     t,
@@ -543,32 +592,6 @@ impl Simulation {
             step,
             particle: 0,
             quantity: "position (sum overflowed)",
-        }
-    }
-
-    fn velocity_error(&self) -> DemError {
-        let (t, step) = (self.steps as f64 * self.controls.dt, self.steps);
-        for i in 0..self.p.len() {
-            for (q, v) in [
-                ("x velocity", self.p.vx[i]),
-                ("y velocity", self.p.vy[i]),
-                ("spin", self.p.omega[i]),
-            ] {
-                if !v.is_finite() {
-                    return DemError::NonFinite {
-                        t,
-                        step,
-                        particle: i,
-                        quantity: q,
-                    };
-                }
-            }
-        }
-        DemError::NonFinite {
-            t,
-            step,
-            particle: 0,
-            quantity: "velocity (sum overflowed)",
         }
     }
 
@@ -641,6 +664,10 @@ impl Simulation {
 
     /// Initial force evaluation (no history yet to update: ξ stays 0 except for the first increment).
     fn compute_forces(&mut self) -> bool {
+        let np = self.p.len();
+        self.fx[..np].copy_from_slice(&self.gxm[..np]);
+        self.fy[..np].copy_from_slice(&self.gym[..np]);
+        self.tq[..np].fill(0.0);
         match (self.mono, self.fric) {
             (true, true) => self.forces::<true, true>(),
             (true, false) => self.forces::<true, false>(),
@@ -651,13 +678,8 @@ impl Simulation {
 
     /// Gravity plus all contact forces at the current positions and (half-step) velocities.
     /// Updates the tangential history. Returns true when an overlap exceeds the safe limit.
+    /// Expects fx, fy = m g and tq = 0 on entry (reset fused into the drift pass).
     fn forces<const M: bool, const F: bool>(&mut self) -> bool {
-        let np = self.p.len();
-        self.fx[..np].copy_from_slice(&self.gxm[..np]);
-        self.fy[..np].copy_from_slice(&self.gym[..np]);
-        if F {
-            self.tq[..np].fill(0.0);
-        }
         let k = self.kern;
         let p = &self.p;
         let nl = &mut self.nl;
@@ -670,9 +692,9 @@ impl Simulation {
             let (x, y, vx, vy, w, r, m) = (
                 p.x.as_ptr(),
                 p.y.as_ptr(),
-                p.vx.as_ptr(),
-                p.vy.as_ptr(),
-                p.omega.as_ptr(),
+                self.vxh.as_ptr(),
+                self.vyh.as_ptr(),
+                self.wh.as_ptr(),
                 p.radius.as_ptr(),
                 p.mass.as_ptr(),
             );
@@ -1023,8 +1045,8 @@ impl Simulation {
         }
         let p = &self.p;
         for v in [
-            &p.x, &p.y, &p.vx, &p.vy, &p.omega, &p.radius, &p.mass, &p.inertia, &self.fx, &self.fy,
-            &self.tq,
+            &p.x, &p.y, &self.vxh, &self.vyh, &self.wh, &p.radius, &p.mass, &p.inertia, &self.fx,
+            &self.fy, &self.tq,
         ] {
             w.fs(v);
         }
@@ -1149,11 +1171,108 @@ impl Simulation {
         sim.rebuild_every = r.u().ok_or_else(e)?;
         sim.since_rebuild = r.u().ok_or_else(e)?;
         sim.n_rebuilds = r.u().ok_or_else(e)?;
+        // The arrays read as velocities are the internal u; observers' v follow from them.
+        sim.sync_external();
         if r.pos != ck.data.len() {
             return Err(bad("trailing data"));
         }
         Ok(sim)
     }
+}
+
+struct DriftArgs {
+    dt: f64,
+    l: f64,
+    floor: f64,
+    /// Kick factor dt/m (or ½dt/m on the first step) of a monodisperse system.
+    c_mono: f64,
+}
+
+/// Kick and drift of all disks; resets the forces to gravity. Returns (max |v|², bad) where bad
+/// flags a non-finite position (which a non-finite force or velocity also produces) or a disk
+/// below the floor. Written branch-free (selects; the max as an integer max over the bit
+/// patterns of the non-negative v², which orders like the values) so that it vectorises.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn drift_body<const M: bool>(
+    d: &DriftArgs,
+    x: &mut [f64],
+    y: &mut [f64],
+    vx: &mut [f64],
+    vy: &mut [f64],
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fac: &[f64],
+    gx: &[f64],
+    gy: &[f64],
+) -> (f64, bool) {
+    let n = x.len();
+    let (y, vx, vy, fx, fy, fac, gx, gy) = (
+        &mut y[..n],
+        &mut vx[..n],
+        &mut vy[..n],
+        &mut fx[..n],
+        &mut fy[..n],
+        &fac[..n],
+        &gx[..n],
+        &gy[..n],
+    );
+    let (g0x, g0y) = (gx[0], gy[0]);
+    let mut vmax: u64 = 0;
+    let mut bad = false;
+    for i in 0..n {
+        let c = if M { d.c_mono } else { fac[i] };
+        let a = vx[i] + fx[i] * c;
+        let b = vy[i] + fy[i] * c;
+        fx[i] = if M { g0x } else { gx[i] };
+        fy[i] = if M { g0y } else { gy[i] };
+        vx[i] = a;
+        vy[i] = b;
+        let xt = x[i] + d.dt * a;
+        let xw = if xt >= d.l { xt - d.l } else { xt };
+        let xn = if xw < 0.0 { xw + d.l } else { xw };
+        x[i] = xn;
+        let yn = y[i] + d.dt * b;
+        y[i] = yn;
+        let v2 = (a * a + b * b).to_bits();
+        vmax = if v2 > vmax { v2 } else { vmax };
+        bad |= !(xn + yn).is_finite() | (yn < d.floor);
+    }
+    (f64::from_bits(vmax), bad)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn drift<const M: bool>(
+    d: &DriftArgs,
+    x: &mut [f64],
+    y: &mut [f64],
+    vx: &mut [f64],
+    vy: &mut [f64],
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fac: &[f64],
+    gx: &[f64],
+    gy: &[f64],
+) -> (f64, bool) {
+    drift_body::<M>(d, x, y, vx, vy, fx, fy, fac, gx, gy)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn drift_avx2<const M: bool>(
+    d: &DriftArgs,
+    x: &mut [f64],
+    y: &mut [f64],
+    vx: &mut [f64],
+    vy: &mut [f64],
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fac: &[f64],
+    gx: &[f64],
+    gy: &[f64],
+) -> (f64, bool) {
+    drift_body::<M>(d, x, y, vx, vy, fx, fy, fac, gx, gy)
 }
 
 /// The tangential law (PHYSICS.md L2, LAMMPS gran/hooke/history convention).
