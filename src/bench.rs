@@ -3,7 +3,7 @@
 //! Measured state: the steady paper scene (θ = 22°, H = 50, BC1, e = 0.92, k_n = 2×10⁵, μ = 0.5,
 //! dt = 10⁻⁴) started from a disordered pack with a Bagnold profile (amplitude 25 σ/τ) and run
 //! for `warmup_tau` so the pile has settled into a dense, sheared, flowing state; then
-//! `measure_steps` steps are timed (all work included: integration, forces, list rebuilds,
+//! `measure_particle_steps`/N steps are timed (all work included: integration, forces, list rebuilds,
 //! safety checks). One thread.
 use crate::dem::{
     build_chute, BaseKind, ChuteSpec, ContactLaw, Controls, DemError, Simulation, StartState,
@@ -23,8 +23,9 @@ pub struct BenchConfig {
     pub amplitude: f64,
     /// Time run before timing starts [τ].
     pub warmup_tau: f64,
-    /// Steps per timed repeat.
-    pub measure_steps: u64,
+    /// Particle-steps per timed repeat (steps = this / N, at least 100), so every size is
+    /// timed over a similar amount of work.
+    pub measure_particle_steps: f64,
     /// Timed repeats (best and median reported).
     pub repeats: usize,
     pub controls: Controls,
@@ -40,7 +41,7 @@ impl Default for BenchConfig {
             seed: 1,
             amplitude: 25.0,
             warmup_tau: 20.0,
-            measure_steps: 20_000,
+            measure_particle_steps: 2e7,
             repeats: 3,
             controls: Controls::default(),
         }
@@ -63,6 +64,9 @@ pub struct BenchResult {
     pub repeats: usize,
     /// Nanoseconds per particle-step (best repeat).
     pub ns_per_particle_step: f64,
+    /// The same from the thread's CPU time (best, median); NaN where unavailable.
+    pub cpu_particle_steps_per_s: f64,
+    pub cpu_median_particle_steps_per_s: f64,
     /// State diagnostics: steps between neighbour-list rebuilds, listed pairs and contacts per
     /// disk, and the flow state (KE per disk, mean v_x) at the end of the timing.
     pub steps_per_rebuild: f64,
@@ -108,15 +112,33 @@ pub fn flowing_scene(
     Ok(sim)
 }
 
-/// Time `repeats` × `steps` steps of `sim`; returns particle-steps/s of each repeat.
-pub fn throughput(sim: &mut Simulation, steps: u64, repeats: usize) -> Result<Vec<f64>, DemError> {
+/// CPU time of the calling thread [ns] (Linux `/proc/thread-self/schedstat`), if available.
+/// On a loaded machine this is a steadier measure than wall time (time slices lost to other
+/// processes do not count; cache and SMT interference still do).
+pub fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+/// Time `repeats` × `steps` steps of `sim`; returns (wall, CPU) particle-steps/s of each repeat
+/// (CPU = NaN where the thread's CPU time is not available).
+pub fn throughput(
+    sim: &mut Simulation,
+    steps: u64,
+    repeats: usize,
+) -> Result<Vec<(f64, f64)>, DemError> {
     let n = sim.particles().len() as f64;
     let mut out = Vec::with_capacity(repeats);
     for _ in 0..repeats.max(1) {
+        let c0 = thread_cpu_ns();
         let t0 = Instant::now();
         sim.step(steps)?;
         let s = t0.elapsed().as_secs_f64();
-        out.push(n * steps as f64 / s);
+        let cpu = match (c0, thread_cpu_ns()) {
+            (Some(a), Some(b)) if b > a => (b - a) as f64 * 1e-9,
+            _ => f64::NAN,
+        };
+        out.push((n * steps as f64 / s, n * steps as f64 / cpu));
     }
     Ok(out)
 }
@@ -135,9 +157,13 @@ pub fn run_bench(
         let mut sim = flowing_scene(cfg, l, paper_law())?;
         let n = sim.particles().len();
         let rb0 = sim.rebuilds();
-        let mut r = throughput(&mut sim, cfg.measure_steps, cfg.repeats)?;
+        let steps = ((cfg.measure_particle_steps / n as f64).round() as u64).max(100);
+        let rr = throughput(&mut sim, steps, cfg.repeats)?;
+        let mut r: Vec<f64> = rr.iter().map(|x| x.0).collect();
+        let mut rc: Vec<f64> = rr.iter().map(|x| x.1).collect();
+        rc.sort_by(f64::total_cmp);
         let steps_per_rebuild =
-            (cfg.measure_steps * r.len() as u64) as f64 / (sim.rebuilds() - rb0).max(1) as f64;
+            (steps * r.len() as u64) as f64 / (sim.rebuilds() - rb0).max(1) as f64;
         let pairs_per_disk = sim.listed_pairs() as f64 / n as f64;
         let contacts_per_disk = sim.frame().contacts.len() as f64 / n as f64;
         let s = sim.series_sample();
@@ -150,12 +176,14 @@ pub fn run_bench(
                 cfg.theta_deg, cfg.depth, l, cfg.base
             ),
             n_particles: n,
-            steps: cfg.measure_steps,
-            seconds: n as f64 * cfg.measure_steps as f64 / best,
+            steps,
+            seconds: n as f64 * steps as f64 / best,
             particle_steps_per_s: best,
             median_particle_steps_per_s: med,
             repeats: r.len(),
             ns_per_particle_step: 1e9 / best,
+            cpu_particle_steps_per_s: *rc.last().unwrap(),
+            cpu_median_particle_steps_per_s: rc[rc.len() / 2],
             steps_per_rebuild,
             pairs_per_disk,
             contacts_per_disk,
@@ -163,10 +191,13 @@ pub fn run_bench(
             vx_mean: s.vx_mean,
         };
         progress(&format!(
-            "L = {l}, N = {n}: best {:.2} M particle-steps/s, median {:.2} M ({:.2} ns per particle-step)",
+            "L = {l}, N = {n}: best {:.2} M particle-steps/s, median {:.2} M ({:.2} ns per particle-step); CPU-time best {:.2} M, median {:.2} M; {:.1} steps per rebuild",
             best / 1e6,
             med / 1e6,
-            line.ns_per_particle_step
+            line.ns_per_particle_step,
+            line.cpu_particle_steps_per_s / 1e6,
+            line.cpu_median_particle_steps_per_s / 1e6,
+            line.steps_per_rebuild
         ));
         res.push(line);
     }
