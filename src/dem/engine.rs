@@ -703,84 +703,66 @@ impl Simulation {
                 self.fy.as_mut_ptr(),
                 self.tq.as_mut_ptr(),
             );
-            let rows = &nl.rows;
-            let start = nl.start.as_ptr();
+            let pi = nl.pi.as_ptr();
             let pj = nl.pj.as_ptr();
             let hist = nl.hist.as_mut_ptr();
-            for row in 0..rows.len() {
-                let i = *rows.get_unchecked(row) as usize;
-                let (xi, yi, vxi, vyi, wi, ri) = (
-                    *x.add(i),
-                    *y.add(i),
-                    *vx.add(i),
-                    *vy.add(i),
-                    *w.add(i),
-                    *r.add(i),
-                );
-                let mi = if M { 0.0 } else { *m.add(i) };
-                let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
-                let (k0, k1) = (*start.add(row) as usize, *start.add(row + 1) as usize);
-                for kk in k0..k1 {
-                    let j = *pj.add(kk) as usize;
-                    let mut dx = xi - *x.add(j);
-                    if dx > k.hl {
-                        dx -= k.l;
-                    } else if dx < -k.hl {
-                        dx += k.l;
-                    }
-                    let dy = yi - *y.add(j);
-                    let r2 = dx * dx + dy * dy;
-                    let rj = if M { 0.0 } else { *r.add(j) };
-                    let rs = if M { k.rs_c } else { ri + rj };
-                    if r2 >= rs * rs {
-                        if F {
-                            *hist.add(kk) = 0.0;
-                        }
-                        continue;
-                    }
-                    let rr = r2.sqrt();
-                    let inv = 1.0 / rr;
-                    let (nx, ny) = (dx * inv, dy * inv);
-                    let delta = rs - rr;
-                    over |= delta > k.lim * rs;
-                    let meff = if M {
-                        k.meff_c
-                    } else {
-                        let mj = *m.add(j);
-                        mi * mj / (mi + mj)
-                    };
-                    let vrx = vxi - *vx.add(j);
-                    let vry = vyi - *vy.add(j);
-                    let vn = vrx * nx + vry * ny;
-                    let fn_ = k.kn * delta - meff * k.gn * vn;
-                    let (cfx, cfy);
+            // One flat loop over all pairs (no per-row loop exits to mispredict).
+            for kk in 0..nl.pj.len() {
+                let i = *pi.add(kk) as usize;
+                let j = *pj.add(kk) as usize;
+                let mut dx = *x.add(i) - *x.add(j);
+                if dx > k.hl {
+                    dx -= k.l;
+                } else if dx < -k.hl {
+                    dx += k.l;
+                }
+                let dy = *y.add(i) - *y.add(j);
+                let r2 = dx * dx + dy * dy;
+                let (ri, rj) = if M {
+                    (0.5 * k.rs_c, 0.5 * k.rs_c)
+                } else {
+                    (*r.add(i), *r.add(j))
+                };
+                let rs = if M { k.rs_c } else { ri + rj };
+                if r2 >= rs * rs {
                     if F {
-                        let (ri_, rj_) = if M {
-                            (0.5 * k.rs_c, 0.5 * k.rs_c)
-                        } else {
-                            (ri, rj)
-                        };
-                        let vt = vry * nx - vrx * ny - (ri_ * wi + rj_ * *w.add(j));
-                        let (xi_new, ft) = tangential(&k, *hist.add(kk), vt, meff, fn_);
-                        *hist.add(kk) = xi_new;
-                        cfx = fn_ * nx - ft * ny;
-                        cfy = fn_ * ny + ft * nx;
-                        ti -= ri_ * ft;
-                        *tq.add(j) -= rj_ * ft;
-                    } else {
-                        cfx = fn_ * nx;
-                        cfy = fn_ * ny;
+                        *hist.add(kk) = 0.0;
                     }
-                    fxi += cfx;
-                    fyi += cfy;
-                    *fx.add(j) -= cfx;
-                    *fy.add(j) -= cfy;
+                    continue;
                 }
-                *fx.add(i) += fxi;
-                *fy.add(i) += fyi;
+                let rr = r2.sqrt();
+                let inv = 1.0 / rr;
+                let (nx, ny) = (dx * inv, dy * inv);
+                let delta = rs - rr;
+                over |= delta > k.lim * rs;
+                let meff = if M {
+                    k.meff_c
+                } else {
+                    let (mi, mj) = (*m.add(i), *m.add(j));
+                    mi * mj / (mi + mj)
+                };
+                let vrx = *vx.add(i) - *vx.add(j);
+                let vry = *vy.add(i) - *vy.add(j);
+                let vn = vrx * nx + vry * ny;
+                let fn_ = k.kn * delta - meff * k.gn * vn;
+                let (cfx, cfy);
                 if F {
-                    *tq.add(i) += ti;
+                    // Contact-point slip along t = ẑ × n (see `tangential`).
+                    let vt = vry * nx - vrx * ny - (ri * *w.add(i) + rj * *w.add(j));
+                    let (xi_new, ft) = tangential(&k, *hist.add(kk), vt, meff, fn_);
+                    *hist.add(kk) = xi_new;
+                    cfx = fn_ * nx - ft * ny;
+                    cfy = fn_ * ny + ft * nx;
+                    *tq.add(i) -= ri * ft;
+                    *tq.add(j) -= rj * ft;
+                } else {
+                    cfx = fn_ * nx;
+                    cfy = fn_ * ny;
                 }
+                *fx.add(i) += cfx;
+                *fy.add(i) += cfy;
+                *fx.add(j) -= cfx;
+                *fy.add(j) -= cfy;
             }
             // Base pairs: the partner is fixed (v = 0, ω = 0) and m_eff = m_i.
             let (bx, by, br) = (

@@ -22,6 +22,8 @@ pub struct NeighborList {
     pub start: Vec<u32>,
     /// Partner id of each pair.
     pub pj: Vec<u32>,
+    /// First particle of each pair (the CSR rows expanded), for the flat force loop.
+    pub pi: Vec<u32>,
     /// Tangential spring elongation ξ of each pair (0 when not in contact).
     pub hist: Vec<f64>,
     /// Base pairs: particle, base disk, history.
@@ -221,6 +223,7 @@ impl NeighborList {
                 }
             }
         }
+        self.expand_rows();
         self.hist.clear();
         self.hist.resize(self.pj.len(), 0.0);
         self.bhist.clear();
@@ -306,6 +309,17 @@ impl NeighborList {
         }
         for k in 0..self.bi.len() {
             self.bhist[k] = self.lookup(self.bi[k] as usize, n + self.bk[k] as usize);
+        }
+    }
+
+    /// Fill `pi` from the CSR rows.
+    pub fn expand_rows(&mut self) {
+        self.pi.clear();
+        for r in 0..self.rows.len() {
+            let i = self.rows[r];
+            for _ in self.start[r]..self.start[r + 1] {
+                self.pi.push(i);
+            }
         }
     }
 
