@@ -688,6 +688,10 @@ impl Simulation {
         // lists), `start` is monotone with last entry = pj.len() = hist.len(), and base indices
         // are < base_x.len() = base_y.len() = base_r.len(). fx/fy/tq/inv arrays have length np.
         let mut over = false;
+        // O(1) guards of the invariants the unchecked loop relies on (cheap, once per step).
+        assert!(nl.pi.len() == nl.pj.len() && nl.hist.len() == nl.pj.len());
+        assert!(nl.bk.len() == nl.bi.len() && nl.bhist.len() == nl.bi.len());
+        assert!(self.vxh.len() == p.len() && self.fx.len() == p.len() && self.tq.len() == p.len());
         unsafe {
             let (x, y, vx, vy, w, r, m) = (
                 p.x.as_ptr(),
@@ -1147,6 +1151,7 @@ impl Simulation {
         nl.bhist = r.fs().ok_or_else(e)?;
         nl.validate(n, sim.base_x.len())
             .map_err(DemError::Checkpoint)?;
+        nl.expand_rows();
         sim.nl = nl;
         sim.steps = r.u().ok_or_else(e)?;
         sim.disp = r.f().ok_or_else(e)?;
