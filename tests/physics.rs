@@ -455,22 +455,23 @@ fn pile_below_theta_stop_comes_to_rest() {
 }
 
 /// A shallow pile (H = 10, L = 20, N = 200) at θ = 23°, above θ_stop(H = 10) (measured: at 21°
-/// it stops within 30 τ), flows and its kinetic energy reaches a plateau. Measured KE per disk at
-/// this seed: 0.3 (10 τ) → 2.8 (90 τ) → 4.1 (140 τ) → 4.5 ± 0.2 (160–200 τ). Check: the mean
-/// KE over [150, 175] τ and [175, 200] τ agree within 10 % (window means of this small system
-/// scatter by a few %; at 24° the same windows still differ by ≈ 15 %, so the check can fail),
-/// and the flow is real (mean v_x > 1).
+/// it stops within 30 τ), flows and its kinetic energy reaches a plateau. Measured KE per disk
+/// (every 10 τ, seed 2): it grows from 0.3 to ≈ 3.5 over the first 100 τ, then fluctuates
+/// between 4.3 and 6.0 from 150 to 300 τ (swings of ±15 % over ~50 τ). Check: the mean KE over
+/// [150, 225] τ and over [225, 300] τ agree within 20 % — during the approach the KE grew by
+/// ≈ 60 % per 75 τ, so a still-accelerating flow fails, while the plateau's window means differ by
+/// ~3 % here (the 20 % allows for the slow ±15 % swings) — and the flow is real (mean v_x > 1).
 #[test]
 fn shallow_pile_flows_to_a_plateau() {
     let mut sim = pile(23.0, 20.0, 10.0, 2);
     sim.step(1_500_000).unwrap();
     let win = |sim: &mut Simulation| {
         let (mut ke, mut vx) = (0.0, 0.0);
-        for _ in 0..100 {
-            sim.step(2500).unwrap();
+        for _ in 0..75 {
+            sim.step(10_000).unwrap();
             let s = sim.series_sample();
-            ke += s.ke / 100.0;
-            vx += s.vx_mean / 100.0;
+            ke += s.ke / 75.0;
+            vx += s.vx_mean / 75.0;
         }
         (ke, vx)
     };
@@ -478,7 +479,7 @@ fn shallow_pile_flows_to_a_plateau() {
     let (k2, v2) = win(&mut sim);
     eprintln!("KE {k1} → {k2}, vx {v1} → {v2}");
     assert!(v1 > 1.0 && v2 > 1.0, "not flowing: mean v_x {v1}, {v2}");
-    assert!((k2 / k1 - 1.0).abs() < 0.1, "no plateau: KE {k1} → {k2}");
+    assert!((k2 / k1 - 1.0).abs() < 0.2, "no plateau: KE {k1} → {k2}");
 }
 
 /// Taking frames (and series samples) must not change the trajectory in any bit.
@@ -908,4 +909,57 @@ fn frame_forces_are_the_integrator_forces() {
     }
     eprintln!("disks with torque: {tangential} of {}", p0.len());
     assert!(tangential > 5, "friction should be active");
+}
+
+/// The Verlet list never misses a contact: in a fast, sheared, frictional flow (with the
+/// shear-aware validity test letting lists live long) every step's contacts seen through the
+/// list equal a brute-force O(N²) search over all disk pairs and base disks, exactly.
+#[test]
+fn verlet_list_never_misses_a_contact() {
+    let spec = ChuteSpec {
+        theta_deg: 26.0,
+        depth: 6.0,
+        length: 20.0,
+        base: BaseKind::BC1,
+        seed: 21,
+        start: StartState::Bagnold { amplitude: 8.0 },
+        polydispersity: 0.2,
+    };
+    let (scene, p) = build_chute(&spec).unwrap();
+    let base = scene.base.clone();
+    let mut sim = Simulation::new(scene, law(33.56, 0.5), p, controls(1e-4)).unwrap();
+    sim.step(50_000).unwrap();
+    let r0 = sim.rebuilds();
+    let mut checked = 0;
+    for _ in 0..3000 {
+        sim.step(1).unwrap();
+        let p = sim.particles().clone();
+        let n = p.len();
+        let mut brute = 0;
+        for i in 0..n {
+            for j in i + 1..n {
+                let mut dx = p.x[i] - p.x[j];
+                dx -= 20.0 * (dx / 20.0).round();
+                let dy = p.y[i] - p.y[j];
+                if (dx * dx + dy * dy).sqrt() < p.radius[i] + p.radius[j] {
+                    brute += 1;
+                }
+            }
+            for b in &base {
+                let mut dx = p.x[i] - b.x;
+                dx -= 20.0 * (dx / 20.0).round();
+                let dy = p.y[i] - b.y;
+                if (dx * dx + dy * dy).sqrt() < p.radius[i] + b.radius {
+                    brute += 1;
+                }
+            }
+        }
+        assert_eq!(sim.frame().contacts.len(), brute, "step {}", sim.steps());
+        checked += brute;
+    }
+    assert!(checked > 1000, "too few contacts to be a test: {checked}");
+    assert!(
+        sim.rebuilds() - r0 >= 3,
+        "lists must have been rebuilt during the check"
+    );
 }

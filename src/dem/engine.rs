@@ -106,8 +106,16 @@ pub struct Simulation {
     base_r: Vec<f64>,
     nl: NeighborList,
     steps: u64,
-    /// Upper bound on any disk's displacement since the last list build (Σ max|v| dt).
-    disp: f64,
+    /// Reference state of the list-validity test (`set_reference`): positions at the build,
+    /// reference x velocity per disk, Lipschitz constant, largest |u| overall and near the base.
+    x0: Vec<f64>,
+    y0: Vec<f64>,
+    u0: Vec<f64>,
+    ref_g: f64,
+    ref_umax: f64,
+    ref_ulow: f64,
+    prof_sum: Vec<f64>,
+    prof_cnt: Vec<f64>,
     rebuild_every: u64,
     since_rebuild: u64,
     n_rebuilds: u64,
@@ -165,6 +173,7 @@ impl Simulation {
         sim.p = particles;
         sim.nl
             .build(&sim.p, &sim.scene, sim.controls.skin, sim.rmax, false);
+        sim.set_reference();
         let over = sim.compute_forces();
         if over {
             return Err(sim.overlap_error(0.0, 0));
@@ -369,7 +378,14 @@ impl Simulation {
             p: Particles::default(),
             nl: NeighborList::default(),
             steps: 0,
-            disp: 0.0,
+            x0: Vec::new(),
+            y0: Vec::new(),
+            u0: Vec::new(),
+            ref_g: 0.0,
+            ref_umax: 0.0,
+            ref_ulow: 0.0,
+            prof_sum: Vec::new(),
+            prof_cnt: Vec::new(),
             rebuild_every: 0,
             since_rebuild: 0,
             n_rebuilds: 0,
@@ -436,7 +452,6 @@ impl Simulation {
         let dt = self.controls.dt;
         let l = self.scene.length;
         let floor = self.scene.floor.unwrap_or(f64::NEG_INFINITY);
-        let half_skin = 0.5 * self.controls.skin;
         let np = self.p.len();
         let mut result = Ok(());
         for _ in 0..n {
@@ -453,13 +468,19 @@ impl Simulation {
                 l,
                 floor,
                 c_mono: if first { self.hdt_im[0] } else { self.dt_im[0] },
+                tau: (self.since_rebuild + 1) as f64 * dt,
             };
             let fac_m = if first {
                 &self.hdt_im[..np]
             } else {
                 &self.dt_im[..np]
             };
-            let (vmax2, mut bad) = {
+            let (emax2, mut bad) = {
+                let rf = RefState {
+                    x0: &self.x0,
+                    y0: &self.y0,
+                    u: &self.u0,
+                };
                 let p = &mut self.p;
                 let (x, y, vx, vy, fx, fy) = (
                     &mut p.x[..np],
@@ -475,14 +496,14 @@ impl Simulation {
                     if self.avx2 {
                         // SAFETY: `avx2` is set only when the CPU reports AVX2 (checked at
                         // construction). Same IEEE operations, so the same bits as the plain path.
-                        unsafe { drift_avx2::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy) }
+                        unsafe { drift_avx2::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy, &rf) }
                     } else {
-                        drift::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy)
+                        drift::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy, &rf)
                     }
                 }
                 #[cfg(not(target_arch = "x86_64"))]
                 {
-                    drift::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy)
+                    drift::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy, &rf)
                 }
             };
             if F {
@@ -502,16 +523,11 @@ impl Simulation {
                 result = Err(self.position_error());
                 break;
             }
-            self.disp += vmax2.sqrt() * dt;
             self.since_rebuild += 1;
-            if self.disp > half_skin
+            if self.needs_rebuild(emax2.sqrt(), self.since_rebuild as f64 * dt)
                 || (self.rebuild_every > 0 && self.since_rebuild >= self.rebuild_every)
             {
-                self.nl
-                    .build(&self.p, &self.scene, self.controls.skin, self.rmax, F);
-                self.disp = 0.0;
-                self.since_rebuild = 0;
-                self.n_rebuilds += 1;
+                self.rebuild::<F>();
             }
             let over = self.forces::<M, F>();
             self.steps += 1;
@@ -542,6 +558,118 @@ impl Simulation {
                 self.p.omega[i] = self.wh[i] + self.tq[i] * self.hdt_ii[i];
             }
         }
+    }
+
+    /// Rebuild the neighbour list and record the reference state for the validity test.
+    fn rebuild<const F: bool>(&mut self) {
+        self.nl
+            .build(&self.p, &self.scene, self.controls.skin, self.rmax, F);
+        self.since_rebuild = 0;
+        self.n_rebuilds += 1;
+        self.set_reference();
+    }
+
+    /// Reference for the list-validity test: positions now, and a reference x velocity u(y)
+    /// (the mean x velocity in 2σ height bins, piecewise linear between bin centres, constant
+    /// beyond) evaluated at each disk's height. Any function u gives a rigorous test (see
+    /// `needs_rebuild`); one close to the flow's shear profile lets the list live much longer
+    /// than the plain "max displacement < skin/2" rule, because neighbours in a sheared flow
+    /// move almost together while every disk moves fast.
+    fn set_reference(&mut self) {
+        let n = self.p.len();
+        self.x0.clear();
+        self.x0.extend_from_slice(&self.p.x);
+        self.y0.clear();
+        self.y0.extend_from_slice(&self.p.y);
+        let h = 2.0;
+        let ymin = self.p.y.iter().cloned().fold(f64::INFINITY, f64::min);
+        let ymax = self.p.y.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let nb = (((ymax - ymin) / h).ceil() as usize).clamp(1, 4096);
+        self.prof_sum.clear();
+        self.prof_sum.resize(nb, 0.0);
+        self.prof_cnt.clear();
+        self.prof_cnt.resize(nb, 0.0);
+        for i in 0..n {
+            let b = (((self.p.y[i] - ymin) / h) as usize).min(nb - 1);
+            self.prof_sum[b] += self.vxh[i];
+            self.prof_cnt[b] += 1.0;
+        }
+        let mut last = 0.0;
+        for b in 0..nb {
+            if self.prof_cnt[b] > 0.0 {
+                last = self.prof_sum[b] / self.prof_cnt[b];
+            }
+            self.prof_sum[b] = last; // now the bin value (empty bins: value below)
+        }
+        // Lipschitz constant of the piecewise-linear profile through the bin centres.
+        let mut g: f64 = 0.0;
+        let mut umax: f64 = 0.0;
+        for b in 0..nb {
+            umax = umax.max(self.prof_sum[b].abs());
+            if b + 1 < nb {
+                g = g.max((self.prof_sum[b + 1] - self.prof_sum[b]).abs() / h);
+            }
+        }
+        let prof = &self.prof_sum;
+        let at = |y: f64| -> f64 {
+            let s = (y - ymin) / h - 0.5;
+            if s <= 0.0 {
+                return prof[0];
+            }
+            let b = s as usize;
+            if b + 1 >= nb {
+                return prof[nb - 1];
+            }
+            let f = s - b as f64;
+            prof[b] + f * (prof[b + 1] - prof[b])
+        };
+        self.u0.clear();
+        for i in 0..n {
+            self.u0.push(at(self.p.y[i]));
+        }
+        // Largest |u| of disks that can reach a base disk (height ≤ base top + r_max + skin).
+        let reach = self
+            .base_y
+            .iter()
+            .zip(&self.base_r)
+            .map(|(y, r)| y + r)
+            .fold(f64::NEG_INFINITY, f64::max)
+            + self.rmax
+            + self.controls.skin;
+        let mut ulow: f64 = 0.0;
+        if !self.base_x.is_empty() {
+            let ytop = reach + self.controls.skin;
+            for b in 0..nb {
+                let lo = ymin + b as f64 * h - h;
+                if lo <= ytop {
+                    ulow = ulow.max(self.prof_sum[b].abs());
+                }
+            }
+        }
+        self.ref_g = g;
+        self.ref_umax = umax;
+        self.ref_ulow = ulow;
+    }
+
+    /// Is the Verlet list possibly invalid now? A pair (i, j) that is not listed had
+    /// |s₀| ≥ r_i + r_j + skin at the build. With displacements d = e + u(y₀)τ x̂ (e as in the
+    /// drift pass, |e| ≤ e_max): touching now needs |s_y| < r_i + r_j, so |Δy₀| < 2r_max + 2e_max,
+    /// hence |d_i − d_j| ≤ 2e_max + G(2r_max + 2e_max)τ (G: Lipschitz constant of u); the list is
+    /// valid while that stays below the skin. A base disk does not move: a disk that can reach
+    /// one has |d| ≤ e_max + u_low τ, which must stay below the skin. Finally the x wrap of e
+    /// needs |d_x| < L/2: u_max τ + e_max < L/4. With u ≡ 0 this is the classic
+    /// "max displacement < skin/2" rule.
+    fn needs_rebuild(&self, e: f64, tau: f64) -> bool {
+        let skin = self.controls.skin;
+        let pair = 2.0 * e + self.ref_g * (2.0 * self.rmax + 2.0 * e) * tau;
+        let base = if self.base_x.is_empty() {
+            0.0
+        } else {
+            e + self.ref_ulow * tau
+        };
+        let wrap = self.ref_umax * tau + e;
+        // Written so that NaN also rebuilds.
+        !(pair < skin && base < skin && wrap < 0.25 * self.scene.length)
     }
 
     fn position_error(&self) -> DemError {
@@ -1043,7 +1171,12 @@ impl Simulation {
         w.fs(&nl.hist);
         w.fs(&nl.bhist);
         w.u(self.steps);
-        w.f(self.disp);
+        w.fs(&self.x0);
+        w.fs(&self.y0);
+        w.fs(&self.u0);
+        w.f(self.ref_g);
+        w.f(self.ref_umax);
+        w.f(self.ref_ulow);
         w.u(self.rebuild_every);
         w.u(self.since_rebuild);
         w.u(self.n_rebuilds);
@@ -1154,7 +1287,15 @@ impl Simulation {
         nl.expand_rows();
         sim.nl = nl;
         sim.steps = r.u().ok_or_else(e)?;
-        sim.disp = r.f().ok_or_else(e)?;
+        sim.x0 = r.fs().ok_or_else(e)?;
+        sim.y0 = r.fs().ok_or_else(e)?;
+        sim.u0 = r.fs().ok_or_else(e)?;
+        sim.ref_g = r.f().ok_or_else(e)?;
+        sim.ref_umax = r.f().ok_or_else(e)?;
+        sim.ref_ulow = r.f().ok_or_else(e)?;
+        if sim.x0.len() != n || sim.y0.len() != n || sim.u0.len() != n {
+            return Err(bad("reference arrays do not match the particles"));
+        }
         sim.rebuild_every = r.u().ok_or_else(e)?;
         sim.since_rebuild = r.u().ok_or_else(e)?;
         sim.n_rebuilds = r.u().ok_or_else(e)?;
@@ -1173,12 +1314,23 @@ struct DriftArgs {
     floor: f64,
     /// Kick factor dt/m (or ½dt/m on the first step) of a monodisperse system.
     c_mono: f64,
+    /// Time since the last list build after this step [τ].
+    tau: f64,
 }
 
-/// Kick and drift of all disks; resets the forces to gravity. Returns (max |v|², bad) where bad
-/// flags a non-finite position (which a non-finite force or velocity also produces) or a disk
-/// below the floor. Written branch-free (selects; the max as an integer max over the bit
-/// patterns of the non-negative v², which orders like the values) so that it vectorises.
+/// Positions at the last list build and the reference x velocity of each disk there.
+struct RefState<'a> {
+    x0: &'a [f64],
+    y0: &'a [f64],
+    u: &'a [f64],
+}
+
+/// Kick and drift of all disks; resets the forces to gravity. Returns (max |e|², bad): e is a
+/// disk's displacement since the last list build minus the reference shear displacement
+/// u(y₀)·τ x̂ (see `needs_rebuild`); bad flags a non-finite position (which a non-finite force
+/// or velocity also produces) or a disk below the floor. Written branch-free (selects; the max
+/// as an integer max over the bit patterns of the non-negative |e|², which orders like the
+/// values) so that it vectorises.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn drift_body<const M: bool>(
@@ -1192,8 +1344,11 @@ fn drift_body<const M: bool>(
     fac: &[f64],
     gx: &[f64],
     gy: &[f64],
+    rf: &RefState,
 ) -> (f64, bool) {
     let n = x.len();
+    let (x0, y0, u0) = (&rf.x0[..n], &rf.y0[..n], &rf.u[..n]);
+    let hl = 0.5 * d.l;
     let (y, vx, vy, fx, fy, fac, gx, gy) = (
         &mut y[..n],
         &mut vx[..n],
@@ -1221,8 +1376,12 @@ fn drift_body<const M: bool>(
         x[i] = xn;
         let yn = y[i] + d.dt * b;
         y[i] = yn;
-        let v2 = (a * a + b * b).to_bits();
-        vmax = if v2 > vmax { v2 } else { vmax };
+        let ex0 = xn - x0[i];
+        let ex1 = if ex0 > hl { ex0 - d.l } else { ex0 };
+        let ex = (if ex1 < -hl { ex1 + d.l } else { ex1 }) - u0[i] * d.tau;
+        let ey = yn - y0[i];
+        let e2 = (ex * ex + ey * ey).to_bits();
+        vmax = if e2 > vmax { e2 } else { vmax };
         bad |= !(xn + yn).is_finite() | (yn < d.floor);
     }
     (f64::from_bits(vmax), bad)
@@ -1240,8 +1399,9 @@ fn drift<const M: bool>(
     fac: &[f64],
     gx: &[f64],
     gy: &[f64],
+    rf: &RefState,
 ) -> (f64, bool) {
-    drift_body::<M>(d, x, y, vx, vy, fx, fy, fac, gx, gy)
+    drift_body::<M>(d, x, y, vx, vy, fx, fy, fac, gx, gy, rf)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -1258,8 +1418,9 @@ unsafe fn drift_avx2<const M: bool>(
     fac: &[f64],
     gx: &[f64],
     gy: &[f64],
+    rf: &RefState,
 ) -> (f64, bool) {
-    drift_body::<M>(d, x, y, vx, vy, fx, fy, fac, gx, gy)
+    drift_body::<M>(d, x, y, vx, vy, fx, fy, fac, gx, gy, rf)
 }
 
 /// The tangential law (PHYSICS.md L2, LAMMPS gran/hooke/history convention).
@@ -1287,7 +1448,7 @@ fn tangential(k: &Kernel, xi: f64, vt: f64, meff: f64, fn_: f64) -> (f64, f64) {
     (xi, ft)
 }
 
-const CK_MAGIC: &[u8] = b"granstudy-dem-ck-v1\0";
+const CK_MAGIC: &[u8] = b"granstudy-dem-ck-v2\0";
 
 struct Writer(Vec<u8>);
 impl Writer {

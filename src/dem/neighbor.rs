@@ -34,6 +34,9 @@ pub struct NeighborList {
     cell_start: Vec<u32>,
     cell_items: Vec<u32>,
     pcell: Vec<u32>,
+    sx: Vec<f64>,
+    sy: Vec<f64>,
+    sr: Vec<f64>,
     old_start: Vec<u32>,
     old_other: Vec<u32>,
     old_hist: Vec<f64>,
@@ -139,52 +142,70 @@ impl NeighborList {
         self.hist.clear();
         self.start.push(0);
         let (x, y, r) = (&p.x, &p.y, &p.radius);
+        // Cell-ordered copies of the coordinates: the candidate scans below read them
+        // contiguously.
+        self.sx.clear();
+        self.sy.clear();
+        self.sr.clear();
+        for &i in &self.cell_items {
+            let i = i as usize;
+            self.sx.push(x[i]);
+            self.sy.push(y[i]);
+            self.sr.push(r[i]);
+        }
+        self.pi.clear();
+        let (sx, sy, sr, items) = (
+            &self.sx[..],
+            &self.sy[..],
+            &self.sr[..],
+            &self.cell_items[..],
+        );
         for cy in 0..ncy {
             for cx in 0..ncx {
                 let cell = cy * ncx + cx;
-                let (a0, a1) = (
-                    self.cell_start[cell] as usize,
-                    self.cell_start[cell + 1] as usize,
-                );
-                let right = cy * ncx + (cx + 1) % ncx;
-                let up = if cy + 1 < ncy {
+                let range =
+                    |c: usize| (self.cell_start[c] as usize, self.cell_start[c + 1] as usize);
+                let (a0, a1) = range(cell);
+                if a0 == a1 {
+                    continue;
+                }
+                let mut others = [(0usize, 0usize); 4];
+                others[0] = range(cy * ncx + (cx + 1) % ncx);
+                if cy + 1 < ncy {
                     let u = (cy + 1) * ncx;
-                    [u + (cx + ncx - 1) % ncx, u + cx, u + (cx + 1) % ncx]
-                } else {
-                    [usize::MAX; 3]
-                };
+                    others[1] = range(u + (cx + ncx - 1) % ncx);
+                    others[2] = range(u + cx);
+                    others[3] = range(u + (cx + 1) % ncx);
+                }
                 for a in a0..a1 {
-                    let i = self.cell_items[a] as usize;
-                    let (xi, yi, ri) = (x[i], y[i], r[i]);
-                    self.rows.push(i as u32);
-                    let test = |j: usize, pj: &mut Vec<u32>| {
-                        let mut dx = xi - x[j];
-                        if dx > hl {
-                            dx -= l;
-                        } else if dx < -hl {
-                            dx += l;
-                        }
-                        let dy = yi - y[j];
-                        let rc = ri + r[j] + skin;
-                        if dx * dx + dy * dy < rc * rc {
-                            pj.push(j as u32);
+                    let i = items[a];
+                    let (xi, yi, ri) = (sx[a], sy[a], sr[a] + skin);
+                    self.rows.push(i);
+                    let mut scan = |b0: usize, b1: usize| {
+                        for ((&xj, &yj), (&rj, &j)) in sx[b0..b1]
+                            .iter()
+                            .zip(&sy[b0..b1])
+                            .zip(sr[b0..b1].iter().zip(&items[b0..b1]))
+                        {
+                            let dx0 = xi - xj;
+                            let dx = if dx0 > hl {
+                                dx0 - l
+                            } else if dx0 < -hl {
+                                dx0 + l
+                            } else {
+                                dx0
+                            };
+                            let dy = yi - yj;
+                            let rc = ri + rj;
+                            if dx * dx + dy * dy < rc * rc {
+                                self.pj.push(j);
+                                self.pi.push(i);
+                            }
                         }
                     };
-                    for b in a + 1..a1 {
-                        test(self.cell_items[b] as usize, &mut self.pj);
-                    }
-                    let others = [right, up[0], up[1], up[2]];
-                    for &oc in &others {
-                        if oc == usize::MAX {
-                            continue;
-                        }
-                        let (b0, b1) = (
-                            self.cell_start[oc] as usize,
-                            self.cell_start[oc + 1] as usize,
-                        );
-                        for b in b0..b1 {
-                            test(self.cell_items[b] as usize, &mut self.pj);
-                        }
+                    scan(a + 1, a1);
+                    for &(b0, b1) in &others {
+                        scan(b0, b1);
                     }
                     self.start.push(self.pj.len() as u32);
                 }
@@ -197,11 +218,13 @@ impl NeighborList {
             let reach = rmax + b.radius + skin;
             let mx = (reach / g.cw).ceil() as usize;
             let bc = g.col(b.x.rem_euclid(l));
-            let cols: Box<dyn Iterator<Item = usize>> = if 2 * mx + 1 >= ncx {
-                Box::new(0..ncx)
+            // Columns within reach, each once (all of them if the reach wraps the strip).
+            let (ncols, c0) = if 2 * mx + 1 >= ncx {
+                (ncx, 0)
             } else {
-                Box::new((0..=2 * mx).map(move |o| (bc + ncx + o - mx) % ncx))
+                (2 * mx + 1, bc + ncx - mx)
             };
+            let cols = (0..ncols).map(move |o| (c0 + o) % ncx);
             if b.y + reach < ymin {
                 continue;
             }
@@ -223,7 +246,6 @@ impl NeighborList {
                 }
             }
         }
-        self.expand_rows();
         self.hist.clear();
         self.hist.resize(self.pj.len(), 0.0);
         self.bhist.clear();
