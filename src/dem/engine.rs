@@ -108,9 +108,13 @@ pub struct Simulation {
     steps: u64,
     /// Reference state of the list-validity test (`set_reference`): positions at the build,
     /// reference x velocity per disk, Lipschitz constant, largest |u| overall and near the base.
-    x0: Vec<f64>,
-    y0: Vec<f64>,
-    u0: Vec<f64>,
+    /// Stored as f32 to halve their memory traffic in the drift pass (memory-bound for large N);
+    /// the rounding (≤ 2⁻²⁴ of each value) is added to e_max as `ref_eps`, so the test stays
+    /// rigorous.
+    x0: Vec<f32>,
+    y0: Vec<f32>,
+    u0: Vec<f32>,
+    ref_eps: f64,
     ref_g: f64,
     ref_umax: f64,
     ref_ulow: f64,
@@ -381,6 +385,7 @@ impl Simulation {
             x0: Vec::new(),
             y0: Vec::new(),
             u0: Vec::new(),
+            ref_eps: 0.0,
             ref_g: 0.0,
             ref_umax: 0.0,
             ref_ulow: 0.0,
@@ -578,9 +583,9 @@ impl Simulation {
     fn set_reference(&mut self) {
         let n = self.p.len();
         self.x0.clear();
-        self.x0.extend_from_slice(&self.p.x);
+        self.x0.extend(self.p.x.iter().map(|&v| v as f32));
         self.y0.clear();
-        self.y0.extend_from_slice(&self.p.y);
+        self.y0.extend(self.p.y.iter().map(|&v| v as f32));
         let h = 2.0;
         let ymin = self.p.y.iter().cloned().fold(f64::INFINITY, f64::min);
         let ymax = self.p.y.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
@@ -625,7 +630,7 @@ impl Simulation {
         };
         self.u0.clear();
         for i in 0..n {
-            self.u0.push(at(self.p.y[i]));
+            self.u0.push(at(self.p.y[i]) as f32);
         }
         // Largest |u| of disks that can reach a base disk (height ≤ base top + r_max + skin).
         let reach = self
@@ -647,7 +652,10 @@ impl Simulation {
             }
         }
         self.ref_g = g;
-        self.ref_umax = umax;
+        self.ref_umax = umax * (1.0 + 1e-6);
+        let yabs = ymin.abs().max(ymax.abs());
+        // f32 rounding of x₀, y₀ (half an ulp ≤ 2⁻²⁴|v|) plus slack for f64 round-off.
+        self.ref_eps = (self.scene.length + yabs) * 2f64.powi(-24) + 1e-9;
         self.ref_ulow = ulow;
     }
 
@@ -661,6 +669,8 @@ impl Simulation {
     /// "max displacement < skin/2" rule.
     fn needs_rebuild(&self, e: f64, tau: f64) -> bool {
         let skin = self.controls.skin;
+        // Rounding of the f32 reference: x₀, y₀ (ref_eps) and u₀ (2⁻²⁴|u|τ).
+        let e = e + self.ref_eps + self.ref_umax * tau * 2f64.powi(-24);
         let pair = 2.0 * e + self.ref_g * (2.0 * self.rmax + 2.0 * e) * tau;
         let base = if self.base_x.is_empty() {
             0.0
@@ -1171,9 +1181,10 @@ impl Simulation {
         w.fs(&nl.hist);
         w.fs(&nl.bhist);
         w.u(self.steps);
-        w.fs(&self.x0);
-        w.fs(&self.y0);
-        w.fs(&self.u0);
+        for v in [&self.x0, &self.y0, &self.u0] {
+            w.fs(&v.iter().map(|&a| a as f64).collect::<Vec<f64>>());
+        }
+        w.f(self.ref_eps);
         w.f(self.ref_g);
         w.f(self.ref_umax);
         w.f(self.ref_ulow);
@@ -1287,9 +1298,11 @@ impl Simulation {
         nl.expand_rows();
         sim.nl = nl;
         sim.steps = r.u().ok_or_else(e)?;
-        sim.x0 = r.fs().ok_or_else(e)?;
-        sim.y0 = r.fs().ok_or_else(e)?;
-        sim.u0 = r.fs().ok_or_else(e)?;
+        // f32 values round-trip exactly through f64.
+        sim.x0 = r.fs().ok_or_else(e)?.iter().map(|&a| a as f32).collect();
+        sim.y0 = r.fs().ok_or_else(e)?.iter().map(|&a| a as f32).collect();
+        sim.u0 = r.fs().ok_or_else(e)?.iter().map(|&a| a as f32).collect();
+        sim.ref_eps = r.f().ok_or_else(e)?;
         sim.ref_g = r.f().ok_or_else(e)?;
         sim.ref_umax = r.f().ok_or_else(e)?;
         sim.ref_ulow = r.f().ok_or_else(e)?;
@@ -1320,9 +1333,9 @@ struct DriftArgs {
 
 /// Positions at the last list build and the reference x velocity of each disk there.
 struct RefState<'a> {
-    x0: &'a [f64],
-    y0: &'a [f64],
-    u: &'a [f64],
+    x0: &'a [f32],
+    y0: &'a [f32],
+    u: &'a [f32],
 }
 
 /// Kick and drift of all disks; resets the forces to gravity. Returns (max |e|², bad): e is a
@@ -1376,10 +1389,10 @@ fn drift_body<const M: bool>(
         x[i] = xn;
         let yn = y[i] + d.dt * b;
         y[i] = yn;
-        let ex0 = xn - x0[i];
+        let ex0 = xn - x0[i] as f64;
         let ex1 = if ex0 > hl { ex0 - d.l } else { ex0 };
-        let ex = (if ex1 < -hl { ex1 + d.l } else { ex1 }) - u0[i] * d.tau;
-        let ey = yn - y0[i];
+        let ex = (if ex1 < -hl { ex1 + d.l } else { ex1 }) - u0[i] as f64 * d.tau;
+        let ey = yn - y0[i] as f64;
         let e2 = (ex * ex + ey * ey).to_bits();
         vmax = if e2 > vmax { e2 } else { vmax };
         bad |= !(xn + yn).is_finite() | (yn < d.floor);
