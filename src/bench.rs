@@ -4,9 +4,12 @@
 //! dt = 10⁻⁴) started from a disordered pack with a Bagnold profile (amplitude 25 σ/τ) and run
 //! for `warmup_tau` so the pile has settled into a dense, sheared, flowing state; then
 //! `measure_particle_steps`/N steps are timed (all work included: integration, forces, list rebuilds,
-//! safety checks). One thread.
+//! safety checks). One thread. Each strip length is warmed up on its own by default; with
+//! `BenchConfig::tile_from` wider strips are instead copies of the warmed L = 20 state laid side
+//! by side, run 0.2 τ, then timed (the same flow at every size: isolates memory effects).
 use crate::dem::{
-    build_chute, BaseKind, ChuteSpec, ContactLaw, Controls, DemError, Simulation, StartState,
+    build_chute, BaseKind, ChuteSpec, ContactLaw, Controls, DemError, Particles, Simulation,
+    StartState,
 };
 use std::time::Instant;
 
@@ -29,6 +32,13 @@ pub struct BenchConfig {
     /// Timed repeats (best and median reported).
     pub repeats: usize,
     pub controls: Controls,
+    /// Build wider strips by tiling the warmed-up state of this length (each L a multiple of
+    /// it) instead of warming each one up: every size then starts from the same flowing state,
+    /// so the per-particle-step cost compares like with like (and a 64 000-disk warm-up is
+    /// avoided). Tangential history is reset by the tiling; ids are re-sorted by height.
+    pub tile_from: Option<f64>,
+    /// Contact law (default [`paper_law`]); e.g. μ = 0 measures the reduced, frictionless model.
+    pub law: ContactLaw,
 }
 
 impl Default for BenchConfig {
@@ -44,6 +54,8 @@ impl Default for BenchConfig {
             measure_particle_steps: 2e7,
             repeats: 3,
             controls: Controls::default(),
+            tile_from: None,
+            law: paper_law(),
         }
     }
 }
@@ -120,6 +132,45 @@ pub fn thread_cpu_ns() -> Option<u64> {
     s.split_whitespace().next()?.parse().ok()
 }
 
+/// A strip `copies` times as long made of copies of `sim`'s current state (disks, base),
+/// ids sorted by height (y, then x) for memory locality.
+pub fn tiled(sim: &Simulation, copies: usize) -> Result<Simulation, DemError> {
+    let sc = sim.scene();
+    let l0 = sc.length;
+    let p = sim.particles();
+    let n = p.len();
+    let mut order: Vec<(usize, usize)> = (0..copies)
+        .flat_map(|c| (0..n).map(move |i| (c, i)))
+        .collect();
+    order.sort_by(|a, b| {
+        p.y[a.1]
+            .total_cmp(&p.y[b.1])
+            .then((p.x[a.1] + a.0 as f64 * l0).total_cmp(&(p.x[b.1] + b.0 as f64 * l0)))
+    });
+    let mut q = Particles::default();
+    for &(c, i) in &order {
+        q.x.push(p.x[i] + c as f64 * l0);
+        q.y.push(p.y[i]);
+        q.vx.push(p.vx[i]);
+        q.vy.push(p.vy[i]);
+        q.omega.push(p.omega[i]);
+        q.radius.push(p.radius[i]);
+        q.mass.push(p.mass[i]);
+        q.inertia.push(p.inertia[i]);
+    }
+    let mut scene = sc.clone();
+    scene.length = l0 * copies as f64;
+    scene.base = (0..copies)
+        .flat_map(|c| {
+            sc.base.iter().map(move |b| crate::dem::FixedDisk {
+                x: b.x + c as f64 * l0,
+                ..*b
+            })
+        })
+        .collect();
+    Simulation::new(scene, *sim.law(), q, *sim.controls())
+}
+
 /// Time `repeats` × `steps` steps of `sim`; returns (wall, CPU) particle-steps/s of each repeat
 /// (CPU = NaN where the thread's CPU time is not available).
 pub fn throughput(
@@ -149,12 +200,38 @@ pub fn run_bench(
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<BenchResult>, DemError> {
     let mut res = Vec::new();
+    let mut seed_state: Option<Simulation> = None;
     for &l in &cfg.lengths {
-        progress(&format!(
-            "L = {l}: building and warming up for {} τ",
-            cfg.warmup_tau
-        ));
-        let mut sim = flowing_scene(cfg, l, paper_law())?;
+        let copies = cfg
+            .tile_from
+            .map(|l0| l / l0)
+            .filter(|c| *c >= 1.0 && (c - c.round()).abs() < 1e-9);
+        let mut sim = match (copies, cfg.tile_from) {
+            (Some(c), Some(l0)) => {
+                if seed_state.is_none() {
+                    progress(&format!(
+                        "L = {l0}: building and warming up for {} τ",
+                        cfg.warmup_tau
+                    ));
+                    seed_state = Some(flowing_scene(cfg, l0, cfg.law)?);
+                }
+                progress(&format!(
+                    "L = {l}: {} copies of the warmed L = {l0} state",
+                    c.round()
+                ));
+                let mut t = tiled(seed_state.as_ref().unwrap(), c.round() as usize)?;
+                // Let the tangential springs reload (a contact lasts ≈ 5e-3 τ) before timing.
+                t.step((0.2 / cfg.controls.dt).round() as u64)?;
+                t
+            }
+            _ => {
+                progress(&format!(
+                    "L = {l}: building and warming up for {} τ",
+                    cfg.warmup_tau
+                ));
+                flowing_scene(cfg, l, cfg.law)?
+            }
+        };
         let n = sim.particles().len();
         let rb0 = sim.rebuilds();
         let steps = ((cfg.measure_particle_steps / n as f64).round() as u64).max(100);
