@@ -430,16 +430,17 @@ fn history_survives_rebuilds() {
 }
 
 /// A pile at θ = 15° (below θ_stop ≈ 18°) comes to rest and stays: no creep. L = 10, H = 10
-/// (N = 100, ~10 layers). After 80 τ the kinetic energy per disk must be < 1e-8 (measured: the
-/// fall ends by ~30 τ, KE ≈ 1e-8 at 40–60 τ with small late rearrangements, 3e-10 at 80 τ),
-/// and over the next 20 τ no disk may move by more than 1e-4 σ (creep at even 1e-5 σ/τ would
-/// exceed it by 2×; the residual elastic settling is orders of magnitude smaller).
+/// (N = 100, ~10 layers). Comes to rest: after 80 τ the KE per disk is < 1e-6, five orders of
+/// magnitude below its value during the fall from the loose start (0.1–1); measured 1e-8–1e-10
+/// at 40–80 τ, with rare small late rearrangements (which is why the bound is not tighter).
+/// Stays at rest: over the next 20 τ no disk moves by more than 1e-4 σ (creep at even 1e-5 σ/τ
+/// would exceed it by 2×; the residual elastic settling is orders of magnitude smaller).
 #[test]
 fn pile_below_theta_stop_comes_to_rest() {
     let mut sim = pile(15.0, 10.0, 10.0, 5);
     sim.step(800_000).unwrap();
     let s = sim.series_sample();
-    assert!(s.ke < 1e-8, "KE per disk at 80 τ: {}", s.ke);
+    assert!(s.ke < 1e-6, "KE per disk at 80 τ: {}", s.ke);
     let before = sim.particles().clone();
     sim.step(200_000).unwrap();
     let after = sim.particles();

@@ -129,6 +129,13 @@ pub struct Simulation {
     /// torque, so neither history nor rotation is integrated (ω stays constant, exactly).
     fric: bool,
     kern: Kernel,
+    /// Internal storage (`p` and every per-disk array) is kept in cell order, re-sorted every
+    /// `REORDER_EVERY` list rebuilds, so that the force loop walks memory nearly sequentially
+    /// even after the flow has mixed the disks (this is what keeps the cost per particle-step
+    /// flat for large N). `perm[k]` is the id of internal disk k; observers see `ext`, in id order.
+    perm: Vec<u32>,
+    ext: Particles,
+    rebuilds_since_reorder: u64,
     /// The CPU has AVX2 (the drift pass uses it; results are bit-identical either way).
     avx2: bool,
     error: Option<DemError>,
@@ -174,6 +181,7 @@ impl Simulation {
         controls: Controls,
     ) -> Result<Self, DemError> {
         let mut sim = Self::assemble(scene, law, &mut particles, controls)?;
+        sim.ext = particles.clone();
         sim.p = particles;
         sim.nl
             .build(&sim.p, &sim.scene, sim.controls.skin, sim.rmax, false);
@@ -398,6 +406,9 @@ impl Simulation {
             mono,
             fric,
             kern,
+            perm: (0..n as u32).collect(),
+            ext: Particles::default(),
+            rebuilds_since_reorder: 0,
             avx2: {
                 #[cfg(target_arch = "x86_64")]
                 {
@@ -529,10 +540,9 @@ impl Simulation {
                 break;
             }
             self.since_rebuild += 1;
-            if self.needs_rebuild(emax2.sqrt(), self.since_rebuild as f64 * dt)
-                || (self.rebuild_every > 0 && self.since_rebuild >= self.rebuild_every)
-            {
-                self.rebuild::<F>();
+            let natural = self.needs_rebuild(emax2.sqrt(), self.since_rebuild as f64 * dt);
+            if natural || (self.rebuild_every > 0 && self.since_rebuild >= self.rebuild_every) {
+                self.rebuild::<F>(!natural);
             }
             let over = self.forces::<M, F>();
             self.steps += 1;
@@ -552,25 +562,89 @@ impl Simulation {
             self.p.vx.copy_from_slice(&self.vxh);
             self.p.vy.copy_from_slice(&self.vyh);
             self.p.omega.copy_from_slice(&self.wh);
-            return;
-        }
-        for i in 0..np {
-            self.p.vx[i] = self.vxh[i] + self.fx[i] * self.hdt_im[i];
-            self.p.vy[i] = self.vyh[i] + self.fy[i] * self.hdt_im[i];
-        }
-        if self.fric {
+        } else {
             for i in 0..np {
-                self.p.omega[i] = self.wh[i] + self.tq[i] * self.hdt_ii[i];
+                self.p.vx[i] = self.vxh[i] + self.fx[i] * self.hdt_im[i];
+                self.p.vy[i] = self.vyh[i] + self.fy[i] * self.hdt_im[i];
             }
+            if self.fric {
+                for i in 0..np {
+                    self.p.omega[i] = self.wh[i] + self.tq[i] * self.hdt_ii[i];
+                }
+            }
+        }
+        // Scatter into id order for observers.
+        let e = &mut self.ext;
+        if e.len() != np {
+            *e = self.p.clone();
+        }
+        for k in 0..np {
+            let id = self.perm[k] as usize;
+            e.x[id] = self.p.x[k];
+            e.y[id] = self.p.y[k];
+            e.vx[id] = self.p.vx[k];
+            e.vy[id] = self.p.vy[k];
+            e.omega[id] = self.p.omega[k];
+            e.radius[id] = self.p.radius[k];
+            e.mass[id] = self.p.mass[k];
+            e.inertia[id] = self.p.inertia[k];
         }
     }
 
+    /// Re-sort internal storage into the cell order of the list just built (see `perm`).
+    fn reorder(&mut self) {
+        let order: Vec<u32> = self.nl.cell_order().to_vec();
+        let n = order.len();
+        let mut new_of_old = vec![0u32; n];
+        for (a, &old) in order.iter().enumerate() {
+            new_of_old[old as usize] = a as u32;
+        }
+        let permute = |v: &mut Vec<f64>| {
+            let t: Vec<f64> = order.iter().map(|&o| v[o as usize]).collect();
+            *v = t;
+        };
+        let p = &mut self.p;
+        for v in [
+            &mut p.x,
+            &mut p.y,
+            &mut p.vx,
+            &mut p.vy,
+            &mut p.omega,
+            &mut p.radius,
+            &mut p.mass,
+            &mut p.inertia,
+            &mut self.vxh,
+            &mut self.vyh,
+            &mut self.wh,
+            &mut self.fx,
+            &mut self.fy,
+            &mut self.tq,
+            &mut self.hdt_im,
+            &mut self.hdt_ii,
+            &mut self.dt_im,
+            &mut self.dt_ii,
+            &mut self.gxm,
+            &mut self.gym,
+        ] {
+            permute(v);
+        }
+        self.perm = order.iter().map(|&o| self.perm[o as usize]).collect();
+        self.nl.remap(&new_of_old);
+    }
+
     /// Rebuild the neighbour list and record the reference state for the validity test.
-    fn rebuild<const F: bool>(&mut self) {
+    fn rebuild<const F: bool>(&mut self, forced: bool) {
         self.nl
             .build(&self.p, &self.scene, self.controls.skin, self.rmax, F);
         self.since_rebuild = 0;
         self.n_rebuilds += 1;
+        if !forced {
+            self.rebuilds_since_reorder += 1;
+            if self.rebuilds_since_reorder >= REORDER_EVERY {
+                self.rebuilds_since_reorder = 0;
+                self.reorder();
+            }
+        }
         self.set_reference();
     }
 
@@ -695,7 +769,7 @@ impl Simulation {
                     return DemError::NonFinite {
                         t,
                         step,
-                        particle: i,
+                        particle: self.perm[i] as usize,
                         quantity: q,
                     };
                 }
@@ -704,7 +778,7 @@ impl Simulation {
                 return DemError::NonFinite {
                     t,
                     step,
-                    particle: i,
+                    particle: self.perm[i] as usize,
                     quantity: "x position",
                 };
             }
@@ -712,7 +786,7 @@ impl Simulation {
                 return DemError::NonFinite {
                     t,
                     step,
-                    particle: i,
+                    particle: self.perm[i] as usize,
                     quantity: "y position",
                 };
             }
@@ -720,7 +794,7 @@ impl Simulation {
                 return DemError::ThroughBase {
                     t,
                     step,
-                    particle: i,
+                    particle: self.perm[i] as usize,
                     y: self.p.y[i],
                 };
             }
@@ -737,9 +811,10 @@ impl Simulation {
     fn overlap_error(&self, t: f64, step: u64) -> DemError {
         let mut worst: Option<(f64, usize, String, f64)> = None;
         let lim = self.controls.max_overlap;
+        let perm = &self.perm;
         let mut consider = |d: f64, rs: f64, i: usize, who: String| {
             if d > lim * rs && worst.as_ref().is_none_or(|w| d > w.0) {
-                worst = Some((d, i, who, lim * rs));
+                worst = Some((d, perm[i] as usize, who, lim * rs));
             }
         };
         let nl = &self.nl;
@@ -753,7 +828,7 @@ impl Simulation {
                     rs - (dx * dx + dy * dy).sqrt(),
                     rs,
                     i,
-                    format!("particle {j}"),
+                    format!("particle {}", perm[j]),
                 );
             }
         }
@@ -966,8 +1041,9 @@ impl Simulation {
     pub fn dt(&self) -> f64 {
         self.controls.dt
     }
+    /// The disks in id order (the order they were given in), full-step velocities.
     pub fn particles(&self) -> &Particles {
-        &self.p
+        &self.ext
     }
     pub fn scene(&self) -> &Scene {
         &self.scene
@@ -1053,8 +1129,8 @@ impl Simulation {
                     xi,
                 ) {
                     contacts.push(ContactView {
-                        i: i as u32,
-                        j: j as u32,
+                        i: self.perm[i],
+                        j: self.perm[j],
                         base: false,
                         normal,
                         branch: [dx, dy],
@@ -1080,7 +1156,7 @@ impl Simulation {
                 xi,
             ) {
                 contacts.push(ContactView {
-                    i: i as u32,
+                    i: self.perm[i],
                     j: b as u32,
                     base: true,
                     normal,
@@ -1096,7 +1172,7 @@ impl Simulation {
             t: self.time(),
             step: self.steps,
             scene: &self.scene,
-            particles: &self.p,
+            particles: &self.ext,
             contacts: &self.contacts,
         }
     }
@@ -1175,9 +1251,10 @@ impl Simulation {
             w.fs(v);
         }
         let nl = &self.nl;
-        for v in [&nl.rows, &nl.start, &nl.pj, &nl.bi, &nl.bk] {
+        for v in [&nl.rows, &nl.start, &nl.pj, &nl.bi, &nl.bk, &self.perm] {
             w.us(v);
         }
+        w.u(self.rebuilds_since_reorder);
         w.fs(&nl.hist);
         w.fs(&nl.bhist);
         w.u(self.steps);
@@ -1291,6 +1368,17 @@ impl Simulation {
         nl.pj = r.us().ok_or_else(e)?;
         nl.bi = r.us().ok_or_else(e)?;
         nl.bk = r.us().ok_or_else(e)?;
+        sim.perm = r.us().ok_or_else(e)?;
+        sim.rebuilds_since_reorder = r.u().ok_or_else(e)?;
+        let mut seen = vec![false; n];
+        if sim.perm.len() != n
+            || sim
+                .perm
+                .iter()
+                .any(|&i| (i as usize) >= n || std::mem::replace(&mut seen[i as usize], true))
+        {
+            return Err(bad("particle permutation is not a permutation"));
+        }
         nl.hist = r.fs().ok_or_else(e)?;
         nl.bhist = r.fs().ok_or_else(e)?;
         nl.validate(n, sim.base_x.len())
@@ -1320,6 +1408,9 @@ impl Simulation {
         Ok(sim)
     }
 }
+
+/// Re-sort internal storage every this many (criterion-triggered) list rebuilds.
+const REORDER_EVERY: u64 = 8;
 
 struct DriftArgs {
     dt: f64,
@@ -1461,7 +1552,7 @@ fn tangential(k: &Kernel, xi: f64, vt: f64, meff: f64, fn_: f64) -> (f64, f64) {
     (xi, ft)
 }
 
-const CK_MAGIC: &[u8] = b"granstudy-dem-ck-v2\0";
+const CK_MAGIC: &[u8] = b"granstudy-dem-ck-v3\0";
 
 struct Writer(Vec<u8>);
 impl Writer {

@@ -334,6 +334,26 @@ impl NeighborList {
         }
     }
 
+    /// Particle indices in cell order at the last build.
+    pub fn cell_order(&self) -> &[u32] {
+        &self.cell_items
+    }
+
+    /// Renumber the particles (`new_of_old[old] = new`), keeping pairs and history.
+    pub fn remap(&mut self, new_of_old: &[u32]) {
+        for v in [
+            &mut self.rows,
+            &mut self.pi,
+            &mut self.pj,
+            &mut self.bi,
+            &mut self.cell_items,
+        ] {
+            for i in v.iter_mut() {
+                *i = new_of_old[*i as usize];
+            }
+        }
+    }
+
     /// Fill `pi` from the CSR rows.
     pub fn expand_rows(&mut self) {
         self.pi.clear();
