@@ -36,6 +36,10 @@ pub struct BenchConfig {
     /// it) instead of warming each one up: every size then starts from the same flowing state,
     /// so the per-particle-step cost compares like with like (and a 64 000-disk warm-up is
     /// avoided). Tangential history is reset by the tiling; ids are re-sorted by height.
+    /// Caution: identical copies repeat the same contact pattern, which the CPU's branch
+    /// predictor learns, so tiled numbers overstate the speed of a wide independent flow
+    /// (measured at L = 1280: ≈ 105 M particle-steps/s tiled against 66–76 M warmed up on its
+    /// own). Use it to isolate memory effects, not as the scaling result.
     pub tile_from: Option<f64>,
     /// Contact law (default [`paper_law`]); e.g. μ = 0 measures the reduced, frictionless model.
     pub law: ContactLaw,
