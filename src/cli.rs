@@ -102,9 +102,10 @@ each point is computed once, the others wait and reuse it.",
         /// Slope lengths L to benchmark (N = 50·L disks each).
         #[arg(long = "length", default_values_t = vec![20.0])]
         lengths: Vec<f64>,
-        /// Steps per timed repeat.
-        #[arg(long, default_value_t = 20_000)]
-        steps: u64,
+        /// Particle-steps per timed repeat (steps = this / N), so every size is timed over a
+        /// similar amount of work.
+        #[arg(long, default_value_t = 2e7)]
+        particle_steps: f64,
         /// Timed repeats (best and median reported).
         #[arg(long, default_value_t = 3)]
         repeats: usize,
@@ -367,14 +368,14 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
         Command::Cache { action } => cache_cmd(&cache, action),
         Command::Bench {
             lengths,
-            steps,
+            particle_steps,
             repeats,
             warmup,
             json,
         } => {
             let cfg = crate::bench::BenchConfig {
                 lengths,
-                measure_steps: steps,
+                measure_particle_steps: particle_steps,
                 repeats: repeats.max(1),
                 warmup_tau: warmup,
                 ..Default::default()
@@ -385,8 +386,14 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             } else {
                 for r in &res {
                     println!(
-                        "{}: N = {}, {:.3e} particle-steps/s (median {:.3e}), {:.1} ns per particle-step",
-                        r.name, r.n_particles, r.particle_steps_per_s, r.median_particle_steps_per_s, r.ns_per_particle_step
+                        "{}: N = {}, wall {:.3e} particle-steps/s (median {:.3e}), CPU {:.3e} (median {:.3e}), {:.1} ns per particle-step",
+                        r.name,
+                        r.n_particles,
+                        r.particle_steps_per_s,
+                        r.median_particle_steps_per_s,
+                        r.cpu_particle_steps_per_s,
+                        r.cpu_median_particle_steps_per_s,
+                        r.ns_per_particle_step
                     );
                 }
             }
