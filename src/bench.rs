@@ -3,10 +3,13 @@
 //! Measured state: the steady paper scene (θ = 22°, H = 50, BC1, e = 0.92, k_n = 2×10⁵, μ = 0.5,
 //! dt = 10⁻⁴) started from a disordered pack with a Bagnold profile (amplitude 25 σ/τ) and run
 //! for `warmup_tau` so the pile has settled into a dense, sheared, flowing state; then
-//! `measure_steps` steps are timed (all work included: integration, forces, list rebuilds,
-//! safety checks). One thread.
+//! `measure_particle_steps`/N steps are timed (all work included: integration, forces, list rebuilds,
+//! safety checks). One thread. Each strip length is warmed up on its own by default; with
+//! `BenchConfig::tile_from` wider strips are instead copies of the warmed L = 20 state laid side
+//! by side, run 0.2 τ, then timed (the same flow at every size: isolates memory effects).
 use crate::dem::{
-    build_chute, BaseKind, ChuteSpec, ContactLaw, Controls, DemError, Simulation, StartState,
+    build_chute, BaseKind, ChuteSpec, ContactLaw, Controls, DemError, Particles, Simulation,
+    StartState,
 };
 use std::time::Instant;
 
@@ -23,11 +26,23 @@ pub struct BenchConfig {
     pub amplitude: f64,
     /// Time run before timing starts [τ].
     pub warmup_tau: f64,
-    /// Steps per timed repeat.
-    pub measure_steps: u64,
+    /// Particle-steps per timed repeat (steps = this / N, at least 100), so every size is
+    /// timed over a similar amount of work.
+    pub measure_particle_steps: f64,
     /// Timed repeats (best and median reported).
     pub repeats: usize,
     pub controls: Controls,
+    /// Build wider strips by tiling the warmed-up state of this length (each L a multiple of
+    /// it) instead of warming each one up: every size then starts from the same flowing state,
+    /// so the per-particle-step cost compares like with like (and a 64 000-disk warm-up is
+    /// avoided). Tangential history is reset by the tiling; ids are re-sorted by height.
+    /// Caution: identical copies repeat the same contact pattern, which the CPU's branch
+    /// predictor learns, so tiled numbers overstate the speed of a wide independent flow
+    /// (measured at L = 1280: ≈ 105 M particle-steps/s tiled against 66–76 M warmed up on its
+    /// own). Use it to isolate memory effects, not as the scaling result.
+    pub tile_from: Option<f64>,
+    /// Contact law (default [`paper_law`]); e.g. μ = 0 measures the reduced, frictionless model.
+    pub law: ContactLaw,
 }
 
 impl Default for BenchConfig {
@@ -40,9 +55,11 @@ impl Default for BenchConfig {
             seed: 1,
             amplitude: 25.0,
             warmup_tau: 20.0,
-            measure_steps: 20_000,
+            measure_particle_steps: 2e7,
             repeats: 3,
             controls: Controls::default(),
+            tile_from: None,
+            law: paper_law(),
         }
     }
 }
@@ -63,6 +80,16 @@ pub struct BenchResult {
     pub repeats: usize,
     /// Nanoseconds per particle-step (best repeat).
     pub ns_per_particle_step: f64,
+    /// The same from the thread's CPU time (best, median); NaN where unavailable.
+    pub cpu_particle_steps_per_s: f64,
+    pub cpu_median_particle_steps_per_s: f64,
+    /// State diagnostics: steps between neighbour-list rebuilds, listed pairs and contacts per
+    /// disk, and the flow state (KE per disk, mean v_x) at the end of the timing.
+    pub steps_per_rebuild: f64,
+    pub pairs_per_disk: f64,
+    pub contacts_per_disk: f64,
+    pub ke_per_disk: f64,
+    pub vx_mean: f64,
 }
 
 /// The paper's contact law with e = 0.92 for a disk pair (γ_n ≈ 33.56), k_t = 2k_n/7, μ = 0.5.
@@ -101,15 +128,72 @@ pub fn flowing_scene(
     Ok(sim)
 }
 
-/// Time `repeats` × `steps` steps of `sim`; returns particle-steps/s of each repeat.
-pub fn throughput(sim: &mut Simulation, steps: u64, repeats: usize) -> Result<Vec<f64>, DemError> {
+/// CPU time of the calling thread [ns] (Linux `/proc/thread-self/schedstat`), if available.
+/// On a loaded machine this is a steadier measure than wall time (time slices lost to other
+/// processes do not count; cache and SMT interference still do).
+pub fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+/// A strip `copies` times as long made of copies of `sim`'s current state (disks, base),
+/// ids sorted by height (y, then x) for memory locality.
+pub fn tiled(sim: &Simulation, copies: usize) -> Result<Simulation, DemError> {
+    let sc = sim.scene();
+    let l0 = sc.length;
+    let p = sim.particles();
+    let n = p.len();
+    let mut order: Vec<(usize, usize)> = (0..copies)
+        .flat_map(|c| (0..n).map(move |i| (c, i)))
+        .collect();
+    order.sort_by(|a, b| {
+        p.y[a.1]
+            .total_cmp(&p.y[b.1])
+            .then((p.x[a.1] + a.0 as f64 * l0).total_cmp(&(p.x[b.1] + b.0 as f64 * l0)))
+    });
+    let mut q = Particles::default();
+    for &(c, i) in &order {
+        q.x.push(p.x[i] + c as f64 * l0);
+        q.y.push(p.y[i]);
+        q.vx.push(p.vx[i]);
+        q.vy.push(p.vy[i]);
+        q.omega.push(p.omega[i]);
+        q.radius.push(p.radius[i]);
+        q.mass.push(p.mass[i]);
+        q.inertia.push(p.inertia[i]);
+    }
+    let mut scene = sc.clone();
+    scene.length = l0 * copies as f64;
+    scene.base = (0..copies)
+        .flat_map(|c| {
+            sc.base.iter().map(move |b| crate::dem::FixedDisk {
+                x: b.x + c as f64 * l0,
+                ..*b
+            })
+        })
+        .collect();
+    Simulation::new(scene, *sim.law(), q, *sim.controls())
+}
+
+/// Time `repeats` × `steps` steps of `sim`; returns (wall, CPU) particle-steps/s of each repeat
+/// (CPU = NaN where the thread's CPU time is not available).
+pub fn throughput(
+    sim: &mut Simulation,
+    steps: u64,
+    repeats: usize,
+) -> Result<Vec<(f64, f64)>, DemError> {
     let n = sim.particles().len() as f64;
     let mut out = Vec::with_capacity(repeats);
     for _ in 0..repeats.max(1) {
+        let c0 = thread_cpu_ns();
         let t0 = Instant::now();
         sim.step(steps)?;
         let s = t0.elapsed().as_secs_f64();
-        out.push(n * steps as f64 / s);
+        let cpu = match (c0, thread_cpu_ns()) {
+            (Some(a), Some(b)) if b > a => (b - a) as f64 * 1e-9,
+            _ => f64::NAN,
+        };
+        out.push((n * steps as f64 / s, n * steps as f64 / cpu));
     }
     Ok(out)
 }
@@ -120,14 +204,50 @@ pub fn run_bench(
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<BenchResult>, DemError> {
     let mut res = Vec::new();
+    let mut seed_state: Option<Simulation> = None;
     for &l in &cfg.lengths {
-        progress(&format!(
-            "L = {l}: building and warming up for {} τ",
-            cfg.warmup_tau
-        ));
-        let mut sim = flowing_scene(cfg, l, paper_law())?;
+        let copies = cfg
+            .tile_from
+            .map(|l0| l / l0)
+            .filter(|c| *c >= 1.0 && (c - c.round()).abs() < 1e-9);
+        let mut sim = match (copies, cfg.tile_from) {
+            (Some(c), Some(l0)) => {
+                if seed_state.is_none() {
+                    progress(&format!(
+                        "L = {l0}: building and warming up for {} τ",
+                        cfg.warmup_tau
+                    ));
+                    seed_state = Some(flowing_scene(cfg, l0, cfg.law)?);
+                }
+                progress(&format!(
+                    "L = {l}: {} copies of the warmed L = {l0} state",
+                    c.round()
+                ));
+                let mut t = tiled(seed_state.as_ref().unwrap(), c.round() as usize)?;
+                // Let the tangential springs reload (a contact lasts ≈ 5e-3 τ) before timing.
+                t.step((0.2 / cfg.controls.dt).round() as u64)?;
+                t
+            }
+            _ => {
+                progress(&format!(
+                    "L = {l}: building and warming up for {} τ",
+                    cfg.warmup_tau
+                ));
+                flowing_scene(cfg, l, cfg.law)?
+            }
+        };
         let n = sim.particles().len();
-        let mut r = throughput(&mut sim, cfg.measure_steps, cfg.repeats)?;
+        let rb0 = sim.rebuilds();
+        let steps = ((cfg.measure_particle_steps / n as f64).round() as u64).max(100);
+        let rr = throughput(&mut sim, steps, cfg.repeats)?;
+        let mut r: Vec<f64> = rr.iter().map(|x| x.0).collect();
+        let mut rc: Vec<f64> = rr.iter().map(|x| x.1).collect();
+        rc.sort_by(f64::total_cmp);
+        let steps_per_rebuild =
+            (steps * r.len() as u64) as f64 / (sim.rebuilds() - rb0).max(1) as f64;
+        let pairs_per_disk = sim.listed_pairs() as f64 / n as f64;
+        let contacts_per_disk = sim.frame().contacts.len() as f64 / n as f64;
+        let s = sim.series_sample();
         r.sort_by(f64::total_cmp);
         let best = *r.last().unwrap();
         let med = r[r.len() / 2];
@@ -137,18 +257,28 @@ pub fn run_bench(
                 cfg.theta_deg, cfg.depth, l, cfg.base
             ),
             n_particles: n,
-            steps: cfg.measure_steps,
-            seconds: n as f64 * cfg.measure_steps as f64 / best,
+            steps,
+            seconds: n as f64 * steps as f64 / best,
             particle_steps_per_s: best,
             median_particle_steps_per_s: med,
             repeats: r.len(),
             ns_per_particle_step: 1e9 / best,
+            cpu_particle_steps_per_s: *rc.last().unwrap(),
+            cpu_median_particle_steps_per_s: rc[rc.len() / 2],
+            steps_per_rebuild,
+            pairs_per_disk,
+            contacts_per_disk,
+            ke_per_disk: s.ke,
+            vx_mean: s.vx_mean,
         };
         progress(&format!(
-            "L = {l}, N = {n}: best {:.2} M particle-steps/s, median {:.2} M ({:.2} ns per particle-step)",
+            "L = {l}, N = {n}: best {:.2} M particle-steps/s, median {:.2} M ({:.2} ns per particle-step); CPU-time best {:.2} M, median {:.2} M; {:.1} steps per rebuild",
             best / 1e6,
             med / 1e6,
-            line.ns_per_particle_step
+            line.ns_per_particle_step,
+            line.cpu_particle_steps_per_s / 1e6,
+            line.cpu_median_particle_steps_per_s / 1e6,
+            line.steps_per_rebuild
         ));
         res.push(line);
     }
