@@ -13,6 +13,12 @@
 //!   ½ g cos θ t² ≈ 0.02 σ and keeps its contacts);
 //! - mu0_nobase: both reductions.
 //!
+//! Measured (2026-12-12, best of 15, one thread; M particle-steps/s, ratio to full):
+//! engine before the list/leapfrog optimisations, load 1.6–1.9: L = 20: full 65.9, mu0 97.4 (1.48),
+//! nobase 66.5 (1.01), mu0_nobase 100.9 (1.53); L = 80: full 53.5, mu0 74.9 (1.40), nobase 55.8
+//! (1.04), mu0_nobase 77.1 (1.44). Merged engine (main 09:19), load 6.6–7.9 (noisy): L = 20: full
+//! 75.2, mu0 161.0 (2.14), nobase 89.2, mu0_nobase 123.7; L = 80: full 81.9, mu0 152.4 (1.86).
+//!
 //! Each repeat rebuilds every variant from the same snapshot (fresh contact history for all).
 use granstudy::bench::{flowing_scene, paper_law, BenchConfig};
 use granstudy::dem::{ContactLaw, Particles, Scene, Simulation};

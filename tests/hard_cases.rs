@@ -96,10 +96,11 @@ fn stiff_contacts_stable_and_agree_with_default() {
     // Exponent of δ ∝ k_n^{-α} over a factor 100: α = 0.5 for impacts, 1 for static load.
     let alpha = (d_def / d_stiff).ln() / 100f64.ln();
     eprintln!("overlap exponent α = {alpha:.3}");
-    // ±0.05 on α (a factor 1.26 on the ratio over two decades): the top-20 mean moves by ~±1.5 %
-    // between seeds (measured on the three default seeds: 6.88, 6.95, 7.06 ×10⁻³ σ), i.e. ±0.004
-    // on α; the rest is room for the enduring contacts (δ ∝ 1/k_n) that pull α above 0.5. It tells
-    // 0.5 from the static 1 and from the instantaneous-maximum statistic's 0.72.
+    // ±0.05 on α (a factor 1.26 on the ratio over two decades): the top-20 mean moves by ≲ ±5 %
+    // between seeds (measured on the three default seeds: 6.2–7.1 ×10⁻³ σ over two engine
+    // versions), i.e. ≲ ±0.01 on α; the rest is room for the enduring contacts (δ ∝ 1/k_n) that
+    // pull α above 0.5. It tells 0.5 from the static 1 and from the instantaneous-maximum
+    // statistic's 0.72.
     assert!(
         (alpha - 0.5).abs() < 0.05,
         "δ ∝ k_n^-{alpha:.3}, expected 0.5"
