@@ -296,16 +296,20 @@ fn check_balances(t: &Table, s: &RunSummary, series: &[SeriesSample], theta: f64
 
 #[test]
 fn steady_flow_balances_ci() {
-    // CI size: θ = 22°, H = 20, L = 20, BC1, e = 0.92, Bagnold start with surface speed 8 √(gσ)
-    // (close to the steady profile, so 60 τ of transient suffice: the steadiness check below
-    // would fail otherwise), 300 τ averaged (≈ 25 s). Regions scaled to the shallow pile: bottom layer
-    // y ≤ 5, bulk 6 σ from the base and from the surface. Per-bin N and S are not checked at
-    // this size: the slow collective fluctuations (correlation time ≈ 15–50 τ) leave ≈ 1 % (N) and
-    // ≈ 2 % (S) noise per 1σ bin, so a 2 % per-bin check would fail on noise alone (measured: one
-    // of 11 bulk bins at N/(cos θ W) = 1.029 ± 0.011); the bulk means are checked here and the
-    // paper-size test below checks every bin.
+    // CI size: θ = 22°, H = 20, L = 20, BC1, e = 0.92, Bagnold start with surface speed 12 √(gσ)
+    // (the steady surface speed measured at this size, ≈ 12.4), 60 τ transient, 1000 τ averaged
+    // (≈ 60 s). Why 1000 τ: at H = 20 the column's kinetic energy swings by 10–20 % over ~100 τ, so
+    // over a 300 τ window the mean acceleration of the column (the precondition below) came out at
+    // +0.9 % or −0.7 % of g sin θ depending on the trajectory (two engine versions), and the
+    // S balance, which carries that inertia, was off by 2 %. Over 1000 τ the same swings give
+    // ≈ 0.2 %. Regions scaled to the shallow pile: bottom layer y ≤ 5, bulk 6 σ from the base and
+    // from the surface. Per-bin N and S are not checked at this size: the slow collective
+    // fluctuations (correlation time ≈ 15–50 τ) leave ≈ 1 % (N) and ≈ 2 % (S) noise per 1σ bin
+    // after 300 τ, so a 2 % per-bin check would fail on noise alone (measured: one of 11 bulk
+    // bins at N/(cos θ W) = 1.029 ± 0.011); the bulk means are checked here and the paper-size
+    // test below checks every bin.
     let theta = 22.0;
-    let (st, series, ctx) = run_chute(theta, 20.0, 8.0, 60.0, 300.0);
+    let (st, series, ctx) = run_chute(theta, 20.0, 12.0, 60.0, 1000.0);
     let set = ProfileSettings {
         bottom: 5.0,
         bulk_from_base: 6.0,
