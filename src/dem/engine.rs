@@ -90,8 +90,15 @@ pub struct Simulation {
     fx: Vec<f64>,
     fy: Vec<f64>,
     tq: Vec<f64>,
-    inv_m: Vec<f64>,
-    inv_i: Vec<f64>,
+    /// Internal (half-step) velocities and spins u = v_{k−1/2} (v_0 at step 0).
+    vxh: Vec<f64>,
+    vyh: Vec<f64>,
+    wh: Vec<f64>,
+    /// ½dt/m, ½dt/I, dt/m, dt/I (kick factors).
+    hdt_im: Vec<f64>,
+    hdt_ii: Vec<f64>,
+    dt_im: Vec<f64>,
+    dt_ii: Vec<f64>,
     gxm: Vec<f64>,
     gym: Vec<f64>,
     base_x: Vec<f64>,
@@ -99,8 +106,20 @@ pub struct Simulation {
     base_r: Vec<f64>,
     nl: NeighborList,
     steps: u64,
-    /// Upper bound on any disk's displacement since the last list build (Σ max|v| dt).
-    disp: f64,
+    /// Reference state of the list-validity test (`set_reference`): positions at the build,
+    /// reference x velocity per disk, Lipschitz constant, largest |u| overall and near the base.
+    /// Stored as f32 to halve their memory traffic in the drift pass (memory-bound for large N);
+    /// the rounding (≤ 2⁻²⁴ of each value) is added to e_max as `ref_eps`, so the test stays
+    /// rigorous.
+    x0: Vec<f32>,
+    y0: Vec<f32>,
+    u0: Vec<f32>,
+    ref_eps: f64,
+    ref_g: f64,
+    ref_umax: f64,
+    ref_ulow: f64,
+    prof_sum: Vec<f64>,
+    prof_cnt: Vec<f64>,
     rebuild_every: u64,
     since_rebuild: u64,
     n_rebuilds: u64,
@@ -110,6 +129,15 @@ pub struct Simulation {
     /// torque, so neither history nor rotation is integrated (ω stays constant, exactly).
     fric: bool,
     kern: Kernel,
+    /// Internal storage (`p` and every per-disk array) is kept in cell order, re-sorted every
+    /// `REORDER_EVERY` list rebuilds, so that the force loop walks memory nearly sequentially
+    /// even after the flow has mixed the disks (this is what keeps the cost per particle-step
+    /// flat for large N). `perm[k]` is the id of internal disk k; observers see `ext`, in id order.
+    perm: Vec<u32>,
+    ext: Particles,
+    rebuilds_since_reorder: u64,
+    /// The CPU has AVX2 (the drift pass uses it; results are bit-identical either way).
+    avx2: bool,
     error: Option<DemError>,
     contacts: Vec<ContactView>,
 }
@@ -153,9 +181,11 @@ impl Simulation {
         controls: Controls,
     ) -> Result<Self, DemError> {
         let mut sim = Self::assemble(scene, law, &mut particles, controls)?;
+        sim.ext = particles.clone();
         sim.p = particles;
         sim.nl
             .build(&sim.p, &sim.scene, sim.controls.skin, sim.rmax, false);
+        sim.set_reference();
         let over = sim.compute_forces();
         if over {
             return Err(sim.overlap_error(0.0, 0));
@@ -339,8 +369,13 @@ impl Simulation {
         };
         let [gx, gy] = scene.gravity;
         Ok(Simulation {
-            inv_m: p.mass.iter().map(|m| 1.0 / m).collect(),
-            inv_i: p.inertia.iter().map(|m| 1.0 / m).collect(),
+            vxh: p.vx.clone(),
+            vyh: p.vy.clone(),
+            wh: p.omega.clone(),
+            dt_im: p.mass.iter().map(|m| controls.dt / m).collect(),
+            dt_ii: p.inertia.iter().map(|m| controls.dt / m).collect(),
+            hdt_im: p.mass.iter().map(|m| 0.5 * controls.dt / m).collect(),
+            hdt_ii: p.inertia.iter().map(|m| 0.5 * controls.dt / m).collect(),
             gxm: p.mass.iter().map(|m| m * gx).collect(),
             gym: p.mass.iter().map(|m| m * gy).collect(),
             fx: vec![0.0; n],
@@ -355,7 +390,15 @@ impl Simulation {
             p: Particles::default(),
             nl: NeighborList::default(),
             steps: 0,
-            disp: 0.0,
+            x0: Vec::new(),
+            y0: Vec::new(),
+            u0: Vec::new(),
+            ref_eps: 0.0,
+            ref_g: 0.0,
+            ref_umax: 0.0,
+            ref_ulow: 0.0,
+            prof_sum: Vec::new(),
+            prof_cnt: Vec::new(),
             rebuild_every: 0,
             since_rebuild: 0,
             n_rebuilds: 0,
@@ -363,6 +406,19 @@ impl Simulation {
             mono,
             fric,
             kern,
+            perm: (0..n as u32).collect(),
+            ext: Particles::default(),
+            rebuilds_since_reorder: 0,
+            avx2: {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    std::is_x86_feature_detected!("avx2")
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    false
+                }
+            },
             error: None,
             contacts: Vec::new(),
         })
@@ -410,114 +466,319 @@ impl Simulation {
 
     fn run<const M: bool, const F: bool>(&mut self, n: u64) -> Result<(), DemError> {
         let dt = self.controls.dt;
-        let hdt = 0.5 * dt;
         let l = self.scene.length;
         let floor = self.scene.floor.unwrap_or(f64::NEG_INFINITY);
-        let half_skin = 0.5 * self.controls.skin;
         let np = self.p.len();
+        let mut result = Ok(());
         for _ in 0..n {
-            // First half kick and drift. `bad` collects non-finite positions and disks below the
-            // floor without a branch per disk: s − s is 0 only for finite s.
-            let mut vmax2: f64 = 0.0;
-            let mut bad = false;
-            {
+            // Kick and drift in one pass (leapfrog form of velocity Verlet): the internal
+            // velocities u are v_{k−1/2}, so u += (dt/m) F_k gives v_{k+1/2} in one step; the very
+            // first step uses ½dt (u_0 = v_0). The full-step velocities v_k = u + (½dt/m) F_k are
+            // computed for observers only (`sync_external`), never fed back, so observation
+            // cannot change the trajectory. `bad` collects non-finite values and disks below
+            // the floor without a branch per disk (a NaN/inf force or velocity makes x or y
+            // non-finite in this same pass).
+            let first = self.steps == 0;
+            let d = DriftArgs {
+                dt,
+                l,
+                floor,
+                c_mono: if first { self.hdt_im[0] } else { self.dt_im[0] },
+                tau: (self.since_rebuild + 1) as f64 * dt,
+            };
+            let fac_m = if first {
+                &self.hdt_im[..np]
+            } else {
+                &self.dt_im[..np]
+            };
+            let (emax2, mut bad) = {
+                let rf = RefState {
+                    x0: &self.x0,
+                    y0: &self.y0,
+                    u: &self.u0,
+                };
                 let p = &mut self.p;
-                let (x, y, vx, vy, w) = (
+                let (x, y, vx, vy, fx, fy) = (
                     &mut p.x[..np],
                     &mut p.y[..np],
-                    &mut p.vx[..np],
-                    &mut p.vy[..np],
-                    &mut p.omega[..np],
+                    &mut self.vxh[..np],
+                    &mut self.vyh[..np],
+                    &mut self.fx[..np],
+                    &mut self.fy[..np],
                 );
-                let (fx, fy, tq, im, ii) = (
-                    &self.fx[..np],
-                    &self.fy[..np],
-                    &self.tq[..np],
-                    &self.inv_m[..np],
-                    &self.inv_i[..np],
-                );
-                for i in 0..np {
-                    let a = vx[i] + hdt * fx[i] * im[i];
-                    let b = vy[i] + hdt * fy[i] * im[i];
-                    vx[i] = a;
-                    vy[i] = b;
-                    let mut xn = x[i] + dt * a;
-                    if xn >= l {
-                        xn -= l;
-                    } else if xn < 0.0 {
-                        xn += l;
+                let (gx, gy) = (&self.gxm[..np], &self.gym[..np]);
+                #[cfg(target_arch = "x86_64")]
+                {
+                    if self.avx2 {
+                        // SAFETY: `avx2` is set only when the CPU reports AVX2 (checked at
+                        // construction). Same IEEE operations, so the same bits as the plain path.
+                        unsafe { drift_avx2::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy, &rf) }
+                    } else {
+                        drift::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy, &rf)
                     }
-                    x[i] = xn;
-                    let yn = y[i] + dt * b;
-                    y[i] = yn;
-                    if F {
-                        w[i] += hdt * tq[i] * ii[i];
-                    }
-                    vmax2 = vmax2.max(a * a + b * b);
-                    let s = xn + yn;
-                    bad |= (s - s != 0.0) | (yn < floor);
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    drift::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy, &rf)
+                }
+            };
+            if F {
+                let fac_i = if first {
+                    &self.hdt_ii[..np]
+                } else {
+                    &self.dt_ii[..np]
+                };
+                for ((w, tq), &c) in self.wh[..np].iter_mut().zip(&mut self.tq[..np]).zip(fac_i) {
+                    let u = *w + *tq * c;
+                    *w = u;
+                    *tq = 0.0;
+                    bad |= !u.is_finite();
                 }
             }
             if bad {
-                return Err(self.position_error());
+                result = Err(self.position_error());
+                break;
             }
-            self.disp += vmax2.sqrt() * dt;
             self.since_rebuild += 1;
-            if self.disp > half_skin
-                || (self.rebuild_every > 0 && self.since_rebuild >= self.rebuild_every)
-            {
-                self.nl
-                    .build(&self.p, &self.scene, self.controls.skin, self.rmax, F);
-                self.disp = 0.0;
-                self.since_rebuild = 0;
-                self.n_rebuilds += 1;
+            let natural = self.needs_rebuild(emax2.sqrt(), self.since_rebuild as f64 * dt);
+            if natural || (self.rebuild_every > 0 && self.since_rebuild >= self.rebuild_every) {
+                self.rebuild::<F>(!natural);
             }
             let over = self.forces::<M, F>();
-            if over {
-                return Err(self.overlap_error((self.steps + 1) as f64 * dt, self.steps + 1));
-            }
-            let mut bad = false;
-            {
-                let p = &mut self.p;
-                let (vx, vy, w) = (&mut p.vx[..np], &mut p.vy[..np], &mut p.omega[..np]);
-                let (fx, fy, tq, im, ii) = (
-                    &self.fx[..np],
-                    &self.fy[..np],
-                    &self.tq[..np],
-                    &self.inv_m[..np],
-                    &self.inv_i[..np],
-                );
-                for i in 0..np {
-                    let a = vx[i] + hdt * fx[i] * im[i];
-                    let b = vy[i] + hdt * fy[i] * im[i];
-                    vx[i] = a;
-                    vy[i] = b;
-                    let mut s = a + b;
-                    if F {
-                        let c = w[i] + hdt * tq[i] * ii[i];
-                        w[i] = c;
-                        s += c;
-                    }
-                    bad |= s - s != 0.0;
-                }
-            }
             self.steps += 1;
-            if bad {
-                return Err(self.velocity_error());
+            if over {
+                result = Err(self.overlap_error(self.steps as f64 * dt, self.steps));
+                break;
             }
         }
-        Ok(())
+        self.sync_external();
+        result
+    }
+
+    /// Full-step velocities and spins for observers: v_k = u + (½dt/m) F_k (u_0 = v_0 at step 0).
+    fn sync_external(&mut self) {
+        let np = self.p.len();
+        if self.steps == 0 {
+            self.p.vx.copy_from_slice(&self.vxh);
+            self.p.vy.copy_from_slice(&self.vyh);
+            self.p.omega.copy_from_slice(&self.wh);
+        } else {
+            for i in 0..np {
+                self.p.vx[i] = self.vxh[i] + self.fx[i] * self.hdt_im[i];
+                self.p.vy[i] = self.vyh[i] + self.fy[i] * self.hdt_im[i];
+            }
+            if self.fric {
+                for i in 0..np {
+                    self.p.omega[i] = self.wh[i] + self.tq[i] * self.hdt_ii[i];
+                }
+            }
+        }
+        // Scatter into id order for observers.
+        let e = &mut self.ext;
+        if e.len() != np {
+            *e = self.p.clone();
+        }
+        for k in 0..np {
+            let id = self.perm[k] as usize;
+            e.x[id] = self.p.x[k];
+            e.y[id] = self.p.y[k];
+            e.vx[id] = self.p.vx[k];
+            e.vy[id] = self.p.vy[k];
+            e.omega[id] = self.p.omega[k];
+            e.radius[id] = self.p.radius[k];
+            e.mass[id] = self.p.mass[k];
+            e.inertia[id] = self.p.inertia[k];
+        }
+    }
+
+    /// Re-sort internal storage into the cell order of the list just built (see `perm`).
+    fn reorder(&mut self) {
+        let order: Vec<u32> = self.nl.cell_order().to_vec();
+        let n = order.len();
+        let mut new_of_old = vec![0u32; n];
+        for (a, &old) in order.iter().enumerate() {
+            new_of_old[old as usize] = a as u32;
+        }
+        let permute = |v: &mut Vec<f64>| {
+            let t: Vec<f64> = order.iter().map(|&o| v[o as usize]).collect();
+            *v = t;
+        };
+        let p = &mut self.p;
+        for v in [
+            &mut p.x,
+            &mut p.y,
+            &mut p.vx,
+            &mut p.vy,
+            &mut p.omega,
+            &mut p.radius,
+            &mut p.mass,
+            &mut p.inertia,
+            &mut self.vxh,
+            &mut self.vyh,
+            &mut self.wh,
+            &mut self.fx,
+            &mut self.fy,
+            &mut self.tq,
+            &mut self.hdt_im,
+            &mut self.hdt_ii,
+            &mut self.dt_im,
+            &mut self.dt_ii,
+            &mut self.gxm,
+            &mut self.gym,
+        ] {
+            permute(v);
+        }
+        self.perm = order.iter().map(|&o| self.perm[o as usize]).collect();
+        self.nl.remap(&new_of_old);
+    }
+
+    /// Rebuild the neighbour list and record the reference state for the validity test.
+    fn rebuild<const F: bool>(&mut self, forced: bool) {
+        self.nl
+            .build(&self.p, &self.scene, self.controls.skin, self.rmax, F);
+        self.since_rebuild = 0;
+        self.n_rebuilds += 1;
+        if !forced {
+            self.rebuilds_since_reorder += 1;
+            if self.rebuilds_since_reorder >= REORDER_EVERY {
+                self.rebuilds_since_reorder = 0;
+                self.reorder();
+            }
+        }
+        self.set_reference();
+    }
+
+    /// Reference for the list-validity test: positions now, and a reference x velocity u(y)
+    /// (the mean x velocity in 2σ height bins, piecewise linear between bin centres, constant
+    /// beyond) evaluated at each disk's height. Any function u gives a rigorous test (see
+    /// `needs_rebuild`); one close to the flow's shear profile lets the list live much longer
+    /// than the plain "max displacement < skin/2" rule, because neighbours in a sheared flow
+    /// move almost together while every disk moves fast.
+    fn set_reference(&mut self) {
+        let n = self.p.len();
+        self.x0.clear();
+        self.x0.extend(self.p.x.iter().map(|&v| v as f32));
+        self.y0.clear();
+        self.y0.extend(self.p.y.iter().map(|&v| v as f32));
+        let h = 2.0;
+        let ymin = self.p.y.iter().cloned().fold(f64::INFINITY, f64::min);
+        let ymax = self.p.y.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let nb = (((ymax - ymin) / h).ceil() as usize).clamp(1, 4096);
+        self.prof_sum.clear();
+        self.prof_sum.resize(nb, 0.0);
+        self.prof_cnt.clear();
+        self.prof_cnt.resize(nb, 0.0);
+        for i in 0..n {
+            let b = (((self.p.y[i] - ymin) / h) as usize).min(nb - 1);
+            self.prof_sum[b] += self.vxh[i];
+            self.prof_cnt[b] += 1.0;
+        }
+        let mut last = 0.0;
+        for b in 0..nb {
+            if self.prof_cnt[b] > 0.0 {
+                last = self.prof_sum[b] / self.prof_cnt[b];
+            }
+            self.prof_sum[b] = last; // now the bin value (empty bins: value below)
+        }
+        // Lipschitz constant of the piecewise-linear profile through the bin centres.
+        let mut g: f64 = 0.0;
+        let mut umax: f64 = 0.0;
+        for b in 0..nb {
+            umax = umax.max(self.prof_sum[b].abs());
+            if b + 1 < nb {
+                g = g.max((self.prof_sum[b + 1] - self.prof_sum[b]).abs() / h);
+            }
+        }
+        let prof = &self.prof_sum;
+        let at = |y: f64| -> f64 {
+            let s = (y - ymin) / h - 0.5;
+            if s <= 0.0 {
+                return prof[0];
+            }
+            let b = s as usize;
+            if b + 1 >= nb {
+                return prof[nb - 1];
+            }
+            let f = s - b as f64;
+            prof[b] + f * (prof[b + 1] - prof[b])
+        };
+        self.u0.clear();
+        for i in 0..n {
+            self.u0.push(at(self.p.y[i]) as f32);
+        }
+        // Largest |u| of disks that can reach a base disk (height ≤ base top + r_max + skin).
+        let reach = self
+            .base_y
+            .iter()
+            .zip(&self.base_r)
+            .map(|(y, r)| y + r)
+            .fold(f64::NEG_INFINITY, f64::max)
+            + self.rmax
+            + self.controls.skin;
+        let mut ulow: f64 = 0.0;
+        if !self.base_x.is_empty() {
+            let ytop = reach + self.controls.skin;
+            for b in 0..nb {
+                let lo = ymin + b as f64 * h - h;
+                if lo <= ytop {
+                    ulow = ulow.max(self.prof_sum[b].abs());
+                }
+            }
+        }
+        self.ref_g = g;
+        self.ref_umax = umax * (1.0 + 1e-6);
+        let yabs = ymin.abs().max(ymax.abs());
+        // f32 rounding of x₀, y₀ (half an ulp ≤ 2⁻²⁴|v|) plus slack for f64 round-off.
+        self.ref_eps = (self.scene.length + yabs) * 2f64.powi(-24) + 1e-9;
+        self.ref_ulow = ulow;
+    }
+
+    /// Is the Verlet list possibly invalid now? A pair (i, j) that is not listed had
+    /// |s₀| ≥ r_i + r_j + skin at the build. With displacements d = e + u(y₀)τ x̂ (e as in the
+    /// drift pass, |e| ≤ e_max): touching now needs |s_y| < r_i + r_j, so |Δy₀| < 2r_max + 2e_max,
+    /// hence |d_i − d_j| ≤ 2e_max + G(2r_max + 2e_max)τ (G: Lipschitz constant of u); the list is
+    /// valid while that stays below the skin. A base disk does not move: a disk that can reach
+    /// one has |d| ≤ e_max + u_low τ, which must stay below the skin. Finally the x wrap of e
+    /// needs |d_x| < L/2: u_max τ + e_max < L/4. With u ≡ 0 this is the classic
+    /// "max displacement < skin/2" rule.
+    fn needs_rebuild(&self, e: f64, tau: f64) -> bool {
+        let skin = self.controls.skin;
+        // Rounding of the f32 reference: x₀, y₀ (ref_eps) and u₀ (2⁻²⁴|u|τ).
+        let e = e + self.ref_eps + self.ref_umax * tau * 2f64.powi(-24);
+        let pair = 2.0 * e + self.ref_g * (2.0 * self.rmax + 2.0 * e) * tau;
+        let base = if self.base_x.is_empty() {
+            0.0
+        } else {
+            e + self.ref_ulow * tau
+        };
+        let wrap = self.ref_umax * tau + e;
+        // Written so that NaN also rebuilds.
+        !(pair < skin && base < skin && wrap < 0.25 * self.scene.length)
     }
 
     fn position_error(&self) -> DemError {
         let (t, step) = ((self.steps + 1) as f64 * self.controls.dt, self.steps + 1);
         let floor = self.scene.floor.unwrap_or(f64::NEG_INFINITY);
         for i in 0..self.p.len() {
+            for (q, v) in [
+                ("x velocity", self.vxh[i]),
+                ("y velocity", self.vyh[i]),
+                ("spin", self.wh[i]),
+            ] {
+                if !v.is_finite() {
+                    return DemError::NonFinite {
+                        t,
+                        step,
+                        particle: self.perm[i] as usize,
+                        quantity: q,
+                    };
+                }
+            }
             if !self.p.x[i].is_finite() {
                 return DemError::NonFinite {
                     t,
                     step,
-                    particle: i,
+                    particle: self.perm[i] as usize,
                     quantity: "x position",
                 };
             }
@@ -525,7 +786,7 @@ impl Simulation {
                 return DemError::NonFinite {
                     t,
                     step,
-                    particle: i,
+                    particle: self.perm[i] as usize,
                     quantity: "y position",
                 };
             }
@@ -533,7 +794,7 @@ impl Simulation {
                 return DemError::ThroughBase {
                     t,
                     step,
-                    particle: i,
+                    particle: self.perm[i] as usize,
                     y: self.p.y[i],
                 };
             }
@@ -546,39 +807,14 @@ impl Simulation {
         }
     }
 
-    fn velocity_error(&self) -> DemError {
-        let (t, step) = (self.steps as f64 * self.controls.dt, self.steps);
-        for i in 0..self.p.len() {
-            for (q, v) in [
-                ("x velocity", self.p.vx[i]),
-                ("y velocity", self.p.vy[i]),
-                ("spin", self.p.omega[i]),
-            ] {
-                if !v.is_finite() {
-                    return DemError::NonFinite {
-                        t,
-                        step,
-                        particle: i,
-                        quantity: q,
-                    };
-                }
-            }
-        }
-        DemError::NonFinite {
-            t,
-            step,
-            particle: 0,
-            quantity: "velocity (sum overflowed)",
-        }
-    }
-
     /// The largest overlap beyond the limit (slow path, only after the force loop flagged one).
     fn overlap_error(&self, t: f64, step: u64) -> DemError {
         let mut worst: Option<(f64, usize, String, f64)> = None;
         let lim = self.controls.max_overlap;
+        let perm = &self.perm;
         let mut consider = |d: f64, rs: f64, i: usize, who: String| {
             if d > lim * rs && worst.as_ref().is_none_or(|w| d > w.0) {
-                worst = Some((d, i, who, lim * rs));
+                worst = Some((d, perm[i] as usize, who, lim * rs));
             }
         };
         let nl = &self.nl;
@@ -592,7 +828,7 @@ impl Simulation {
                     rs - (dx * dx + dy * dy).sqrt(),
                     rs,
                     i,
-                    format!("particle {j}"),
+                    format!("particle {}", perm[j]),
                 );
             }
         }
@@ -641,6 +877,10 @@ impl Simulation {
 
     /// Initial force evaluation (no history yet to update: ξ stays 0 except for the first increment).
     fn compute_forces(&mut self) -> bool {
+        let np = self.p.len();
+        self.fx[..np].copy_from_slice(&self.gxm[..np]);
+        self.fy[..np].copy_from_slice(&self.gym[..np]);
+        self.tq[..np].fill(0.0);
         match (self.mono, self.fric) {
             (true, true) => self.forces::<true, true>(),
             (true, false) => self.forces::<true, false>(),
@@ -651,13 +891,8 @@ impl Simulation {
 
     /// Gravity plus all contact forces at the current positions and (half-step) velocities.
     /// Updates the tangential history. Returns true when an overlap exceeds the safe limit.
+    /// Expects fx, fy = m g and tq = 0 on entry (reset fused into the drift pass).
     fn forces<const M: bool, const F: bool>(&mut self) -> bool {
-        let np = self.p.len();
-        self.fx[..np].copy_from_slice(&self.gxm[..np]);
-        self.fy[..np].copy_from_slice(&self.gym[..np]);
-        if F {
-            self.tq[..np].fill(0.0);
-        }
         let k = self.kern;
         let p = &self.p;
         let nl = &mut self.nl;
@@ -666,13 +901,17 @@ impl Simulation {
         // lists), `start` is monotone with last entry = pj.len() = hist.len(), and base indices
         // are < base_x.len() = base_y.len() = base_r.len(). fx/fy/tq/inv arrays have length np.
         let mut over = false;
+        // O(1) guards of the invariants the unchecked loop relies on (cheap, once per step).
+        assert!(nl.pi.len() == nl.pj.len() && nl.hist.len() == nl.pj.len());
+        assert!(nl.bk.len() == nl.bi.len() && nl.bhist.len() == nl.bi.len());
+        assert!(self.vxh.len() == p.len() && self.fx.len() == p.len() && self.tq.len() == p.len());
         unsafe {
             let (x, y, vx, vy, w, r, m) = (
                 p.x.as_ptr(),
                 p.y.as_ptr(),
-                p.vx.as_ptr(),
-                p.vy.as_ptr(),
-                p.omega.as_ptr(),
+                self.vxh.as_ptr(),
+                self.vyh.as_ptr(),
+                self.wh.as_ptr(),
                 p.radius.as_ptr(),
                 p.mass.as_ptr(),
             );
@@ -681,84 +920,66 @@ impl Simulation {
                 self.fy.as_mut_ptr(),
                 self.tq.as_mut_ptr(),
             );
-            let rows = &nl.rows;
-            let start = nl.start.as_ptr();
+            let pi = nl.pi.as_ptr();
             let pj = nl.pj.as_ptr();
             let hist = nl.hist.as_mut_ptr();
-            for row in 0..rows.len() {
-                let i = *rows.get_unchecked(row) as usize;
-                let (xi, yi, vxi, vyi, wi, ri) = (
-                    *x.add(i),
-                    *y.add(i),
-                    *vx.add(i),
-                    *vy.add(i),
-                    *w.add(i),
-                    *r.add(i),
-                );
-                let mi = if M { 0.0 } else { *m.add(i) };
-                let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
-                let (k0, k1) = (*start.add(row) as usize, *start.add(row + 1) as usize);
-                for kk in k0..k1 {
-                    let j = *pj.add(kk) as usize;
-                    let mut dx = xi - *x.add(j);
-                    if dx > k.hl {
-                        dx -= k.l;
-                    } else if dx < -k.hl {
-                        dx += k.l;
-                    }
-                    let dy = yi - *y.add(j);
-                    let r2 = dx * dx + dy * dy;
-                    let rj = if M { 0.0 } else { *r.add(j) };
-                    let rs = if M { k.rs_c } else { ri + rj };
-                    if r2 >= rs * rs {
-                        if F {
-                            *hist.add(kk) = 0.0;
-                        }
-                        continue;
-                    }
-                    let rr = r2.sqrt();
-                    let inv = 1.0 / rr;
-                    let (nx, ny) = (dx * inv, dy * inv);
-                    let delta = rs - rr;
-                    over |= delta > k.lim * rs;
-                    let meff = if M {
-                        k.meff_c
-                    } else {
-                        let mj = *m.add(j);
-                        mi * mj / (mi + mj)
-                    };
-                    let vrx = vxi - *vx.add(j);
-                    let vry = vyi - *vy.add(j);
-                    let vn = vrx * nx + vry * ny;
-                    let fn_ = k.kn * delta - meff * k.gn * vn;
-                    let (cfx, cfy);
+            // One flat loop over all pairs (no per-row loop exits to mispredict).
+            for kk in 0..nl.pj.len() {
+                let i = *pi.add(kk) as usize;
+                let j = *pj.add(kk) as usize;
+                let mut dx = *x.add(i) - *x.add(j);
+                if dx > k.hl {
+                    dx -= k.l;
+                } else if dx < -k.hl {
+                    dx += k.l;
+                }
+                let dy = *y.add(i) - *y.add(j);
+                let r2 = dx * dx + dy * dy;
+                let (ri, rj) = if M {
+                    (0.5 * k.rs_c, 0.5 * k.rs_c)
+                } else {
+                    (*r.add(i), *r.add(j))
+                };
+                let rs = if M { k.rs_c } else { ri + rj };
+                if r2 >= rs * rs {
                     if F {
-                        let (ri_, rj_) = if M {
-                            (0.5 * k.rs_c, 0.5 * k.rs_c)
-                        } else {
-                            (ri, rj)
-                        };
-                        let vt = vry * nx - vrx * ny - (ri_ * wi + rj_ * *w.add(j));
-                        let (xi_new, ft) = tangential(&k, *hist.add(kk), vt, meff, fn_);
-                        *hist.add(kk) = xi_new;
-                        cfx = fn_ * nx - ft * ny;
-                        cfy = fn_ * ny + ft * nx;
-                        ti -= ri_ * ft;
-                        *tq.add(j) -= rj_ * ft;
-                    } else {
-                        cfx = fn_ * nx;
-                        cfy = fn_ * ny;
+                        *hist.add(kk) = 0.0;
                     }
-                    fxi += cfx;
-                    fyi += cfy;
-                    *fx.add(j) -= cfx;
-                    *fy.add(j) -= cfy;
+                    continue;
                 }
-                *fx.add(i) += fxi;
-                *fy.add(i) += fyi;
+                let rr = r2.sqrt();
+                let inv = 1.0 / rr;
+                let (nx, ny) = (dx * inv, dy * inv);
+                let delta = rs - rr;
+                over |= delta > k.lim * rs;
+                let meff = if M {
+                    k.meff_c
+                } else {
+                    let (mi, mj) = (*m.add(i), *m.add(j));
+                    mi * mj / (mi + mj)
+                };
+                let vrx = *vx.add(i) - *vx.add(j);
+                let vry = *vy.add(i) - *vy.add(j);
+                let vn = vrx * nx + vry * ny;
+                let fn_ = k.kn * delta - meff * k.gn * vn;
+                let (cfx, cfy);
                 if F {
-                    *tq.add(i) += ti;
+                    // Contact-point slip along t = ẑ × n (see `tangential`).
+                    let vt = vry * nx - vrx * ny - (ri * *w.add(i) + rj * *w.add(j));
+                    let (xi_new, ft) = tangential(&k, *hist.add(kk), vt, meff, fn_);
+                    *hist.add(kk) = xi_new;
+                    cfx = fn_ * nx - ft * ny;
+                    cfy = fn_ * ny + ft * nx;
+                    *tq.add(i) -= ri * ft;
+                    *tq.add(j) -= rj * ft;
+                } else {
+                    cfx = fn_ * nx;
+                    cfy = fn_ * ny;
                 }
+                *fx.add(i) += cfx;
+                *fy.add(i) += cfy;
+                *fx.add(j) -= cfx;
+                *fy.add(j) -= cfy;
             }
             // Base pairs: the partner is fixed (v = 0, ω = 0) and m_eff = m_i.
             let (bx, by, br) = (
@@ -820,8 +1041,9 @@ impl Simulation {
     pub fn dt(&self) -> f64 {
         self.controls.dt
     }
+    /// The disks in id order (the order they were given in), full-step velocities.
     pub fn particles(&self) -> &Particles {
-        &self.p
+        &self.ext
     }
     pub fn scene(&self) -> &Scene {
         &self.scene
@@ -907,8 +1129,8 @@ impl Simulation {
                     xi,
                 ) {
                     contacts.push(ContactView {
-                        i: i as u32,
-                        j: j as u32,
+                        i: self.perm[i],
+                        j: self.perm[j],
                         base: false,
                         normal,
                         branch: [dx, dy],
@@ -934,7 +1156,7 @@ impl Simulation {
                 xi,
             ) {
                 contacts.push(ContactView {
-                    i: i as u32,
+                    i: self.perm[i],
                     j: b as u32,
                     base: true,
                     normal,
@@ -950,7 +1172,7 @@ impl Simulation {
             t: self.time(),
             step: self.steps,
             scene: &self.scene,
-            particles: &self.p,
+            particles: &self.ext,
             contacts: &self.contacts,
         }
     }
@@ -1023,19 +1245,26 @@ impl Simulation {
         }
         let p = &self.p;
         for v in [
-            &p.x, &p.y, &p.vx, &p.vy, &p.omega, &p.radius, &p.mass, &p.inertia, &self.fx, &self.fy,
-            &self.tq,
+            &p.x, &p.y, &self.vxh, &self.vyh, &self.wh, &p.radius, &p.mass, &p.inertia, &self.fx,
+            &self.fy, &self.tq,
         ] {
             w.fs(v);
         }
         let nl = &self.nl;
-        for v in [&nl.rows, &nl.start, &nl.pj, &nl.bi, &nl.bk] {
+        for v in [&nl.rows, &nl.start, &nl.pj, &nl.bi, &nl.bk, &self.perm] {
             w.us(v);
         }
+        w.u(self.rebuilds_since_reorder);
         w.fs(&nl.hist);
         w.fs(&nl.bhist);
         w.u(self.steps);
-        w.f(self.disp);
+        for v in [&self.x0, &self.y0, &self.u0] {
+            w.fs(&v.iter().map(|&a| a as f64).collect::<Vec<f64>>());
+        }
+        w.f(self.ref_eps);
+        w.f(self.ref_g);
+        w.f(self.ref_umax);
+        w.f(self.ref_ulow);
         w.u(self.rebuild_every);
         w.u(self.since_rebuild);
         w.u(self.n_rebuilds);
@@ -1139,21 +1368,163 @@ impl Simulation {
         nl.pj = r.us().ok_or_else(e)?;
         nl.bi = r.us().ok_or_else(e)?;
         nl.bk = r.us().ok_or_else(e)?;
+        sim.perm = r.us().ok_or_else(e)?;
+        sim.rebuilds_since_reorder = r.u().ok_or_else(e)?;
+        let mut seen = vec![false; n];
+        if sim.perm.len() != n
+            || sim
+                .perm
+                .iter()
+                .any(|&i| (i as usize) >= n || std::mem::replace(&mut seen[i as usize], true))
+        {
+            return Err(bad("particle permutation is not a permutation"));
+        }
         nl.hist = r.fs().ok_or_else(e)?;
         nl.bhist = r.fs().ok_or_else(e)?;
         nl.validate(n, sim.base_x.len())
             .map_err(DemError::Checkpoint)?;
+        nl.expand_rows();
         sim.nl = nl;
         sim.steps = r.u().ok_or_else(e)?;
-        sim.disp = r.f().ok_or_else(e)?;
+        // f32 values round-trip exactly through f64.
+        sim.x0 = r.fs().ok_or_else(e)?.iter().map(|&a| a as f32).collect();
+        sim.y0 = r.fs().ok_or_else(e)?.iter().map(|&a| a as f32).collect();
+        sim.u0 = r.fs().ok_or_else(e)?.iter().map(|&a| a as f32).collect();
+        sim.ref_eps = r.f().ok_or_else(e)?;
+        sim.ref_g = r.f().ok_or_else(e)?;
+        sim.ref_umax = r.f().ok_or_else(e)?;
+        sim.ref_ulow = r.f().ok_or_else(e)?;
+        if sim.x0.len() != n || sim.y0.len() != n || sim.u0.len() != n {
+            return Err(bad("reference arrays do not match the particles"));
+        }
         sim.rebuild_every = r.u().ok_or_else(e)?;
         sim.since_rebuild = r.u().ok_or_else(e)?;
         sim.n_rebuilds = r.u().ok_or_else(e)?;
+        // The arrays read as velocities are the internal u; observers' v follow from them.
+        sim.sync_external();
         if r.pos != ck.data.len() {
             return Err(bad("trailing data"));
         }
         Ok(sim)
     }
+}
+
+/// Re-sort internal storage every this many (criterion-triggered) list rebuilds.
+const REORDER_EVERY: u64 = 8;
+
+struct DriftArgs {
+    dt: f64,
+    l: f64,
+    floor: f64,
+    /// Kick factor dt/m (or ½dt/m on the first step) of a monodisperse system.
+    c_mono: f64,
+    /// Time since the last list build after this step [τ].
+    tau: f64,
+}
+
+/// Positions at the last list build and the reference x velocity of each disk there.
+struct RefState<'a> {
+    x0: &'a [f32],
+    y0: &'a [f32],
+    u: &'a [f32],
+}
+
+/// Kick and drift of all disks; resets the forces to gravity. Returns (max |e|², bad): e is a
+/// disk's displacement since the last list build minus the reference shear displacement
+/// u(y₀)·τ x̂ (see `needs_rebuild`); bad flags a non-finite position (which a non-finite force
+/// or velocity also produces) or a disk below the floor. Written branch-free (selects; the max
+/// as an integer max over the bit patterns of the non-negative |e|², which orders like the
+/// values) so that it vectorises.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn drift_body<const M: bool>(
+    d: &DriftArgs,
+    x: &mut [f64],
+    y: &mut [f64],
+    vx: &mut [f64],
+    vy: &mut [f64],
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fac: &[f64],
+    gx: &[f64],
+    gy: &[f64],
+    rf: &RefState,
+) -> (f64, bool) {
+    let n = x.len();
+    let (x0, y0, u0) = (&rf.x0[..n], &rf.y0[..n], &rf.u[..n]);
+    let hl = 0.5 * d.l;
+    let (y, vx, vy, fx, fy, fac, gx, gy) = (
+        &mut y[..n],
+        &mut vx[..n],
+        &mut vy[..n],
+        &mut fx[..n],
+        &mut fy[..n],
+        &fac[..n],
+        &gx[..n],
+        &gy[..n],
+    );
+    let (g0x, g0y) = (gx[0], gy[0]);
+    let mut vmax: u64 = 0;
+    let mut bad = false;
+    for i in 0..n {
+        let c = if M { d.c_mono } else { fac[i] };
+        let a = vx[i] + fx[i] * c;
+        let b = vy[i] + fy[i] * c;
+        fx[i] = if M { g0x } else { gx[i] };
+        fy[i] = if M { g0y } else { gy[i] };
+        vx[i] = a;
+        vy[i] = b;
+        let xt = x[i] + d.dt * a;
+        let xw = if xt >= d.l { xt - d.l } else { xt };
+        let xn = if xw < 0.0 { xw + d.l } else { xw };
+        x[i] = xn;
+        let yn = y[i] + d.dt * b;
+        y[i] = yn;
+        let ex0 = xn - x0[i] as f64;
+        let ex1 = if ex0 > hl { ex0 - d.l } else { ex0 };
+        let ex = (if ex1 < -hl { ex1 + d.l } else { ex1 }) - u0[i] as f64 * d.tau;
+        let ey = yn - y0[i] as f64;
+        let e2 = (ex * ex + ey * ey).to_bits();
+        vmax = if e2 > vmax { e2 } else { vmax };
+        bad |= !(xn + yn).is_finite() | (yn < d.floor);
+    }
+    (f64::from_bits(vmax), bad)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn drift<const M: bool>(
+    d: &DriftArgs,
+    x: &mut [f64],
+    y: &mut [f64],
+    vx: &mut [f64],
+    vy: &mut [f64],
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fac: &[f64],
+    gx: &[f64],
+    gy: &[f64],
+    rf: &RefState,
+) -> (f64, bool) {
+    drift_body::<M>(d, x, y, vx, vy, fx, fy, fac, gx, gy, rf)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn drift_avx2<const M: bool>(
+    d: &DriftArgs,
+    x: &mut [f64],
+    y: &mut [f64],
+    vx: &mut [f64],
+    vy: &mut [f64],
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fac: &[f64],
+    gx: &[f64],
+    gy: &[f64],
+    rf: &RefState,
+) -> (f64, bool) {
+    drift_body::<M>(d, x, y, vx, vy, fx, fy, fac, gx, gy, rf)
 }
 
 /// The tangential law (PHYSICS.md L2, LAMMPS gran/hooke/history convention).
@@ -1181,7 +1552,7 @@ fn tangential(k: &Kernel, xi: f64, vt: f64, meff: f64, fn_: f64) -> (f64, f64) {
     (xi, ft)
 }
 
-const CK_MAGIC: &[u8] = b"granstudy-dem-ck-v1\0";
+const CK_MAGIC: &[u8] = b"granstudy-dem-ck-v3\0";
 
 struct Writer(Vec<u8>);
 impl Writer {
