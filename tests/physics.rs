@@ -519,6 +519,10 @@ fn checkpoint_restore_is_bit_identical() {
     let ck = a.checkpoint();
     let mut b = Simulation::restore(&ck).unwrap();
     assert_eq!(b.checkpoint().data, ck.data);
+    // Observation right after a restore is the same too (the slip records are part of the state).
+    let fa = a.frame().contacts.to_vec();
+    assert!(fa.iter().any(|c| c.power > 0.0));
+    assert_eq!(fa, b.frame().contacts.to_vec());
     a.step(20_000).unwrap();
     b.step(20_000).unwrap();
     assert_eq!(a.checkpoint().data, b.checkpoint().data);
@@ -963,4 +967,137 @@ fn verlet_list_never_misses_a_contact() {
         sim.rebuilds() - r0 >= 3,
         "lists must have been rebuilt during the check"
     );
+}
+
+/// One isolated collision of disk 0 (velocity v, spin w) with disk 1 at rest at impact
+/// parameter b, or (b = None) with a fixed base disk below, observed at every step. Returns
+/// (kinetic energy lost, Σ power·dt over the frames, steps in contact, steps with a sliding
+/// contact i.e. |F_t| = μ|F_n|, normal relative speed at the first and at the last contact step).
+fn power_collision(
+    v: [f64; 2],
+    w: f64,
+    b: Option<f64>,
+    dt: f64,
+    gamma_t: f64,
+) -> (f64, f64, u64, u64, f64, f64) {
+    let mut p = Particles::default();
+    let scene = match b {
+        Some(b) => {
+            disk(&mut p, 10.0, 10.0, v[0], v[1], w);
+            disk(&mut p, 11.2, 10.0 + b, 0.0, 0.0, 0.0);
+            free_scene(100.0)
+        }
+        None => {
+            disk(&mut p, 10.0, 1.1, v[0], v[1], w);
+            Scene {
+                length: 100.0,
+                gravity: [0.0, 0.0],
+                base: vec![FixedDisk {
+                    x: 10.0,
+                    y: 0.0,
+                    radius: 0.5,
+                }],
+                floor: None,
+            }
+        }
+    };
+    let l = ContactLaw {
+        gamma_t,
+        ..law(ContactLaw::gamma_n_for_restitution(0.92, KN, 0.5), 0.5)
+    };
+    let mut sim = Simulation::new(scene, l, p, controls(dt)).unwrap();
+    let ke = |q: &Particles| -> f64 {
+        (0..q.len())
+            .map(|i| 0.5 * (q.vx[i].powi(2) + q.vy[i].powi(2)) + 0.05 * q.omega[i].powi(2))
+            .sum()
+    };
+    let k0 = ke(sim.particles());
+    let (mut e, mut steps, mut sliding, mut seen) = (0.0, 0u64, 0u64, false);
+    let (mut vn_first, mut vn_last) = (f64::NAN, f64::NAN);
+    for _ in 0..1_000_000 {
+        sim.step(1).unwrap();
+        let f = sim.frame();
+        for c in f.contacts {
+            let q = f.particles;
+            let (vx, vy) = if c.base {
+                (q.vx[0], q.vy[0])
+            } else {
+                (q.vx[0] - q.vx[1], q.vy[0] - q.vy[1])
+            };
+            vn_last = vx * c.normal[0] + vy * c.normal[1];
+            if !seen {
+                vn_first = vn_last;
+            }
+            assert!(c.power.is_finite());
+            e += c.power * dt;
+            let (nx, ny) = (c.normal[0], c.normal[1]);
+            let fnm = c.force[0] * nx + c.force[1] * ny;
+            let ftm = c.force[1] * nx - c.force[0] * ny;
+            sliding += (ftm.abs() > 0.999 * 0.5 * fnm.abs()) as u64;
+        }
+        if !f.contacts.is_empty() {
+            seen = true;
+            steps += 1;
+        } else if seen {
+            return (
+                k0 - ke(sim.particles()),
+                e,
+                steps,
+                sliding,
+                vn_first,
+                vn_last,
+            );
+        }
+    }
+    panic!("no collision happened");
+}
+
+/// The per-contact dissipated power integrates to the kinetic energy the integrator removes
+/// (translational + rotational), collision by collision, in the sticking, sliding, grazing,
+/// fast-spin, counter-spin and base cases, with and without tangential damping. With the
+/// bookkeeping of `Simulation::observe` (dashpots m_eff γ u·v, the recorded Coulomb-rescaling
+/// loss, the spring energy lost as the contact opens) the identity is exact for velocity Verlet
+/// except for the normal spring's end terms: its work telescopes to ½k_n(δ_before δ_first −
+/// δ_last δ_after), the gaps/overlaps on either side of the contact's switching on and off
+/// (the force jumps mid-step; not a dissipation, so not in `power`). With δ_first − δ_before =
+/// v_n,in dt the product is at most (v_n,in dt)²/4, so |ΣP dt − ΔKE| ≤ k_n(v_in² + v_out²)dt²/8:
+/// relative (ω_c dt)² scale, e.g. 1.2e-2 head-on at dt = 1e-4 and 1.2e-4 at dt = 1e-5. The
+/// tolerance is that bound (v_n measured at the first and last contact steps, ×1.5 for the
+/// O(dt) change of v_n within a step) plus 2e-5 relative for the normal's rotation between the
+/// half-steps (an O((ω_c dt)²) effect on the tangential work; largest residual seen with a
+/// sliding contact: 5e-6 relative at dt = 1e-5). The former formula (Coulomb slip counted as
+/// (−F_t v_t)⁺ near the cap) was off by −6 % … +12 % here.
+#[test]
+fn contact_power_integrates_to_energy_loss() {
+    let cases: &[(&str, [f64; 2], f64, Option<f64>, f64)] = &[
+        ("head-on", [1.0, 0.0], 0.0, Some(0.0), 0.0),
+        ("oblique", [1.0, 0.0], 0.0, Some(0.5), 0.0),
+        ("grazing", [1.0, 0.0], 0.0, Some(0.8), 0.0),
+        ("fast spin", [1.0, 0.3], 5.0, Some(0.3), 0.0),
+        ("counter-spin", [1.0, -0.5], -3.0, Some(0.2), 0.0),
+        ("head-on spin", [1.0, 0.0], 2.0, Some(0.0), 0.0),
+        ("grazing, γ_t", [1.0, 0.0], 0.0, Some(0.8), 20.0),
+        ("fast spin, γ_t", [1.0, 0.3], 5.0, Some(0.3), 20.0),
+        ("base, sliding", [2.0, -1.0], 0.0, None, 0.0),
+        ("base, spin", [0.1, -1.0], 3.0, None, 0.0),
+    ];
+    let mut slid = 0;
+    for &(name, v, w, b, gt) in cases {
+        for dt in [1e-5, 1e-4] {
+            let (lost, e, steps, sliding, vin, vout) = power_collision(v, w, b, dt, gt);
+            let tol = 1.5 * KN * (vin * vin + vout * vout) * dt * dt / 8.0 / lost + 2e-5;
+            eprintln!(
+                "{name:>16} dt={dt:e}: ΔKE {lost:.6e}, Σ P dt {e:.6e} ({:+.2e}, tolerance {tol:.1e}), {steps} steps, {sliding} sliding",
+                e / lost - 1.0
+            );
+            assert!(steps > 20 && lost > 0.0);
+            assert!(
+                (e / lost - 1.0).abs() < tol,
+                "{name}, dt = {dt}: Σ P dt = {e} vs ΔKE = {lost}"
+            );
+            slid += (sliding > 0) as usize;
+        }
+    }
+    // The Coulomb branch was exercised (the test would be blind to it otherwise).
+    assert!(slid >= 8, "only {slid} runs had a sliding contact");
 }

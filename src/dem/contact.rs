@@ -1,7 +1,22 @@
 //! Contact law L2 of Silbert et al., PRE 64, 051302 (2001): linear spring-dashpot normal force,
 //! tangential spring with history capped by Coulomb friction (PHYSICS.md).
 //!
-//! SKELETON: signatures are the contract; bodies are the engine owner's to write.
+//! Sign convention of the contact-point velocity (used by the engine's force loop and by
+//! `Simulation::frame`). The unit normal n points from j to i, t = ẑ × n = (−n_y, n_x), and a
+//! spin ω is ω ẑ. The contact point sits at −R_i n from i's centre and at +R_j n from j's, so
+//! its velocity as part of i is v_i + ω_i ẑ × (−R_i n) = v_i − R_i ω_i t, and as part of j
+//! v_j + ω_j ẑ × (R_j n) = v_j + R_j ω_j t. The slip velocity is therefore
+//!
+//!   v_c = v_i − v_j − (R_i ω_i + R_j ω_j) t,   v_t = v_c · t = (v_i − v_j)·t − (R_i ω_i + R_j ω_j),
+//!
+//! which is Silbert et al.'s v_ij − (ω_i R_i + ω_j R_j) × n_ij with n_ij = (r_i − r_j)/|r_i − r_j|.
+//! PHYSICS.md writes "+ (R_i ω_i + R_j ω_j) × n"; with n from j to i that sign is right only if
+//! the product is read as n × (Rω) (= −(Rω) ẑ × n), i.e. it is the same vector as above. The
+//! tests pin the sign: `oblique_sliding_follows_coulomb_impulse` checks the spin a sliding
+//! impact produces and angular momentum about the contact point, and
+//! `oblique_sticking_reverses_slip` that a spin-only slip reverses. The tangential force
+//! F_t t acts on i (−F_t t on j), and its torque on i is (−R_i n) × (F_t t) = −R_i F_t ẑ, on j
+//! (R_j n) × (−F_t t) = −R_j F_t ẑ: both disks get −R F_t, as the force loop adds.
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the linear spring-dashpot law with tangential history (all in m, σ, τ units).

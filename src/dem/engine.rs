@@ -22,7 +22,11 @@ pub struct ContactView {
     pub force: [f64; 2],
     /// Overlap δ [σ].
     pub overlap: f64,
-    /// Rate at which this contact dissipates energy now (dashpots + Coulomb slip) [m g σ / τ] ≥ 0.
+    /// Rate at which this contact dissipates mechanical energy in the last step [m g σ / τ]:
+    /// dashpots plus Coulomb slip plus the tangential spring energy lost when the contact opens
+    /// in the next step. Defined so that Σ_steps power·dt over a collision equals the kinetic
+    /// energy the integrator removes, up to O((ω_c dt)²) (see `Simulation::observe`). ≥ 0 up
+    /// to O(dt²) terms (the dashpot part is m_eff γ u·v with half- and full-step velocities).
     pub power: f64,
 }
 
@@ -140,6 +144,14 @@ pub struct Simulation {
     avx2: bool,
     error: Option<DemError>,
     contacts: Vec<ContactView>,
+    /// Energy the Coulomb cap removed from each pair's tangential spring in the force
+    /// evaluation of step `slip_at[k]` (written only when the cap binds; an entry is current
+    /// when its stamp equals the step count). Same indexing as the pair / base-pair lists,
+    /// resized at every list build (`reset_slip`). Read by `frame` for the dissipated power only.
+    slip_e: Vec<f64>,
+    slip_at: Vec<u64>,
+    bslip_e: Vec<f64>,
+    bslip_at: Vec<u64>,
 }
 
 fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> DemError {
@@ -185,6 +197,7 @@ impl Simulation {
         sim.p = particles;
         sim.nl
             .build(&sim.p, &sim.scene, sim.controls.skin, sim.rmax, false);
+        sim.reset_slip();
         sim.set_reference();
         let over = sim.compute_forces();
         if over {
@@ -421,6 +434,10 @@ impl Simulation {
             },
             error: None,
             contacts: Vec::new(),
+            slip_e: Vec::new(),
+            slip_at: Vec::new(),
+            bslip_e: Vec::new(),
+            bslip_at: Vec::new(),
         })
     }
 
@@ -544,7 +561,7 @@ impl Simulation {
             if natural || (self.rebuild_every > 0 && self.since_rebuild >= self.rebuild_every) {
                 self.rebuild::<F>(!natural);
             }
-            let over = self.forces::<M, F>();
+            let over = self.forces::<M, F>(self.steps + 1);
             self.steps += 1;
             if over {
                 result = Err(self.overlap_error(self.steps as f64 * dt, self.steps));
@@ -589,6 +606,17 @@ impl Simulation {
             e.mass[id] = self.p.mass[k];
             e.inertia[id] = self.p.inertia[k];
         }
+    }
+
+    /// Size the slip records to the list just built. No entry is current afterwards without
+    /// clearing: a build precedes the step's force evaluation, so every surviving stamp is
+    /// older than the step count the next frame compares with (new entries: u64::MAX).
+    fn reset_slip(&mut self) {
+        let (np, nb) = (self.nl.pj.len(), self.nl.bi.len());
+        self.slip_e.resize(np, 0.0);
+        self.slip_at.resize(np, u64::MAX);
+        self.bslip_e.resize(nb, 0.0);
+        self.bslip_at.resize(nb, u64::MAX);
     }
 
     /// Re-sort internal storage into the cell order of the list just built (see `perm`).
@@ -636,6 +664,7 @@ impl Simulation {
     fn rebuild<const F: bool>(&mut self, forced: bool) {
         self.nl
             .build(&self.p, &self.scene, self.controls.skin, self.rmax, F);
+        self.reset_slip();
         self.since_rebuild = 0;
         self.n_rebuilds += 1;
         if !forced {
@@ -882,17 +911,18 @@ impl Simulation {
         self.fy[..np].copy_from_slice(&self.gym[..np]);
         self.tq[..np].fill(0.0);
         match (self.mono, self.fric) {
-            (true, true) => self.forces::<true, true>(),
-            (true, false) => self.forces::<true, false>(),
-            (false, true) => self.forces::<false, true>(),
-            (false, false) => self.forces::<false, false>(),
+            (true, true) => self.forces::<true, true>(0),
+            (true, false) => self.forces::<true, false>(0),
+            (false, true) => self.forces::<false, true>(0),
+            (false, false) => self.forces::<false, false>(0),
         }
     }
 
     /// Gravity plus all contact forces at the current positions and (half-step) velocities.
     /// Updates the tangential history. Returns true when an overlap exceeds the safe limit.
-    /// Expects fx, fy = m g and tq = 0 on entry (reset fused into the drift pass).
-    fn forces<const M: bool, const F: bool>(&mut self) -> bool {
+    /// Expects fx, fy = m g and tq = 0 on entry (reset fused into the drift pass). `stamp` is
+    /// the step count this evaluation belongs to (for the slip records).
+    fn forces<const M: bool, const F: bool>(&mut self, stamp: u64) -> bool {
         let k = self.kern;
         let p = &self.p;
         let nl = &mut self.nl;
@@ -905,6 +935,8 @@ impl Simulation {
         assert!(nl.pi.len() == nl.pj.len() && nl.hist.len() == nl.pj.len());
         assert!(nl.bk.len() == nl.bi.len() && nl.bhist.len() == nl.bi.len());
         assert!(self.vxh.len() == p.len() && self.fx.len() == p.len() && self.tq.len() == p.len());
+        assert!(self.slip_e.len() == nl.pj.len() && self.slip_at.len() == nl.pj.len());
+        assert!(self.bslip_e.len() == nl.bi.len() && self.bslip_at.len() == nl.bi.len());
         unsafe {
             let (x, y, vx, vy, w, r, m) = (
                 p.x.as_ptr(),
@@ -923,6 +955,7 @@ impl Simulation {
             let pi = nl.pi.as_ptr();
             let pj = nl.pj.as_ptr();
             let hist = nl.hist.as_mut_ptr();
+            let (se, sa) = (self.slip_e.as_mut_ptr(), self.slip_at.as_mut_ptr());
             // One flat loop over all pairs (no per-row loop exits to mispredict).
             for kk in 0..nl.pj.len() {
                 let i = *pi.add(kk) as usize;
@@ -964,9 +997,20 @@ impl Simulation {
                 let fn_ = k.kn * delta - meff * k.gn * vn;
                 let (cfx, cfy);
                 if F {
-                    // Contact-point slip along t = ẑ × n (see `tangential`).
+                    // Contact-point slip along t = ẑ × n: v_t = (v_i − v_j)·t − (R_i ω_i + R_j ω_j)
+                    // (ω × (−R_i n) = −R_i ω t for i's contact point; derivation and the
+                    // PHYSICS.md form in `contact.rs`). Law: `tangential`.
                     let vt = vry * nx - vrx * ny - (ri * *w.add(i) + rj * *w.add(j));
-                    let (xi_new, ft) = tangential(&k, *hist.add(kk), vt, meff, fn_);
+                    let (xi_new, ft) = tangential(
+                        &k,
+                        *hist.add(kk),
+                        vt,
+                        meff,
+                        fn_,
+                        se.add(kk),
+                        sa.add(kk),
+                        stamp,
+                    );
                     *hist.add(kk) = xi_new;
                     cfx = fn_ * nx - ft * ny;
                     cfy = fn_ * ny + ft * nx;
@@ -988,6 +1032,7 @@ impl Simulation {
                 self.base_r.as_ptr(),
             );
             let (bi, bk, bh) = (nl.bi.as_ptr(), nl.bk.as_ptr(), nl.bhist.as_mut_ptr());
+            let (bse, bsa) = (self.bslip_e.as_mut_ptr(), self.bslip_at.as_mut_ptr());
             for kk in 0..nl.bi.len() {
                 let i = *bi.add(kk) as usize;
                 let b = *bk.add(kk) as usize;
@@ -1018,7 +1063,16 @@ impl Simulation {
                 let fn_ = k.kn * delta - meff * k.gn * vn;
                 if F {
                     let vt = vry * nx - vrx * ny - ri * *w.add(i);
-                    let (xi_new, ft) = tangential(&k, *bh.add(kk), vt, meff, fn_);
+                    let (xi_new, ft) = tangential(
+                        &k,
+                        *bh.add(kk),
+                        vt,
+                        meff,
+                        fn_,
+                        bse.add(kk),
+                        bsa.add(kk),
+                        stamp,
+                    );
                     *bh.add(kk) = xi_new;
                     *fx.add(i) += fn_ * nx - ft * ny;
                     *fy.add(i) += fn_ * ny + ft * nx;
@@ -1049,20 +1103,61 @@ impl Simulation {
         &self.scene
     }
 
-    /// Evaluate one contact for observation from the current state (positions, full-step
-    /// velocities and spins, stored history ξ). Returns (force on i, overlap, dissipated power).
-    #[allow(clippy::too_many_arguments)]
-    fn observe(
-        &self,
-        dx: f64,
-        dy: f64,
-        vrx: f64,
-        vry: f64,
-        w: f64,
-        rs: f64,
-        meff: f64,
-        xi: f64,
-    ) -> Option<([f64; 2], [f64; 2], f64, f64)> {
+    /// Position of internal disk `i` after the next drift, with the drift pass's own operations
+    /// (so the next force evaluation's contact test can be predicted bit for bit).
+    #[inline]
+    fn next_position(&self, i: usize) -> (f64, f64) {
+        let (dt, l) = (self.controls.dt, self.kern.l);
+        let c = if self.steps == 0 {
+            self.hdt_im[i]
+        } else {
+            self.dt_im[i]
+        };
+        let a = self.vxh[i] + self.fx[i] * c;
+        let b = self.vyh[i] + self.fy[i] * c;
+        let xt = self.p.x[i] + dt * a;
+        let xw = if xt >= l { xt - l } else { xt };
+        let xn = if xw < 0.0 { xw + l } else { xw };
+        (xn, self.p.y[i] + dt * b)
+    }
+
+    /// Will the next force evaluation find this pair apart (and so reset its history)?
+    /// `xj` is the partner's next position (a base disk's own position).
+    #[inline]
+    fn opens_next(&self, xi: (f64, f64), xj: (f64, f64), rs: f64) -> bool {
+        let mut dx = xi.0 - xj.0;
+        if dx > self.kern.hl {
+            dx -= self.kern.l;
+        } else if dx < -self.kern.hl {
+            dx += self.kern.l;
+        }
+        let dy = xi.1 - xj.1;
+        dx * dx + dy * dy >= rs * rs
+    }
+
+    /// Evaluate one contact for observation from the current state: positions x_k, full-step
+    /// velocities v_k (`o.v*`), the half-step velocities u_{k−1/2} the integrator's force
+    /// evaluation used (`o.u*`), the stored history ξ_k and this step's slip record.
+    /// Returns (normal, force on i, overlap, dissipated power).
+    ///
+    /// Power, chosen so that Σ_k P_k dt over a contact is exactly the mechanical energy the
+    /// integrator removes (up to the normal spring's O((ω_c dt)²) end terms). Velocity Verlet
+    /// changes the kinetic energy (translational + rotational) by F_k·V_k dt per step, V_k the
+    /// full-step contact-point velocity, so the loss is −Σ F_k·V_k dt; splitting F_k into its parts:
+    /// - normal and tangential dashpots, F = −m_eff γ u (u: half-step velocity): m_eff γ_n u_n v_n
+    ///   + m_eff γ_t u_t v_t;
+    /// - the tangential spring: its work telescopes except for the Coulomb rescaling, whose loss
+    ///   D_k (see `tangential`) is recorded by the force loop, giving D_k/dt;
+    /// - when the contact opens at the next step the spring's stored ½k_t ξ² is lost with the
+    ///   history reset (exactly ½k_t ξ_k(ξ_k + Δ_{k+1}), Δ_{k+1} = u_t,k+½ dt, u_{k+½} = 2v_k − u_{k−½});
+    ///   it is reported in this, the contact's last frame, divided by dt. It is not negligible:
+    ///   the undamped tangential spring can still hold up to (μ m_eff γ_n v_n)²/(2k_t) at
+    ///   separation, because |F_n| counts the (attractive) dashpot force.
+    ///
+    /// The mechanism is the LAMMPS gran/hooke/history convention (history rescaled to the
+    /// Coulomb cap, reset when the contact opens); the energy bookkeeping is derived here.
+    fn observe(&self, o: &Obs) -> Option<([f64; 2], [f64; 2], f64, f64)> {
+        let (dx, dy, rs, meff) = (o.dx, o.dy, o.rs, o.meff);
         let r2 = dx * dx + dy * dy;
         if r2 >= rs * rs {
             return None;
@@ -1070,20 +1165,20 @@ impl Simulation {
         let rr = r2.sqrt();
         let (nx, ny) = (dx / rr, dy / rr);
         let delta = rs - rr;
-        let vn = vrx * nx + vry * ny;
+        let vn = o.vrx * nx + o.vry * ny;
+        let un = o.urx * nx + o.ury * ny;
         let fn_ = self.kern.kn * delta - meff * self.kern.gn * vn;
-        let mut power = meff * self.kern.gn * vn * vn;
+        let mut power = meff * self.kern.gn * un * vn;
         let mut ft = 0.0;
         if self.fric {
-            let vt = vry * nx - vrx * ny - w;
-            ft = -self.kern.kt * xi - meff * self.kern.gt * vt;
-            power += meff * self.kern.gt * vt * vt;
-            // Sliding: the spring sits at the Coulomb cap (stored ξ was rescaled in the last
-            // force evaluation, whose half-step velocities differ from these by O(dt), hence the
-            // 0.1 % tolerance); while pinned there the tangential work −F_t v_t is all dissipated.
-            let spring = -self.kern.kt * xi;
-            if spring.abs() >= (1.0 - 1e-3) * self.kern.mu * fn_.abs() && spring.abs() > 0.0 {
-                power += (-spring * vt).max(0.0);
+            // Contact-point slip along t = ẑ × n (sign: see `forces`).
+            let vt = o.vry * nx - o.vrx * ny - o.w;
+            let ut = o.ury * nx - o.urx * ny - o.uw;
+            ft = -self.kern.kt * o.xi - meff * self.kern.gt * vt;
+            power += meff * self.kern.gt * ut * vt + o.slip / self.kern.dt;
+            if o.opens {
+                let d_next = (2.0 * vt - ut) * self.kern.dt;
+                power += 0.5 * self.kern.kt * o.xi * (o.xi + d_next) / self.kern.dt;
             }
         }
         Some((
@@ -1105,6 +1200,7 @@ impl Simulation {
         contacts.clear();
         let p = &self.p;
         let nl = &self.nl;
+        let step = self.steps;
         for row in 0..nl.rows.len() {
             let i = nl.rows[row] as usize;
             for kk in nl.start[row] as usize..nl.start[row + 1] as usize {
@@ -1116,18 +1212,32 @@ impl Simulation {
                 } else {
                     mi * mj / (mi + mj)
                 };
-                let w = p.radius[i] * p.omega[i] + p.radius[j] * p.omega[j];
-                let xi = if self.fric { nl.hist[kk] } else { 0.0 };
-                if let Some((normal, force, overlap, power)) = self.observe(
+                let rs = p.radius[i] + p.radius[j];
+                if dx * dx + dy * dy >= rs * rs {
+                    continue;
+                }
+                let (ri, rj) = (p.radius[i], p.radius[j]);
+                let o = Obs {
                     dx,
                     dy,
-                    p.vx[i] - p.vx[j],
-                    p.vy[i] - p.vy[j],
-                    w,
-                    p.radius[i] + p.radius[j],
+                    vrx: p.vx[i] - p.vx[j],
+                    vry: p.vy[i] - p.vy[j],
+                    w: ri * p.omega[i] + rj * p.omega[j],
+                    urx: self.vxh[i] - self.vxh[j],
+                    ury: self.vyh[i] - self.vyh[j],
+                    uw: ri * self.wh[i] + rj * self.wh[j],
+                    rs,
                     meff,
-                    xi,
-                ) {
+                    xi: if self.fric { nl.hist[kk] } else { 0.0 },
+                    slip: if self.fric && self.slip_at[kk] == step {
+                        self.slip_e[kk]
+                    } else {
+                        0.0
+                    },
+                    opens: self.fric
+                        && self.opens_next(self.next_position(i), self.next_position(j), rs),
+                };
+                if let Some((normal, force, overlap, power)) = self.observe(&o) {
                     contacts.push(ContactView {
                         i: self.perm[i],
                         j: self.perm[j],
@@ -1144,17 +1254,31 @@ impl Simulation {
         for kk in 0..nl.bi.len() {
             let (i, b) = (nl.bi[kk] as usize, nl.bk[kk] as usize);
             let (dx, dy) = self.min_image(p.x[i] - self.base_x[b], p.y[i] - self.base_y[b]);
-            let xi = if self.fric { nl.bhist[kk] } else { 0.0 };
-            if let Some((normal, force, overlap, power)) = self.observe(
+            let rs = p.radius[i] + self.base_r[b];
+            if dx * dx + dy * dy >= rs * rs {
+                continue;
+            }
+            let o = Obs {
                 dx,
                 dy,
-                p.vx[i],
-                p.vy[i],
-                p.radius[i] * p.omega[i],
-                p.radius[i] + self.base_r[b],
-                p.mass[i],
-                xi,
-            ) {
+                vrx: p.vx[i],
+                vry: p.vy[i],
+                w: p.radius[i] * p.omega[i],
+                urx: self.vxh[i],
+                ury: self.vyh[i],
+                uw: p.radius[i] * self.wh[i],
+                rs,
+                meff: p.mass[i],
+                xi: if self.fric { nl.bhist[kk] } else { 0.0 },
+                slip: if self.fric && self.bslip_at[kk] == step {
+                    self.bslip_e[kk]
+                } else {
+                    0.0
+                },
+                opens: self.fric
+                    && self.opens_next(self.next_position(i), (self.base_x[b], self.base_y[b]), rs),
+            };
+            if let Some((normal, force, overlap, power)) = self.observe(&o) {
                 contacts.push(ContactView {
                     i: self.perm[i],
                     j: b as u32,
@@ -1257,6 +1381,18 @@ impl Simulation {
         w.u(self.rebuilds_since_reorder);
         w.fs(&nl.hist);
         w.fs(&nl.bhist);
+        // The slip records of the current step (the only ones a frame reads), sparse.
+        for (e, at) in [
+            (&self.slip_e, &self.slip_at),
+            (&self.bslip_e, &self.bslip_at),
+        ] {
+            let cur: Vec<usize> = (0..at.len()).filter(|&k| at[k] == self.steps).collect();
+            w.u(cur.len() as u64);
+            for k in cur {
+                w.u(k as u64);
+                w.f(e[k]);
+            }
+        }
         w.u(self.steps);
         for v in [&self.x0, &self.y0, &self.u0] {
             w.fs(&v.iter().map(|&a| a as f64).collect::<Vec<f64>>());
@@ -1385,7 +1521,34 @@ impl Simulation {
             .map_err(DemError::Checkpoint)?;
         nl.expand_rows();
         sim.nl = nl;
+        sim.reset_slip();
+        let mut slips: Vec<(usize, f64)> = Vec::new();
+        let mut bslips: Vec<(usize, f64)> = Vec::new();
+        for (list, len) in [
+            (&mut slips, sim.slip_e.len()),
+            (&mut bslips, sim.bslip_e.len()),
+        ] {
+            let c = r.u().ok_or_else(e)? as usize;
+            if c > len {
+                return Err(bad("slip records do not match the neighbour list"));
+            }
+            for _ in 0..c {
+                let k = r.u().ok_or_else(e)? as usize;
+                if k >= len {
+                    return Err(bad("slip record refers to a pair that does not exist"));
+                }
+                list.push((k, r.f().ok_or_else(e)?));
+            }
+        }
         sim.steps = r.u().ok_or_else(e)?;
+        for (k, v) in slips {
+            sim.slip_e[k] = v;
+            sim.slip_at[k] = sim.steps;
+        }
+        for (k, v) in bslips {
+            sim.bslip_e[k] = v;
+            sim.bslip_at[k] = sim.steps;
+        }
         // f32 values round-trip exactly through f64.
         sim.x0 = r.fs().ok_or_else(e)?.iter().map(|&a| a as f32).collect();
         sim.y0 = r.fs().ok_or_else(e)?.iter().map(|&a| a as f32).collect();
@@ -1407,6 +1570,23 @@ impl Simulation {
         }
         Ok(sim)
     }
+}
+
+/// Inputs of [`Simulation::observe`] for one pair (see there).
+struct Obs {
+    dx: f64,
+    dy: f64,
+    vrx: f64,
+    vry: f64,
+    w: f64,
+    urx: f64,
+    ury: f64,
+    uw: f64,
+    rs: f64,
+    meff: f64,
+    xi: f64,
+    slip: f64,
+    opens: bool,
 }
 
 /// Re-sort internal storage every this many (criterion-triggered) list rebuilds.
@@ -1534,25 +1714,48 @@ unsafe fn drift_avx2<const M: bool>(
 /// rescaled so that spring plus dashpot give exactly the capped force:
 /// ξ ← s(ξ + m_eff γ_t v_t/k_t) − m_eff γ_t v_t/k_t, s = μ|F_n|/|F_t| (with γ_t = 0: the spring
 /// alone carries μ|F_n|). Returns (new ξ, F_t along t = ẑ × n).
+///
+/// When the cap binds it also records, at `rec_e`/`rec_at` (stamped with `stamp`), the spring
+/// energy this step's slip dissipates, D = ½k_t (ξ_trial − ξ_new)(ξ_old + ξ_new). This is the
+/// exact discrete loss of the integrator: the work of the spring force −k_t ξ_k on the
+/// full-step velocities, Σ_k k_t ξ_k V_k dt with V_k dt = ½(Δ_k + Δ_{k+1}) and
+/// Δ_k = ξ_trial,k − ξ_{k−1}, equals a telescoping sum (zero over a contact that starts and ends
+/// relaxed) minus Σ_k D_k. It differs from the removed spring energy ½k_t(ξ_trial² − ξ_new²)
+/// (LAMMPS gran/hooke/history's rescaling read as an energy) by ½k_t(ξ_trial − ξ_new)Δ_k = O(dt²).
+/// # Safety
+/// `rec_e` and `rec_at` must be valid for writes.
 #[inline(always)]
-fn tangential(k: &Kernel, xi: f64, vt: f64, meff: f64, fn_: f64) -> (f64, f64) {
-    let mut xi = xi + vt * k.dt;
+#[allow(clippy::too_many_arguments)]
+unsafe fn tangential(
+    k: &Kernel,
+    xi_old: f64,
+    vt: f64,
+    meff: f64,
+    fn_: f64,
+    rec_e: *mut f64,
+    rec_at: *mut u64,
+    stamp: u64,
+) -> (f64, f64) {
+    let mut xi = xi_old + vt * k.dt;
     let damp = meff * k.gt * vt;
     let mut ft = -k.kt * xi - damp;
     let cap = k.mu * fn_.abs();
     if ft.abs() > cap {
         let s = cap / ft.abs();
         ft *= s;
+        let trial = xi;
         xi = if k.kt > 0.0 {
             s * (xi + damp / k.kt) - damp / k.kt
         } else {
             0.0
         };
+        *rec_e = 0.5 * k.kt * (trial - xi) * (xi_old + xi);
+        *rec_at = stamp;
     }
     (xi, ft)
 }
 
-const CK_MAGIC: &[u8] = b"granstudy-dem-ck-v3\0";
+const CK_MAGIC: &[u8] = b"granstudy-dem-ck-v4\0";
 
 struct Writer(Vec<u8>);
 impl Writer {
