@@ -1069,7 +1069,9 @@ fn power_collision(
 /// (−F_t v_t)⁺ near the cap) was off by −6 % … +12 % here.
 #[test]
 fn contact_power_integrates_to_energy_loss() {
-    let cases: &[(&str, [f64; 2], f64, Option<f64>, f64)] = &[
+    // (name, velocity, spin, impact parameter or None for the base, γ_t)
+    type Case = (&'static str, [f64; 2], f64, Option<f64>, f64);
+    let cases: &[Case] = &[
         ("head-on", [1.0, 0.0], 0.0, Some(0.0), 0.0),
         ("oblique", [1.0, 0.0], 0.0, Some(0.5), 0.0),
         ("grazing", [1.0, 0.0], 0.0, Some(0.8), 0.0),
