@@ -1590,6 +1590,12 @@ struct Obs {
 }
 
 /// Re-sort internal storage every this many (criterion-triggered) list rebuilds.
+///
+/// A/B measured (CPU time, median of 7, loaded 2-core machine; callgrind instruction counts
+/// for the load-immune part): at L = 20 (steady state after 1000 τ) the f32 reference and the
+/// re-sort cost ≤ 0.8 % instructions (92.2 → 92.9 per particle-step) and no measurable time
+/// (112 vs 110 M particle-steps/s); at L = 1280 from a fully mixed storage order they raise
+/// the throughput from 56 M (neither) to 63 M (f32) to 86 M (both). So both stay on at every N.
 const REORDER_EVERY: u64 = 8;
 
 struct DriftArgs {
