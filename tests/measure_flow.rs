@@ -120,8 +120,8 @@ fn work_based_dissipation_matches_energy_loss() {
 }
 
 #[test]
-#[ignore = "fails: the engine's ContactView::power misses/over-counts the Coulomb-slip loss by −6 … +12 % \
-            per collision (see the measurement report); un-ignore when fixed"]
+// Was #[ignore]d while the engine's ContactView::power missed the Coulomb-slip and
+// contact-opening spring losses (−6 … +12 % per collision); fixed in the engine, now enforced.
 fn engine_power_matches_energy_loss() {
     // Same collisions, the engine's reported power: should agree as well as the work-based value.
     for &(v, w, b) in COLLISIONS {
