@@ -322,8 +322,29 @@ fn cache_ls_and_gc() {
         smoke_text().replace("[22.0, 24.0]", "[22.0]"),
     )
     .unwrap();
+    // Checkpoint files beside every sim entry, as a killed run leaves them: `<key>.ckpt` and a
+    // half-written `<key>.ckpt.tmp-<pid>`. gc keeps the checkpoint of a kept point only.
+    let sim = env.path().join("cache/sim");
+    let mut planted = Vec::new();
+    for sh in std::fs::read_dir(&sim).unwrap().flatten() {
+        for e in std::fs::read_dir(sh.path()).unwrap().flatten() {
+            if e.path().is_dir() && !e.file_name().to_string_lossy().starts_with('.') {
+                let key = e.file_name().to_string_lossy().to_string();
+                for name in [format!("{key}.ckpt"), format!("{key}.ckpt.tmp-999")] {
+                    std::fs::write(sh.path().join(&name), b"checkpoint").unwrap();
+                    planted.push((sh.path().join(&key), sh.path().join(name)));
+                }
+            }
+        }
+    }
+    assert_eq!(planted.len(), 4);
     let gc = env.ok(&["cache", "gc", "one.toml"]);
-    assert!(gc.contains("removed 2"), "{gc}");
+    assert!(gc.contains("removed 5"), "{gc}");
+    for (entry, file) in &planted {
+        let is_ckpt = file.extension().is_some_and(|x| x == "ckpt");
+        let should_stay = entry.exists() && is_ckpt;
+        assert_eq!(file.exists(), should_stay, "{} after gc", file.display());
+    }
     let out = env.ok(&["run", "one.toml", "--no-report", "--plain"]);
     assert_eq!(counts(&out), (0, 0, 1), "{out}");
 }

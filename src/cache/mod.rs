@@ -476,8 +476,8 @@ impl Cache {
             .collect()
     }
 
-    /// Remove every entry whose (stage, key) is not in `keep`, plus stale temporary directories
-    /// and trash. Entries locked by a running process are skipped. Returns removed paths and bytes.
+    /// Remove every entry whose (stage, key) is not in `keep`, plus stale temporary directories,
+    /// trash, and checkpoints of points not kept (or left half-written by a killed run). Entries locked by a running process are skipped. Returns removed paths and bytes.
     pub fn gc(&self, keep: &HashSet<(Stage, String)>) -> Result<(Vec<PathBuf>, u64), CacheError> {
         let mut removed = Vec::new();
         let mut bytes = 0;
@@ -507,13 +507,26 @@ impl Cache {
                         // Only when nobody holds that key's lock.
                         let key = rest.split('-').next().unwrap_or("");
                         !self.is_locked(stage, key)
+                    } else if let Some((key, rest)) = name.split_once(".ckpt") {
+                        // Checkpoints (`<key>.ckpt`) of points no manifest keeps, and temporary
+                        // checkpoint files (`<key>.ckpt.tmp-<pid>`) left by a killed run; never
+                        // while a run holds the key's lock, and a kept point's checkpoint stays
+                        // (it is what a later run resumes from).
+                        let kept = rest.is_empty() && keep.contains(&(stage, key.to_string()));
+                        !kept && !self.is_locked(stage, key)
                     } else {
                         name.contains(".trash-")
                     };
                     if stale {
-                        bytes += dir_size(&f.path());
-                        let _ = std::fs::remove_dir_all(f.path());
-                        removed.push(f.path());
+                        let p = f.path();
+                        if p.is_dir() {
+                            bytes += dir_size(&p);
+                            let _ = std::fs::remove_dir_all(&p);
+                        } else {
+                            bytes += f.metadata().map(|m| m.len()).unwrap_or(0);
+                            let _ = std::fs::remove_file(&p);
+                        }
+                        removed.push(p);
                     }
                 }
             }
