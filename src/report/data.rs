@@ -142,6 +142,20 @@ impl<'a> RunView<'a> {
 }
 
 /// Compact number formatting for labels (22 not 22.0, 0.5 not 0.500000).
+/// A measured value for prose and tables: 4 decimals, or 3 significant digits in scientific
+/// notation outside [1e-3, 1e4); "n/a" for a non-finite value.
+pub fn g(x: f64) -> String {
+    if !x.is_finite() {
+        return "n/a".into();
+    }
+    let a = x.abs();
+    if a != 0.0 && !(1e-3..1e4).contains(&a) {
+        format!("{x:.3e}")
+    } else {
+        format!("{x:.4}")
+    }
+}
+
 pub fn fmt_num(x: f64) -> String {
     if !x.is_finite() {
         return "n/a".into();

@@ -7,7 +7,7 @@
 //! max(threshold, 2σ) — 2σ so that a true equality fails ~5 % of the time, not 32 %; "bound" checks
 //! (∂_y q ≪ Sγ̇, the sign of a slope) pass only when the bound holds at 2σ, so noise never passes them.
 //! Runs that crystallised, never became steady or have no bulk are named and kept out of the fits.
-use super::data::{fmt_num, RunView};
+use super::data::{fmt_num, g, RunView};
 use super::stats::{self, LineFit};
 use super::{Invariant, ReportSettings, StudyResults};
 use crate::theory::kinetic::{self, KineticParams, PAPER_TROT_FACTORS};
@@ -150,18 +150,6 @@ fn bulk_of(v: &RunView, name: &str) -> Option<(f64, f64)> {
     let rows = v.bulk_rows();
     let (vals, errs) = derived(v, name, &rows)?;
     stats::weighted_mean(&vals, errs.as_deref())
-}
-
-fn g(x: f64) -> String {
-    if !x.is_finite() {
-        return "n/a".into();
-    }
-    let a = x.abs();
-    if a != 0.0 && !(1e-3..1e4).contains(&a) {
-        format!("{x:.3e}")
-    } else {
-        format!("{x:.4}")
-    }
 }
 
 /// Compute every invariant (and the fitted quantities the figures show).

@@ -1,5 +1,5 @@
 //! report.md, report.html (self-contained: figures inline as SVG) and summary.json.
-use super::data::{fmt_num, RunView};
+use super::data::{fmt_num, g, RunView};
 use super::figures::Figure;
 use super::invariants::Analysis;
 use super::{Invariant, StudyResults};
@@ -12,18 +12,6 @@ pub fn num(x: f64) -> Value {
         json!(x)
     } else {
         Value::Null
-    }
-}
-
-fn g(x: f64) -> String {
-    if !x.is_finite() {
-        return "n/a".into();
-    }
-    let a = x.abs();
-    if a != 0.0 && !(1e-3..1e4).contains(&a) {
-        format!("{x:.3e}")
-    } else {
-        format!("{x:.4}")
     }
 }
 
