@@ -74,6 +74,11 @@ each point is computed once, the others wait and reuse it.",
         /// No progress output.
         #[arg(long, short)]
         quiet: bool,
+        /// Exit with an error when a point has no result, including points the engine stopped
+        /// (overlap beyond `run.max_overlap`, a non-finite value, a disk through the base). Without
+        /// it such a point is a result: recorded in the cache, named in the report, not re-run.
+        #[arg(long)]
+        strict: bool,
     },
     /// Show each point: cached, running elsewhere (locked), or why it must run, with its cost.
     Plan {
@@ -267,6 +272,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             no_report,
             plain,
             quiet,
+            strict,
         } => {
             let plan = Plan::load(&manifest)?;
             let opts = RunOptions {
@@ -294,8 +300,25 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             if let Some(d) = out.report_dir {
                 println!("wrote {}", d.display());
             }
+            if !out.failed.is_empty() {
+                println!(
+                    "FAILED: the engine stopped {} point(s) (a result of their spec, recorded in the cache and named in the report): {}",
+                    out.failed.len(),
+                    out.failed.join(", ")
+                );
+            }
             if !out.missing.is_empty() {
                 println!("missing (not computed): {}", out.missing.join(", "));
+            }
+            if strict && !(out.failed.is_empty() && out.missing.is_empty()) {
+                return Err(Failure {
+                    code: 1,
+                    msg: format!(
+                        "--strict: {} point(s) stopped by the engine, {} without a result",
+                        out.failed.len(),
+                        out.missing.len()
+                    ),
+                });
             }
             Ok(())
         }
@@ -314,21 +337,39 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                 st.len()
             );
             let mut todo_ps = 0.0;
+            let mut longest: f64 = 0.0;
             let mut n_todo = 0;
             let mut n_cached = 0;
+            // Points that differ only in profile settings share one simulation: count it once.
+            let mut first_of_key = std::collections::HashMap::<&str, usize>::new();
             for s in &st {
+                if matches!(s.status, Status::MustRun(_)) {
+                    if let Some(&k) = first_of_key.get(s.sim_key.as_str()) {
+                        println!(
+                            "  {:>3}  {:<32} {:.12}  must run: shares the simulation of point {k}",
+                            s.index, s.label, s.sim_key
+                        );
+                        continue;
+                    }
+                    first_of_key.insert(s.sim_key.as_str(), s.index);
+                }
                 let (txt, cost) = match &s.status {
                     Status::Cached => {
                         n_cached += 1;
                         ("cached".to_string(), String::new())
                     }
                     Status::Running => ("running elsewhere (locked)".to_string(), String::new()),
+                    Status::Stopped(e) => (
+                        format!("stopped by the engine in an earlier run, not re-run: {e}"),
+                        String::new(),
+                    ),
                     Status::ProfileOnly(why) => {
                         (format!("profile stage only: {why}"), " (seconds)".into())
                     }
                     Status::MustRun(why) => {
                         n_todo += 1;
                         todo_ps += s.particle_steps;
+                        longest = longest.max(s.particle_steps);
                         (
                             format!("must run: {why}"),
                             format!(
@@ -345,9 +386,11 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                 );
             }
             let par = jobs.min(n_todo.max(1)) as f64;
+            // Longest first on `jobs` workers: the wall time is at least the longest run.
+            let wall = (todo_ps / par).max(longest) / tp;
             println!(
-                "{n_cached} cached, {n_todo} to simulate: ≤ {todo_ps:.2e} particle-steps, ≤ {} wall time with {jobs} job(s) at {tp:.2e} particle-steps/s per job ({src})",
-                fmt_secs(todo_ps / tp / par)
+                "{n_cached} cached, {n_todo} simulation(s) to run: ≤ {todo_ps:.2e} particle-steps, ≤ {} wall time with {jobs} job(s) at {tp:.2e} particle-steps/s per job ({src})",
+                fmt_secs(wall)
             );
             Ok(())
         }

@@ -100,19 +100,24 @@ fn shipped_convergence_manifest_plans_as_sweeps() {
     let out = run(tmp.path(), &["plan", m.to_str().unwrap()]);
     // Base + 4 (k_n) + 3 (dt) + 2 (average) + 2 (L) + 2 (Δy) points.
     assert!(out.contains(": 14 point(s)"), "{out}");
-    // The manifest's cost estimate: ≤ 5.6e11 particle-steps for the 12 distinct simulations (the
-    // two Δy points reuse the base simulation; counted again if the plan does not deduplicate
-    // them: + 2 × 2.5e10).
+    // The manifest's cost estimate: ≤ 5.6e11 particle-steps for the 12 distinct simulations. The
+    // two Δy points reuse the base simulation and must be counted once (+ 2 × 2.5e10 otherwise).
     let line = out
         .lines()
-        .find(|l| l.contains("to simulate: ≤"))
+        .find(|l| l.contains("simulation(s) to run: ≤"))
         .unwrap_or_else(|| panic!("{out}"));
+    assert!(line.contains(" 12 simulation(s) to run"), "{line}");
     let v: f64 = line
-        .split("to simulate: ≤")
+        .split("to run: ≤")
         .nth(1)
         .and_then(|r| r.split_whitespace().next())
         .and_then(|x| x.parse().ok())
         .unwrap_or_else(|| panic!("{line}"));
     eprintln!("{line}");
-    assert!((5.5e11..=6.2e11).contains(&v), "{line}");
+    assert!((5.5e11..=5.7e11).contains(&v), "{line}");
+    assert_eq!(
+        out.matches("shares the simulation of point 0").count(),
+        2,
+        "{out}"
+    );
 }

@@ -159,3 +159,70 @@ fn only_filter_selects_points() {
     assert!(p.filter("nonsense=1").is_err());
     assert!(p.filter("theta_deg").is_err());
 }
+
+/// The shipped studies parse, and the paper's grid is the paper's: θ 20–23° × H 50/100 ×
+/// BC1/BC2, 16 distinct simulations, every one started from a Bagnold profile (a random start
+/// crystallises, studies/paper.toml), with one A per (θ, BC) and the same A at both depths.
+#[test]
+fn shipped_studies_plan_as_documented() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("studies");
+    for name in [
+        "paper.toml",
+        "quick.toml",
+        "smoke.toml",
+        "convergence.toml",
+        "transient.toml",
+    ] {
+        Plan::load(&dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
+    let p = Plan::load(&dir.join("paper.toml")).unwrap();
+    assert_eq!(p.points.len(), 16);
+    let mut seen = std::collections::BTreeMap::new();
+    let mut keys = std::collections::BTreeSet::new();
+    for pt in &p.points {
+        let s = &pt.spec;
+        assert!(keys.insert(cache::sim_key(s)), "duplicate sim key");
+        assert_eq!(format!("{:?}", s.scene.start), "Bagnold");
+        let th = (s.scene.theta_deg * 10.0).round() as i64;
+        let bc = format!("{:?}", s.scene.bc);
+        let a = s.scene.bagnold_amplitude;
+        assert!(a > 0.0);
+        if let Some(prev) = seen.insert((th, bc.clone(), s.scene.h as i64), a) {
+            panic!("point ({th}, {bc}, H) twice (A {prev} and {a})");
+        }
+    }
+    let thetas: std::collections::BTreeSet<i64> = seen.keys().map(|k| k.0).collect();
+    assert_eq!(
+        thetas.into_iter().collect::<Vec<_>>(),
+        vec![200, 210, 220, 230]
+    );
+    for ((th, bc, h), a) in &seen {
+        assert!([50, 100].contains(h));
+        let other = seen[&(*th, bc.clone(), if *h == 50 { 100 } else { 50 })];
+        assert_eq!(
+            *a, other,
+            "θ = {th}/10, {bc}: A differs between H = 50 and 100"
+        );
+    }
+}
+
+/// A grid axis whose last path part is the name of a data column (`model.mu` against the
+/// profile's μ = S/N, `run.max_overlap` against the series column) keeps its full path as column
+/// name: the study tables would otherwise hold two columns of one name (found when a study varied
+/// run.max_overlap).
+#[test]
+fn axis_named_like_a_data_column_keeps_its_full_path() {
+    let p = plan(
+        r#"
+[study]
+name = "c"
+[grid]
+"model.mu" = [0.3, 0.5]
+"run.max_overlap" = [0.05, 0.1]
+"scene.H" = [10]
+"#,
+    );
+    assert_eq!(p.column_name("model.mu"), "model.mu");
+    assert_eq!(p.column_name("run.max_overlap"), "run.max_overlap");
+    assert_eq!(p.column_name("scene.H"), "H");
+}

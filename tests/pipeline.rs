@@ -509,3 +509,50 @@ fn sigkill_at_any_moment_never_leaves_a_complete_looking_partial_entry() {
         );
     }
 }
+
+/// A point the engine stops (here: `run.max_overlap` far below the overlaps a flowing pile
+/// reaches) is a result, not a crash: the run exits 0, says FAILED and why, the other point is
+/// computed and reported, the report names the stopped point with the engine's reason, and the
+/// failure is recorded so a re-run does not repeat the doomed simulation. `--strict` turns it
+/// into exit code 1; `plan` shows it; `cache gc` keeps the record while a manifest keeps the point.
+#[test]
+fn engine_stopped_point_is_recorded_reported_and_not_rerun() {
+    let text = smoke_text().replace(
+        "\"scene.theta_deg\" = [22.0, 24.0]",
+        "\"scene.theta_deg\" = [22.0, 24.0]\nexclude = [{ \"scene.theta_deg\" = 24.0 }]\ninclude = [{ \"scene.theta_deg\" = 24.0, \"run.max_overlap\" = 1e-4 }]",
+    );
+    let env = Env::new(&text);
+    let out = env.ok(&["run", "study.toml", "--plain", "--jobs", "2"]);
+    assert!(
+        out.contains("FAILED: the engine stopped 1 point(s)"),
+        "{out}"
+    );
+    assert!(out.contains("overlaps"), "{out}");
+    assert_eq!(counts(&out).0, 1, "{out}");
+    let report = std::fs::read_to_string(env.path().join("reports/smoke/report.md")).unwrap();
+    assert!(
+        report.contains("the engine stopped it:") && report.contains("safe limit"),
+        "the report must name the stopped point and the reason"
+    );
+    let rec: Vec<PathBuf> = std::fs::read_dir(env.path().join("cache/sim"))
+        .unwrap()
+        .flatten()
+        .flat_map(|sh| std::fs::read_dir(sh.path()).unwrap().flatten())
+        .map(|e| e.path())
+        .filter(|p| p.to_string_lossy().ends_with(".failed.json"))
+        .collect();
+    assert_eq!(rec.len(), 1, "one failure record");
+    // Re-run: nothing simulated, the record is reported instead.
+    let again = env.ok(&["run", "study.toml", "--plain"]);
+    assert_eq!(counts(&again).0, 0, "{again}");
+    assert!(again.contains("recorded earlier"), "{again}");
+    let plan = env.ok(&["plan", "study.toml"]);
+    assert!(
+        plan.contains("stopped by the engine in an earlier run"),
+        "{plan}"
+    );
+    let o = env.run(&["run", "study.toml", "--plain", "--strict"]);
+    assert_eq!(o.status.code(), Some(1), "--strict must fail");
+    env.ok(&["cache", "gc", "study.toml"]);
+    assert!(rec[0].exists(), "gc must keep the record of a kept point");
+}

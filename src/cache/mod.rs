@@ -251,6 +251,35 @@ impl Cache {
         self.shard(stage, key).join(format!("{key}.lock"))
     }
 
+    /// Record of a simulation the engine stopped (`<key>.failed.json` beside the entry). The key
+    /// hashes the spec and the code, and the engine is deterministic, so re-running would fail
+    /// identically: `granstudy run` reports the record instead (`cache gc` removes records of
+    /// points no manifest keeps; delete the file to force a retry).
+    pub fn failure_path(&self, stage: Stage, key: &str) -> PathBuf {
+        self.shard(stage, key).join(format!("{key}.failed.json"))
+    }
+
+    /// Write a failure record atomically (temporary file + rename).
+    pub fn record_failure(
+        &self,
+        stage: Stage,
+        key: &str,
+        record: &serde_json::Value,
+    ) -> Result<(), CacheError> {
+        let p = self.failure_path(stage, key);
+        let dir = self.shard(stage, key);
+        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+        let tmp = dir.join(format!(".tmp-{key}-{}.failed", std::process::id()));
+        std::fs::write(&tmp, record.to_string()).map_err(io(&tmp))?;
+        std::fs::rename(&tmp, &p).map_err(io(&p))
+    }
+
+    /// The failure record of `key`, if one exists and parses.
+    pub fn failure(&self, stage: Stage, key: &str) -> Option<serde_json::Value> {
+        let t = std::fs::read_to_string(self.failure_path(stage, key)).ok()?;
+        serde_json::from_str(&t).ok()
+    }
+
     /// Inspect an entry, verifying every file's checksum.
     pub fn lookup(&self, stage: Stage, key: &str) -> Lookup {
         let dir = self.entry_dir(stage, key);
@@ -514,6 +543,9 @@ impl Cache {
                         // (it is what a later run resumes from).
                         let kept = rest.is_empty() && keep.contains(&(stage, key.to_string()));
                         !kept && !self.is_locked(stage, key)
+                    } else if let Some(key) = name.strip_suffix(".failed.json") {
+                        // Failure records of points no manifest keeps.
+                        !keep.contains(&(stage, key.to_string()))
                     } else {
                         name.contains(".trash-")
                     };

@@ -97,6 +97,33 @@ pub struct ProfileContext {
     pub inertia_factor: f64,
 }
 
+/// Relative half-to-half drift of the averaging window's kinetic energy or mean velocity accepted
+/// as steady even when it exceeds 3σ of a quiet series (2 %). Why 2 %: across θ = 22–23° the
+/// kinetic energy per disk rises by 75 % while the bulk ν falls by 0.035 (H = 50, BC1), so
+/// dν/d ln KE ≈ −0.06 and a 2 % drift moves ν by ≈ 0.001, a fifth of the density-plateau
+/// tolerance 0.005; T/γ̇², f1–f3 and S/N move by ≲ 2 %, against their 10–25 % tolerances. The
+/// transient's own floor (measure::steady, 0.5 %) is stricter and stays: it decides when to stop
+/// discarding, and a quiet, precise run would otherwise be discarded for a drift that cannot bias
+/// any of its averages while a noisy one with the same drift passes.
+pub const AVERAGE_DRIFT_FLOOR: f64 = 0.02;
+
+/// Relative drift (second-half mean − first-half mean)/mean of one series quantity, judged by
+/// the same rule as `steadiness` (both fields of the probe set to the quantity).
+fn quantity_drift(
+    window: &[crate::dem::SeriesSample],
+    f: impl Fn(&crate::dem::SeriesSample) -> f64,
+) -> f64 {
+    let probe: Vec<crate::dem::SeriesSample> = window
+        .iter()
+        .map(|s| crate::dem::SeriesSample {
+            ke: f(s),
+            vx_mean: f(s),
+            ..*s
+        })
+        .collect();
+    steadiness(&probe).drift
+}
+
 /// Per-run results beside the profile: regions, steadiness, order, bulk means with errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
@@ -767,14 +794,28 @@ pub fn compute_profiles(
         settings.psi6_crystal
     ));
 
-    // Steadiness.
+    // Steadiness of the averaging window: the transient's rule (`steadiness`), plus a drift
+    // floor set by what the averages are used for (AVERAGE_DRIFT_FLOOR).
     let sv = steadiness(&window);
-    let steady = SteadyVerdictSummary {
+    let mut steady = SteadyVerdictSummary {
         steady: sv.steady,
         drift: sv.drift,
         drift_err: sv.drift_err,
         detail: sv.detail,
     };
+    if !steady.steady {
+        let (dk, dv) = (
+            quantity_drift(&window, |s| s.ke),
+            quantity_drift(&window, |s| s.vx_mean),
+        );
+        if dk.abs() <= AVERAGE_DRIFT_FLOOR && dv.abs() <= AVERAGE_DRIFT_FLOOR {
+            steady.steady = true;
+            steady.detail = format!(
+                "{}; accepted for averaging: half-to-half drifts ke {dk:+.4}, vx_mean {dv:+.4} are                  within {AVERAGE_DRIFT_FLOOR} (bias far below the profile checks)",
+                steady.detail
+            );
+        }
+    }
 
     // Mass per unit length from the output ρ column (checks normalisation and that no populated
     // bin was dropped).

@@ -31,6 +31,24 @@ impl<'a> RunView<'a> {
         let k: String = self.run.key.chars().take(8).collect();
         format!("{} [{}]", self.label(), k)
     }
+    /// Length of the discarded transient [τ]: the first series time in the averaging phase, and
+    /// whether an "auto" transient ran to its maximum (`transient_max` of the run's spec).
+    pub fn transient(&self) -> Option<(f64, bool)> {
+        let t = self.run.series.f64("t")?;
+        let phase = self.run.series.str("phase")?;
+        let start = t
+            .iter()
+            .zip(phase)
+            .find(|(_, p)| p.as_str() == "average")
+            .map(|(&t, _)| t)?;
+        let spec: serde_json::Value = serde_json::from_str(&self.run.spec_json).ok()?;
+        let run = spec.get("run")?;
+        let auto = run.get("transient").and_then(|v| v.as_str()) == Some("auto")
+            || run.get("transient") == Some(&serde_json::Value::String("Auto".into()));
+        let max = run.get("transient_max").and_then(|v| v.as_f64());
+        let at_max = auto && max.is_some_and(|m| start >= m - 1e-6);
+        Some((start, at_max))
+    }
     pub fn col(&self, name: &str) -> Option<&'a [f64]> {
         self.run.profile.f64(name)
     }

@@ -227,7 +227,7 @@ pub fn draw_all(study: &StudyResults, an: &Analysis) -> Result<Vec<Figure>, Repo
     let specs = vec![
         ("fig1_profiles", "Fig. 1 — depth profiles", fig1(&views, an, &st), "(a) packing fraction ν(y); (b) T(y) (lines) and T̃(y)/f (marks), f the per-run least-squares factor T̃ ≈ f T in the bulk (printed in the legend); (c) ∂_y q/(S γ̇): measured (solid) and the paper's estimate from q = −f4 T^½ ∂_y T (dashed); (d) T/γ̇² (the paper's inset). Bulk region shaded by the bulk bins only; runs that crystallised or are unsteady are drawn but excluded from the fits."),
         ("fig2_f1_f2", "Fig. 2 — N/T and S/(√T γ̇) against ν", fig2(&views, &st, &p), "Open marks: bins outside the bottom layer (ν ≥ 0.5); filled marks: bottom layer. Lines: f1 and f2 of Table I (t = T̃/T = 1 solid, 0.5 dashed)."),
-        ("fig3_f3_tan", "Fig. 3 — dissipation and the tan θ(ν) relation", fig3(&views, an, &st, &p), "(a) S γ̇/T^{3/2} in the bulk bins against f3 for several t = T̃/T; (b) tan θ against the bulk ν of each run (error bars: 1σ), with √(f2 f3)/f1 for several t. The simulation's and theory's slopes dν/dθ are in the invariants."),
+        ("fig3_f3_tan", "Fig. 3 — dissipation and the tan θ(ν) relation", fig3(&views, an, &st, &p), "(a) S γ̇/T^{3/2} in the bulk bins of the runs used in the fits (steady, not crystallised) against f3 for several t = T̃/T; (b) tan θ against the bulk ν of each run (error bars: 1σ), with √(f2 f3)/f1 for several t. The simulation's and theory's slopes dν/dθ are in the invariants."),
         ("fig4_velocity", "Velocity profiles and Bagnold fits", fig_velocity(&views, an, &st), "v_x(y) with the fit u0 + A[H_s^{3/2} − (H_s − y)^{3/2}] between the bottom and surface layers (dashed), H_s the measured surface height."),
         ("fig5_mu_I", "μ(I) beyond the paper", fig_mu_i(&views, an, &st), "μ = S/N against the inertial number I = γ̇ σ/√(N/ρ_s) in the bulk bins, with the straight-line fit."),
         ("fig6_spin", "Mean spin against −½ dv_x/dy", fig_spin(&views, &st), "Marks: mean particle spin ω(y); lines: −½ dv_x/dy (half the vorticity), the kinetic theory's assumption."),
@@ -897,17 +897,21 @@ fn fig3(views: &[RunView], an: &Analysis, st: &Styler, p: &KineticParams) -> Fig
     for v in views {
         let col = st.color(v);
         let rows = v.bulk_rows();
-        let pts = col_pts(v, "nu", "Sgdot_over_T32", &rows);
-        numin = numin.min(pts.iter().map(|q| q.0).fold(1.0, f64::min));
-        a.series.push(Series {
-            label: v.label(),
-            color: col,
-            kind: Kind::Marker {
-                shape: st.shape(v),
-                filled: false,
-            },
-            pts,
-        });
+        // Panel (a) shows the runs the fits use: an unsteady run's bins (an accelerating flow,
+        // a partly ordered one) scatter over decades and would hide the comparison with f3.
+        if v.usable() {
+            let pts = col_pts(v, "nu", "Sgdot_over_T32", &rows);
+            numin = numin.min(pts.iter().map(|q| q.0).fold(1.0, f64::min));
+            a.series.push(Series {
+                label: v.label(),
+                color: col,
+                kind: Kind::Marker {
+                    shape: st.shape(v),
+                    filled: false,
+                },
+                pts,
+            });
+        }
         let bulk = v.bulk("nu").or_else(|| {
             let r = v.bulk_rows();
             super::stats::weighted_mean(&v.pick("nu", &r)?, v.pick_err("nu", &r).as_deref())

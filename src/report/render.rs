@@ -321,6 +321,13 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
             } else {
                 "no".into()
             },
+            v.transient().map_or("n/a".into(), |(t, at_max)| {
+                if at_max {
+                    format!("{} (max, not steady)", fmt_num(t))
+                } else {
+                    fmt_num(t)
+                }
+            }),
             format!("{:.1}", r.wall_s),
             super::regime::classify_run(r).map_or("n/a (series too short)".into(), |v| {
                 v.regime.as_str().to_string()
@@ -339,6 +346,7 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
             "bulk T̃/T",
             "steady",
             "crystallised",
+            "transient [τ]",
             "wall [s]",
             "regime",
         ]

@@ -361,20 +361,29 @@ impl Plan {
     }
 
     /// Column name of a coordinate in study tables: the last path component, or the full path
-    /// when two axes share it.
+    /// when two axes share it or it is the name of a data column (`run.max_overlap` against the
+    /// series' `max_overlap`, for instance).
     pub fn column_name(&self, path: &str) -> String {
         let last = path.rsplit('.').next().unwrap_or(path);
-        let clash = self
-            .points
-            .first()
-            .map(|p| {
-                p.coords
-                    .iter()
-                    .filter(|(q, _)| q.rsplit('.').next() == Some(last))
-                    .count()
-                    > 1
-            })
-            .unwrap_or(false);
+        let base = last.strip_suffix("_err").unwrap_or(last);
+        let data = [
+            "y", "region", "key", "t", "ke", "ke_rot", "vx_mean", "surface",
+        ]
+        .contains(&last)
+            || ["max_overlap", "phase"].contains(&last)
+            || crate::measure::profile::COLUMNS.contains(&base);
+        let clash = data
+            || self
+                .points
+                .first()
+                .map(|p| {
+                    p.coords
+                        .iter()
+                        .filter(|(q, _)| q.rsplit('.').next() == Some(last))
+                        .count()
+                        > 1
+                })
+                .unwrap_or(false);
         if clash {
             path.into()
         } else {

@@ -10,7 +10,6 @@ use crate::measure::{self, ProfileContext, ProfileSettings, RunSummary, SampleSt
 use crate::report::{RunResult, StudyResults};
 use crate::store;
 use crate::table::{Column, Table};
-use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -28,6 +27,11 @@ pub enum RunError {
         point: String,
         source: crate::dem::DemError,
     },
+    /// The engine stopped a running simulation (overlap beyond the limit, a non-finite value, a
+    /// disk through the base): a deterministic outcome of this spec and code, recorded in the cache
+    /// (`Cache::failure_path`) and reported, not retried.
+    #[error("{point}: the engine stopped the simulation: {message}")]
+    EngineStopped { point: String, message: String },
     #[error("{point}: measurement failed: {source}")]
     Measure {
         point: String,
@@ -71,6 +75,8 @@ pub struct RunOutcome {
     pub reused: usize,
     pub report_dir: Option<PathBuf>,
     pub missing: Vec<String>,
+    /// Points the engine stopped (this run or recorded earlier), with the reason.
+    pub failed: Vec<String>,
 }
 
 const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -264,9 +270,35 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<Co
             pp.finish(&format!("{label}: failed: {e}"));
             // The checkpoint would only fail the same way again.
             checkpoint::remove(&ck_path);
-            return Err(RunError::Sim {
+            let runtime = matches!(
+                e,
+                crate::dem::DemError::Overlap { .. }
+                    | crate::dem::DemError::NonFinite { .. }
+                    | crate::dem::DemError::ThroughBase { .. }
+            );
+            if !runtime {
+                return Err(RunError::Sim {
+                    point: label,
+                    source: e,
+                });
+            }
+            let rec = serde_json::json!({
+                "key": key,
+                "point": label,
+                "error": e.to_string(),
+                "granstudy_version": VERSION,
+                "fingerprint": cache::sim_fingerprint(spec),
+                "host": cache::host_name(),
+                "wall_s": wall_before + t0.elapsed().as_secs_f64(),
+                "created_unix": cache::now_unix(),
+                "spec": spec_value(spec),
+            });
+            if let Err(w) = ctx.cache.record_failure(Stage::Sim, key, &rec) {
+                rep.log(&format!("{label}: could not record the failure: {w}"));
+            }
+            return Err(RunError::EngineStopped {
                 point: label,
-                source: e,
+                message: e.to_string(),
             });
         }
     };
@@ -380,6 +412,18 @@ fn do_point(
 ) -> Result<(bool, Option<bool>), RunError> {
     let label = point.label();
     let sk = cache::sim_key(&point.spec);
+    if let Some(rec) = ctx.cache.failure(Stage::Sim, &sk) {
+        if !matches!(ctx.cache.lookup(Stage::Sim, &sk), Lookup::Complete(_)) {
+            let msg = rec.get("error").and_then(|v| v.as_str()).unwrap_or("?");
+            return Err(RunError::EngineStopped {
+                point: label,
+                message: format!(
+                    "{msg} (recorded earlier in {}; not re-run: same spec and code fail the same way — delete the record to retry)",
+                    ctx.cache.failure_path(Stage::Sim, &sk).display()
+                ),
+            });
+        }
+    }
     let sim = ctx.get(
         Stage::Sim,
         &sk,
@@ -514,6 +558,7 @@ fn run_study_inner(
     let reused = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let failures = std::sync::Mutex::new(Vec::<String>::new());
+    let stopped = std::sync::Mutex::new(Vec::<String>::new());
     let interrupted = AtomicBool::new(false);
     let touched: Vec<AtomicBool> = (0..plan.points.len())
         .map(|_| AtomicBool::new(false))
@@ -544,6 +589,13 @@ fn run_study_inner(
                 done.fetch_add(1, Ordering::SeqCst);
             }
             Err(RunError::Interrupted { .. }) => interrupted.store(true, Ordering::SeqCst),
+            Err(e @ RunError::EngineStopped { .. }) => {
+                rep.log(&format!("point {} ({}): FAILED: {e}", i, p.label()));
+                stopped
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .push(format!("point {i} ({})", p.label()));
+            }
             Err(e) => {
                 rep.log(&format!("point {} ({}): FAILED: {e}", i, p.label()));
                 failures
@@ -555,23 +607,45 @@ fn run_study_inner(
         rep.point_done();
         true
     };
-    // First pass: skip points locked by another process; second pass: wait for them.
-    let deferred: Vec<usize> = pool.install(|| {
-        selected
-            .par_iter()
-            .filter(|&&i| !handle(i, false))
-            .copied()
-            .collect()
+    // Longest first (by the plan's particle-step estimate, ties by index): with a shared queue
+    // the last point to start is a short one, so the wall time is close to total/jobs instead of
+    // being set by a long point started last. The order changes no output (each point is its own
+    // deterministic computation).
+    let mut order = selected.clone();
+    order.sort_by(|&a, &b| {
+        let (ca, cb) = (
+            plan.points[a].spec.particle_steps(),
+            plan.points[b].spec.particle_steps(),
+        );
+        cb.total_cmp(&ca).then(a.cmp(&b))
     });
-    if !deferred.is_empty() {
-        pool.install(|| {
-            deferred.par_iter().for_each(|&i| {
-                handle(i, true);
-            })
+    // First pass: skip points locked by another process; second pass: wait for them.
+    let drain = |list: &[usize], blocking: bool| -> Vec<usize> {
+        let next = AtomicUsize::new(0);
+        let skipped = std::sync::Mutex::new(Vec::new());
+        pool.scope(|s| {
+            for _ in 0..opts.jobs.max(1).min(list.len()) {
+                s.spawn(|_| loop {
+                    let k = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(&i) = list.get(k) else { break };
+                    if !handle(i, blocking) {
+                        skipped.lock().unwrap_or_else(|e| e.into_inner()).push(i);
+                    }
+                });
+            }
         });
+        let mut v = skipped.into_inner().unwrap_or_default();
+        v.sort_unstable();
+        v
+    };
+    let deferred = drain(&order, false);
+    if !deferred.is_empty() {
+        drain(&deferred, true);
     }
     rep.finish();
     let failures = failures.into_inner().unwrap_or_default();
+    let mut failed = stopped.into_inner().unwrap_or_default();
+    failed.sort();
     let outcome = RunOutcome {
         points: selected.len(),
         sim_computed: sim_n.load(Ordering::SeqCst),
@@ -579,6 +653,7 @@ fn run_study_inner(
         reused: reused.load(Ordering::SeqCst),
         report_dir: None,
         missing: Vec::new(),
+        failed,
     };
     if interrupted.load(Ordering::SeqCst) {
         return Err(RunError::Interrupted {
@@ -684,7 +759,13 @@ pub fn report_study(
     for p in &plan.points {
         match load_point(plan, p, cache)? {
             Some(r) => runs.push(r),
-            None => missing.push(format!("point {} ({})", p.index, p.label())),
+            None => {
+                let why = cache
+                    .failure(Stage::Sim, &cache::sim_key(&p.spec))
+                    .and_then(|r| r.get("error").and_then(|v| v.as_str()).map(String::from))
+                    .map_or(String::new(), |e| format!(": the engine stopped it: {e}"));
+                missing.push(format!("point {} ({}){why}", p.index, p.label()))
+            }
         }
     }
     if strict && !missing.is_empty() {
@@ -777,6 +858,8 @@ pub enum Status {
     /// The simulation is cached; only the (cheap) profile stage must run.
     ProfileOnly(String),
     MustRun(String),
+    /// The engine stopped this simulation in an earlier run (recorded; not re-run).
+    Stopped(String),
 }
 
 /// One line of `granstudy plan`.
@@ -827,7 +910,15 @@ pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
                     (Lookup::Corrupt(m), _) => {
                         Status::MustRun(format!("cache entry corrupt ({m})"))
                     }
-                    (Lookup::Missing, _) => Status::MustRun(why_missing(&p.spec, &cached_specs)),
+                    (Lookup::Missing, _) => match cache.failure(Stage::Sim, &sk) {
+                        Some(r) => Status::Stopped(
+                            r.get("error")
+                                .and_then(|v| v.as_str())
+                                .unwrap_or("?")
+                                .to_string(),
+                        ),
+                        None => Status::MustRun(why_missing(&p.spec, &cached_specs)),
+                    },
                 }
             };
             PointStatus {
