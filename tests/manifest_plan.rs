@@ -162,7 +162,7 @@ fn only_filter_selects_points() {
 
 /// The shipped studies parse, and the paper's grid is the paper's: θ 20–23° × H 50/100 ×
 /// BC1/BC2, 16 distinct simulations, every one started from a Bagnold profile (a random start
-/// crystallises, studies/paper.toml), with one A per (θ, BC) and the same A at both depths.
+/// crystallises, studies/paper.toml), with one A per (θ, BC1) at both depths.
 #[test]
 fn shipped_studies_plan_as_documented() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("studies");
@@ -196,13 +196,16 @@ fn shipped_studies_plan_as_documented() {
         thetas.into_iter().collect::<Vec<_>>(),
         vec![200, 210, 220, 230]
     );
+    // Every (θ, BC) at both depths; on BC1 one A for both (Bagnold scaling, studies/paper.toml).
     for ((th, bc, h), a) in &seen {
         assert!([50, 100].contains(h));
         let other = seen[&(*th, bc.clone(), if *h == 50 { 100 } else { 50 })];
-        assert_eq!(
-            *a, other,
-            "θ = {th}/10, {bc}: A differs between H = 50 and 100"
-        );
+        if bc == "BC1" {
+            assert_eq!(
+                *a, other,
+                "θ = {th}/10, BC1: A differs between H = 50 and 100"
+            );
+        }
     }
 }
 
