@@ -810,3 +810,41 @@ fn surface_regions_and_order_detection() {
     let (_, s) = compute_profiles(&st, &[], &ctx(l, p.len()), &set).unwrap();
     assert!(s.crystallized && (s.bulk["psi6"].0 - 1.0).abs() < TOL);
 }
+
+/// The averaging window's verdict: the transient's rule, plus the 2 % drift floor
+/// (`AVERAGE_DRIFT_FLOOR`, justified in src/measure/profile.rs). A quiet series drifting by 1 %
+/// half to half is rejected by the 3σ rule but accepted for averaging; one drifting by 4 % (ke,
+/// while vx_mean is flat) is rejected by both; stationary noise passes the strict rule itself.
+#[test]
+fn averaging_verdict_accepts_small_drifts_only() {
+    use granstudy::measure::profile::{averaging_verdict, AVERAGE_DRIFT_FLOOR};
+    assert_eq!(AVERAGE_DRIFT_FLOOR, 0.02);
+    let mut r = Lcg(7);
+    let noise: Vec<f64> = (0..4000).map(|_| r.next() - 0.5).collect();
+    // Linear ramp of total 2·d over the window: the half means differ by d (relative).
+    let ramp = |d: f64| {
+        series(4000, 0.05, |t, k| {
+            (100.0 * (1.0 + 2.0 * d * t / 200.0 + 0.002 * noise[k]), 10.0)
+        })
+    };
+    let small = ramp(0.01);
+    assert!(
+        !steadiness(&small).steady,
+        "the strict rule must reject a quiet 1 % drift"
+    );
+    let v = averaging_verdict(&small);
+    assert!(
+        v.steady && v.detail.contains("accepted for averaging"),
+        "{}",
+        v.detail
+    );
+    let large = averaging_verdict(&ramp(0.04));
+    assert!(!large.steady, "{}", large.detail);
+    let flat = series(4000, 0.05, |_, k| (100.0 * (1.0 + 0.05 * noise[k]), 10.0));
+    let v = averaging_verdict(&flat);
+    assert!(
+        v.steady && !v.detail.contains("accepted for averaging"),
+        "{}",
+        v.detail
+    );
+}

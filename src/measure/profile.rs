@@ -107,6 +107,33 @@ pub struct ProfileContext {
 /// any of its averages while a noisy one with the same drift passes.
 pub const AVERAGE_DRIFT_FLOOR: f64 = 0.02;
 
+/// Steadiness of an averaging window: the transient's rule ([`steadiness`]), plus the drift
+/// floor [`AVERAGE_DRIFT_FLOOR`] set by what the averages are used for.
+pub fn averaging_verdict(window: &[crate::dem::SeriesSample]) -> SteadyVerdictSummary {
+    let sv = steadiness(window);
+    let mut steady = SteadyVerdictSummary {
+        steady: sv.steady,
+        drift: sv.drift,
+        drift_err: sv.drift_err,
+        detail: sv.detail,
+    };
+    if !steady.steady {
+        let (dk, dv) = (
+            quantity_drift(window, |s| s.ke),
+            quantity_drift(window, |s| s.vx_mean),
+        );
+        if dk.abs() <= AVERAGE_DRIFT_FLOOR && dv.abs() <= AVERAGE_DRIFT_FLOOR {
+            steady.steady = true;
+            steady.detail = format!(
+                "{}; accepted for averaging: half-to-half drifts ke {dk:+.4}, vx_mean {dv:+.4} are \
+                 within {AVERAGE_DRIFT_FLOOR} (bias far below the profile checks)",
+                steady.detail
+            );
+        }
+    }
+    steady
+}
+
 /// Relative drift (second-half mean − first-half mean)/mean of one series quantity, judged by
 /// the same rule as `steadiness` (both fields of the probe set to the quantity).
 fn quantity_drift(
@@ -794,28 +821,7 @@ pub fn compute_profiles(
         settings.psi6_crystal
     ));
 
-    // Steadiness of the averaging window: the transient's rule (`steadiness`), plus a drift
-    // floor set by what the averages are used for (AVERAGE_DRIFT_FLOOR).
-    let sv = steadiness(&window);
-    let mut steady = SteadyVerdictSummary {
-        steady: sv.steady,
-        drift: sv.drift,
-        drift_err: sv.drift_err,
-        detail: sv.detail,
-    };
-    if !steady.steady {
-        let (dk, dv) = (
-            quantity_drift(&window, |s| s.ke),
-            quantity_drift(&window, |s| s.vx_mean),
-        );
-        if dk.abs() <= AVERAGE_DRIFT_FLOOR && dv.abs() <= AVERAGE_DRIFT_FLOOR {
-            steady.steady = true;
-            steady.detail = format!(
-                "{}; accepted for averaging: half-to-half drifts ke {dk:+.4}, vx_mean {dv:+.4} are                  within {AVERAGE_DRIFT_FLOOR} (bias far below the profile checks)",
-                steady.detail
-            );
-        }
-    }
+    let steady = averaging_verdict(&window);
 
     // Mass per unit length from the output ρ column (checks normalisation and that no populated
     // bin was dropped).

@@ -960,6 +960,25 @@ fn fig3(views: &[RunView], an: &Analysis, st: &Styler, p: &KineticParams) -> Fig
         ));
     }
     b.legend_lower_right = true;
+    // The legend (one entry per run and curve) fills the lower right: extend the y axis below the
+    // data by the share of the panel height the legend takes, so it hides no run's point.
+    let ys: Vec<f64> = b
+        .series
+        .iter()
+        .flat_map(|s| s.pts.iter().map(|q| q.1))
+        .filter(|y| y.is_finite())
+        .collect();
+    let (ylo, yhi) = ys
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &y| {
+            (l.min(y), h.max(y))
+        });
+    if ylo < yhi {
+        let share = (b.series.len() as f64 * 0.04).clamp(0.2, 0.7);
+        let pad = 0.03 * (yhi - ylo);
+        let lo = ylo - (yhi - ylo) * share / (1.0 - share) - pad;
+        b.yrange = Some((lo.max(0.0), yhi + pad));
+    }
     a.empty_note = "no bulk data".into();
     b.empty_note = "no bulk data".into();
     FigSpec {
