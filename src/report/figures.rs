@@ -225,8 +225,8 @@ pub fn draw_all(study: &StudyResults, an: &Analysis) -> Result<Vec<Figure>, Repo
         KineticParams::default()
     };
     let specs = vec![
-        ("fig1_profiles", "Fig. 1 — depth profiles", fig1(&views, an, &st), "(a) packing fraction ν(y); (b) T(y) (lines) and T̃(y)/f (marks), f the per-run least-squares factor T̃ ≈ f T in the bulk (printed in the legend); (c) ∂_y q/(S γ̇): measured (solid) and the paper's estimate from q = −f4 T^½ ∂_y T (dashed); (d) T/γ̇² (the paper's inset). Bulk region shaded by the bulk bins only; runs that crystallised or are unsteady are drawn but excluded from the fits."),
-        ("fig2_f1_f2", "Fig. 2 — N/T and S/(√T γ̇) against ν", fig2(&views, &st, &p), "Open marks: bins outside the bottom layer (ν ≥ 0.5); filled marks: bottom layer. Lines: f1 and f2 of Table I (t = T̃/T = 1 solid, 0.5 dashed)."),
+        ("fig1_profiles", "Fig. 1 — depth profiles", fig1(&views, an, &st), "(a) packing fraction ν(y); (b) T(y) (lines) and T̃(y)/f (marks), f the per-run least-squares factor T̃ ≈ f T in the bulk (printed in the legend); (c) ∂_y q/(S γ̇): measured (solid) and the paper's estimate from q = −f4 T^½ ∂_y T (dashed); (d) T/γ̇² (the paper's inset). Bulk region shaded by the bulk bins only. Runs that crystallised or are unsteady are drawn in (a) only, marked \"(excluded)\"; (b)–(d) show the runs used in the fits."),
+        ("fig2_f1_f2", "Fig. 2 — N/T and S/(√T γ̇) against ν", fig2(&views, &st, &p), "Runs used in the fits (steady, not crystallised). Open marks: bins outside the bottom layer (ν ≥ 0.5); filled marks: bottom layer. Lines: f1 and f2 of Table I (t = T̃/T = 1 solid, 0.5 dashed)."),
         ("fig3_f3_tan", "Fig. 3 — dissipation and the tan θ(ν) relation", fig3(&views, an, &st, &p), "(a) S γ̇/T^{3/2} in the bulk bins of the runs used in the fits (steady, not crystallised) against f3 for several t = T̃/T; (b) tan θ against the bulk ν of each run (error bars: 1σ), with √(f2 f3)/f1 for several t. The simulation's and theory's slopes dν/dθ are in the invariants."),
         ("fig4_velocity", "Velocity profiles and Bagnold fits", fig_velocity(&views, an, &st), "v_x(y) with the fit u0 + A[H_s^{3/2} − (H_s − y)^{3/2}] between the bottom and surface layers (dashed), H_s the measured surface height."),
         ("fig5_mu_I", "μ(I) beyond the paper", fig_mu_i(&views, an, &st), "μ = S/N against the inertial number I = γ̇ σ/√(N/ρ_s) in the bulk bins, with the straight-line fit."),
@@ -700,7 +700,11 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         let all: Vec<usize> = (0..v.n_rows()).collect();
         let lab = v.label();
         let s = Series {
-            label: lab.clone(),
+            label: if v.usable() {
+                lab.clone()
+            } else {
+                format!("{lab} (excluded)")
+            },
             color: col,
             kind: Kind::Marker {
                 shape: st.shape(v),
@@ -715,20 +719,29 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
             s.pts.iter().map(|q| (q.0, q.1)).collect(),
         ));
         a.series.push(s);
+        // Panels (b)–(d): the runs the fits use; an accelerating run's T near the base is 10×
+        // the others' and would flatten every other curve.
+        if !v.usable() {
+            continue;
+        }
         let tp = col_pts(v, "y", "T", &all);
+        let factor = an.run_trot_factor.get(&v.run.key).map(|&(f, _)| f);
         b.series.push(line(
-            lab.clone(),
+            match factor {
+                Some(f) => format!("{lab} (marks: T̃/{f:.3})"),
+                None => lab.clone(),
+            },
             col,
             false,
             tp.iter().map(|q| (q.0, q.1)).collect(),
         ));
-        if let Some(&(f, _)) = an.run_trot_factor.get(&v.run.key) {
+        if let Some(f) = factor {
             let tr: Vec<(f64, f64, f64, f64)> = col_pts(v, "y", "T_rot", &all)
                 .into_iter()
                 .map(|q| (q.0, q.1 / f, q.2 / f, q.3))
                 .collect();
             b.series.push(Series {
-                label: format!("T̃/{:.3}", f),
+                label: String::new(),
                 color: col,
                 kind: Kind::Marker {
                     shape: st.shape(v),
@@ -799,7 +812,9 @@ fn fig2(views: &[RunView], st: &Styler, p: &KineticParams) -> FigSpec {
         ..Default::default()
     };
     let mut numin: f64 = 0.5;
-    for v in views {
+    // Only the runs the fits use (steady, not crystallised): an accelerating or partly ordered
+    // run's bins fall far off the curves and would read as a failure of f1/f2.
+    for v in views.iter().filter(|v| v.usable()) {
         let col = st.color(v);
         let outer = v.outer_rows();
         let bottom: Vec<usize> = v
