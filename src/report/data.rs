@@ -43,8 +43,7 @@ impl<'a> RunView<'a> {
             .map(|(&t, _)| t)?;
         let spec: serde_json::Value = serde_json::from_str(&self.run.spec_json).ok()?;
         let run = spec.get("run")?;
-        let auto = run.get("transient").and_then(|v| v.as_str()) == Some("auto")
-            || run.get("transient") == Some(&serde_json::Value::String("Auto".into()));
+        let auto = run.get("transient").and_then(|v| v.as_str()) == Some("auto");
         let max = run.get("transient_max").and_then(|v| v.as_f64());
         let at_max = auto && max.is_some_and(|m| start >= m - 1e-6);
         Some((start, at_max))
