@@ -2,8 +2,9 @@
 //!
 //! Key of the simulation stage = sha256(canonical sim part of the RunSpec ‖ SIM fingerprint);
 //! key of the profile stage = sha256(sim key ‖ canonical measure settings ‖ PROFILE fingerprint).
-//! The fingerprints are hashes of the sources that can change each stage's result (build.rs), so
-//! editing the report, the CLI or the docs recomputes nothing.
+//! The fingerprints hash the code tokens that can change each stage's result (build.rs,
+//! [`fingerprint`]): editing the report, the CLI or the docs, a comment, or the formatting
+//! recomputes nothing, and each entry records per-file hashes so a recomputation names the files.
 //!
 //! Layout: `<root>/<stage>/<key[..2]>/<key>/` holding the stage's files and `meta.json` (spec, key,
 //! versions, host, wall time, threads, sha256 and size of every file). An entry is written into a
@@ -15,6 +16,8 @@
 //!
 //! For tests only: the environment variable `GRANSTUDY_FINGERPRINT_SALT` is appended to both
 //! fingerprints, simulating a code change without editing sources.
+pub mod fingerprint;
+
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, HashSet};
@@ -65,35 +68,36 @@ pub const SIM_FORMAT: &str = "granstudy-sim-format-1";
 /// Version of what the profile stage stores.
 pub const PROFILE_FORMAT: &str = "granstudy-profile-format-1";
 
-/// Fingerprint of the simulation stage of `spec`: build.rs's hash of the engine, sampler and
-/// `study/simulate.rs` sources, the stored format, and the test salt. For an `"auto"` transient
-/// also `measure/steady.rs` and `measure/blocks.rs`: they decide where the transient ends, so they
-/// change the result, but build.rs does not list them (and a fixed-transient run must not be
+/// The code set of the simulation stage of `spec` (build.rs `STAGES`): the engine, sampler and
+/// `study/simulate.rs`; for an `"auto"` transient also `measure/steady.rs` and
+/// `measure/blocks.rs`, which decide where the transient ends (a fixed-transient run must not be
 /// recomputed when they change).
-pub fn sim_fingerprint(spec: &crate::study::RunSpec) -> String {
-    let auto = spec.run.transient == crate::study::manifest::Transient::Auto;
-    let (steady, blocks) = if auto {
-        (
-            include_str!("../measure/steady.rs"),
-            include_str!("../measure/blocks.rs"),
-        )
+pub fn sim_code_set(spec: &crate::study::RunSpec) -> &'static str {
+    if spec.run.transient == crate::study::manifest::Transient::Auto {
+        "SIM_AUTO"
     } else {
-        ("", "")
-    };
+        "SIM"
+    }
+}
+
+/// Code set of the profile stage.
+pub const PROFILE_CODE_SET: &str = "PROFILE";
+
+/// Fingerprint of the simulation stage of `spec`: the token fingerprint of its code set, the
+/// stored format, and the test salt.
+pub fn sim_fingerprint(spec: &crate::study::RunSpec) -> String {
     sha256_parts(&[
-        env!("GRANSTUDY_SIM_FINGERPRINT"),
-        steady,
-        blocks,
+        fingerprint::stage(sim_code_set(spec)).fingerprint,
         SIM_FORMAT,
         &salt(),
     ])
 }
 
-/// Fingerprint of the profile stage: build.rs's hash of the measurement sources, the stored
-/// format, and the test salt.
+/// Fingerprint of the profile stage: the token fingerprint of the measurement sources, the
+/// stored format, and the test salt.
 pub fn profile_fingerprint() -> String {
     sha256_parts(&[
-        env!("GRANSTUDY_PROFILE_FINGERPRINT"),
+        fingerprint::stage(PROFILE_CODE_SET).fingerprint,
         PROFILE_FORMAT,
         &salt(),
     ])
@@ -150,6 +154,9 @@ pub struct Meta {
     pub files: BTreeMap<String, FileSum>,
     /// Stage-specific facts (transient used, particle-steps…).
     pub info: serde_json::Value,
+    /// Per-file token hashes of the code that produced the entry (absent in older entries).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub code: Option<fingerprint::CodeRecord>,
 }
 
 /// State of an entry on disk.
@@ -603,6 +610,7 @@ mod tests {
             created_unix: now_unix(),
             files: BTreeMap::new(),
             info: serde_json::Value::Null,
+            code: None,
         }
     }
 

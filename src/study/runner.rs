@@ -105,6 +105,10 @@ fn base_meta(
         created_unix: cache::now_unix(),
         files: BTreeMap::new(),
         info,
+        code: Some(cache::fingerprint::record(match stage {
+            Stage::Sim => cache::sim_code_set(spec),
+            Stage::Profile => cache::PROFILE_CODE_SET,
+        })),
     }
 }
 
@@ -543,6 +547,12 @@ fn run_study_inner(
         ));
     }
     let rep = Reporter::new(selected.len(), opts.plain, opts.quiet);
+    for (i, why) in code_change_reasons(plan, &cache, &selected) {
+        rep.log(&format!(
+            "point {i} ({}): must run: {why}",
+            plan.points[i].label()
+        ));
+    }
     let ctx = Ctx {
         cache: &cache,
         rep: &rep,
@@ -873,19 +883,37 @@ pub struct PointStatus {
     pub particle_steps: f64,
 }
 
+/// What the cache holds, to explain why a point must run: every simulation entry's spec and
+/// meta, and every profile entry's meta (read once; no checksums).
+struct CacheIndex {
+    sims: Vec<(RunSpec, Meta)>,
+    profiles: Vec<Meta>,
+}
+
+impl CacheIndex {
+    fn read(cache: &Cache) -> Self {
+        let mut idx = CacheIndex {
+            sims: Vec::new(),
+            profiles: Vec::new(),
+        };
+        for e in cache.entries() {
+            let Some(m) = e.meta else { continue };
+            match e.stage {
+                Stage::Sim => {
+                    if let Ok(s) = serde_json::from_value::<RunSpec>(m.spec.clone()) {
+                        idx.sims.push((s, m));
+                    }
+                }
+                Stage::Profile => idx.profiles.push(m),
+            }
+        }
+        idx
+    }
+}
+
 /// Classify every point of the plan against the cache.
 pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
-    let cached_specs: Vec<(RunSpec, String)> = cache
-        .entries()
-        .into_iter()
-        .filter(|e| e.stage == Stage::Sim)
-        .filter_map(|e| e.meta)
-        .filter_map(|m| {
-            serde_json::from_value::<RunSpec>(m.spec.clone())
-                .ok()
-                .map(|s| (s, m.fingerprint))
-        })
-        .collect();
+    let idx = CacheIndex::read(cache);
     plan.points
         .iter()
         .map(|p| {
@@ -903,10 +931,9 @@ pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
                     (Lookup::Complete(_), Lookup::Corrupt(m)) => {
                         Status::ProfileOnly(format!("profile entry corrupt ({m})"))
                     }
-                    (Lookup::Complete(_), Lookup::Missing) => Status::ProfileOnly(
-                        "measurement settings or measurement code changed, or never profiled"
-                            .into(),
-                    ),
+                    (Lookup::Complete(_), Lookup::Missing) => {
+                        Status::ProfileOnly(why_profile_missing(&sk, &p.spec, &idx))
+                    }
                     (Lookup::Corrupt(m), _) => {
                         Status::MustRun(format!("cache entry corrupt ({m})"))
                     }
@@ -917,7 +944,7 @@ pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
                                 .unwrap_or("?")
                                 .to_string(),
                         ),
-                        None => Status::MustRun(why_missing(&p.spec, &cached_specs)),
+                        None => Status::MustRun(why_missing(&p.spec, &idx)),
                     },
                 }
             };
@@ -932,24 +959,62 @@ pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
         .collect()
 }
 
+/// For `granstudy run`: the selected points whose simulation or profile entry is missing because
+/// the code changed, with what changed (one line per simulation; points sharing one simulation
+/// are named once).
+pub fn code_change_reasons(plan: &Plan, cache: &Cache, selected: &[usize]) -> Vec<(usize, String)> {
+    let idx = CacheIndex::read(cache);
+    let mut seen = std::collections::HashSet::new();
+    let mut out = Vec::new();
+    for &i in selected {
+        let spec = &plan.points[i].spec;
+        let sk = cache::sim_key(spec);
+        if !cache.entry_dir(Stage::Sim, &sk).exists() {
+            let why = why_missing(spec, &idx);
+            if why.starts_with(CODE_CHANGED) && seen.insert(sk) {
+                out.push((i, why));
+            }
+            continue;
+        }
+        let pk = cache::profile_key(&sk, spec);
+        if !cache.entry_dir(Stage::Profile, &pk).exists() {
+            let why = why_profile_missing(&sk, spec, &idx);
+            if why.starts_with(MEASURE_CODE_CHANGED) {
+                out.push((i, format!("profile stage: {why}")));
+            }
+        }
+    }
+    out
+}
+
 /// Spec leaves that enter the simulation key.
 fn sim_relevant(path: &str) -> bool {
     !path.starts_with("measure.") || path == "measure.dy_fine"
 }
 
-/// Why a simulation is not cached: compare with the nearest cached spec.
-fn why_missing(spec: &RunSpec, cached: &[(RunSpec, String)]) -> String {
+const CODE_CHANGED: &str = "engine fingerprint changed";
+const MEASURE_CODE_CHANGED: &str = "measurement code changed";
+
+/// Why a simulation is not cached: the same parameters cached with other code (then which files
+/// changed, from the entry's code record), else the nearest cached spec.
+fn why_missing(spec: &RunSpec, idx: &CacheIndex) -> String {
     let sim = spec.sim_json();
-    if cached
+    let fp = cache::sim_fingerprint(spec);
+    if let Some((_, m)) = idx
+        .sims
         .iter()
-        .any(|(s, fp)| s.sim_json() == sim && *fp != cache::sim_fingerprint(spec))
+        .filter(|(s, m)| s.sim_json() == sim && m.fingerprint != fp)
+        .max_by_key(|(_, m)| m.created_unix)
     {
-        return "engine fingerprint changed (same parameters cached with other code)".into();
+        return format!(
+            "{CODE_CHANGED}: {}",
+            cache::fingerprint::changes_since(m.code.as_ref(), cache::sim_code_set(spec))
+        );
     }
     let mine = spec.leaves();
     let mut best: Option<(usize, Vec<String>)> = None;
-    for (s, fp) in cached {
-        if *fp != cache::sim_fingerprint(spec) {
+    for (s, m) in &idx.sims {
+        if m.fingerprint != fp {
             continue;
         }
         let theirs = s.leaves();
@@ -968,6 +1033,34 @@ fn why_missing(spec: &RunSpec, cached: &[(RunSpec, String)]) -> String {
             format!("changed parameter vs nearest cached run: {}", d.join(", "))
         }
         _ => "new point".into(),
+    }
+}
+
+/// Why the profile of a cached simulation `sim_key` is not cached: a profile of it with the same
+/// settings made by other measurement code (then which files changed), or new settings.
+fn why_profile_missing(sim_key: &str, spec: &RunSpec, idx: &CacheIndex) -> String {
+    let fp = cache::profile_fingerprint();
+    let settings = spec.profile_json();
+    let of_sim: Vec<&Meta> = idx
+        .profiles
+        .iter()
+        .filter(|m| m.info.get("sim_key").and_then(|v| v.as_str()) == Some(sim_key))
+        .collect();
+    let same_settings = of_sim
+        .iter()
+        .filter(|m| {
+            serde_json::from_value::<RunSpec>(m.spec.clone())
+                .is_ok_and(|s| s.profile_json() == settings)
+        })
+        .filter(|m| m.fingerprint != fp)
+        .max_by_key(|m| m.created_unix);
+    match same_settings {
+        Some(m) => format!(
+            "{MEASURE_CODE_CHANGED}: {}",
+            cache::fingerprint::changes_since(m.code.as_ref(), cache::PROFILE_CODE_SET)
+        ),
+        None if of_sim.is_empty() => "never profiled".into(),
+        None => "measurement settings changed".into(),
     }
 }
 

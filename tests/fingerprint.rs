@@ -1,0 +1,435 @@
+//! Token fingerprints of the stage code sets: comments, formatting, unit tests and moves inside a
+//! set change no key; any code token does; a move that can change what a name means, or one out
+//! of the set, is a change and is named. Exercises the same tokeniser build.rs uses.
+#[path = "../src/cache/tokens.rs"]
+#[allow(dead_code)]
+mod tokens;
+
+use granstudy::cache::fingerprint::{self, CodeRecord, FileRecord};
+use std::collections::BTreeSet;
+use std::path::Path;
+use std::process::Command;
+
+fn read(p: &str) -> String {
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(p)).unwrap()
+}
+
+/// Set fingerprint of in-memory files (path, text).
+fn set(files: &[(&str, String)]) -> tokens::SetPrint {
+    // Module paths of the crate (as build.rs sees them) and of the given files.
+    let modules: BTreeSet<String> = files
+        .iter()
+        .map(|f| f.0.to_string())
+        .chain(fingerprint::sources().into_iter().map(|s| s.0))
+        .map(|p| tokens::module_of(&p))
+        .collect();
+    let toks: Vec<tokens::FileTokens> = files
+        .iter()
+        .map(|(p, t)| tokens::tokenize(p, t, &modules))
+        .collect();
+    let refs: Vec<&tokens::FileTokens> = toks.iter().collect();
+    tokens::set_fingerprint(&refs)
+}
+
+fn fp(files: &[(&str, String)]) -> String {
+    set(files).fingerprint
+}
+
+/// The record of a set, as build.rs embeds it and meta.json stores it.
+fn record(name: &str, sp: &tokens::SetPrint) -> CodeRecord {
+    CodeRecord {
+        scheme: tokens::SCHEME.into(),
+        set: name.into(),
+        commit: None,
+        files: sp
+            .files
+            .iter()
+            .map(|(p, c)| {
+                (
+                    p.clone(),
+                    FileRecord {
+                        tokens: c.tokens_hash(),
+                        items: c.entries(),
+                        imports: c.imports.clone(),
+                    },
+                )
+            })
+            .collect(),
+    }
+}
+
+/// The real SIM set, read from disk, with `edit` applied to the file `target`.
+/// A text edit of a source file.
+type Edit<'a> = &'a dyn Fn(&str) -> String;
+
+fn sim_files(edit: Option<(&str, Edit<'_>)>) -> Vec<(&'static str, String)> {
+    let s = fingerprint::stage("SIM");
+    s.files
+        .iter()
+        .map(|f| {
+            let t = read(f.path);
+            match edit {
+                Some((p, e)) if p == f.path => (f.path, e(&t)),
+                _ => (f.path, t),
+            }
+        })
+        .collect()
+}
+
+fn rustfmt(text: &str) -> String {
+    use std::io::Write;
+    let mut c = Command::new("rustfmt")
+        .args(["--edition", "2021", "--emit", "stdout", "--quiet"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("rustfmt (cargo fmt is part of the toolchain the project requires)");
+    c.stdin.take().unwrap().write_all(text.as_bytes()).unwrap();
+    let o = c.wait_with_output().unwrap();
+    assert!(o.status.success(), "rustfmt failed");
+    String::from_utf8(o.stdout).unwrap()
+}
+
+#[test]
+fn build_script_and_tokeniser_agree_on_the_real_sets() {
+    // The fingerprint built into the library is the one this tokeniser computes from the files on
+    // disk (same code, same files): what the tests below show holds for the real keys.
+    assert_eq!(fp(&sim_files(None)), fingerprint::stage("SIM").fingerprint);
+    let paths: Vec<&str> = fingerprint::stage("SIM")
+        .files
+        .iter()
+        .map(|f| f.path)
+        .collect();
+    assert!(paths.contains(&"src/dem/contact.rs") && paths.contains(&"src/study/simulate.rs"));
+    assert!(!paths.iter().any(|p| p.starts_with("src/report")
+        || p.starts_with("src/cache")
+        || *p == "src/measure/profile.rs"));
+    let auto: Vec<&str> = fingerprint::stage("SIM_AUTO")
+        .files
+        .iter()
+        .map(|f| f.path)
+        .collect();
+    assert!(auto.contains(&"src/measure/steady.rs") && auto.contains(&"src/measure/blocks.rs"));
+    assert_ne!(
+        fingerprint::stage("SIM").fingerprint,
+        fingerprint::stage("SIM_AUTO").fingerprint
+    );
+}
+
+#[test]
+fn comments_docs_and_formatting_change_nothing() {
+    let base = fp(&sim_files(None));
+    let contact = "src/dem/contact.rs";
+    type Boxed = Box<dyn Fn(&str) -> String>;
+    let edits: Vec<(&str, Boxed)> = vec![
+        (
+            "line comments appended",
+            Box::new(|t: &str| {
+                t.lines()
+                    .map(|l| {
+                        if l.trim_end().ends_with(';') || l.trim_end().ends_with('{') {
+                            format!("{l} // a remark")
+                        } else {
+                            l.to_string()
+                        }
+                    })
+                    .collect::<Vec<_>>()
+                    .join("\n")
+            }),
+        ),
+        (
+            "doc comments rewritten, block comments added",
+            Box::new(|t: &str| {
+                t.replace("/// ", "/// (reworded) ")
+                    .replace("//! ", "//! Note. ")
+                    .replace("pub fn ", "/* block */ pub fn ")
+            }),
+        ),
+        (
+            "indentation, blank lines and spaces",
+            Box::new(|t: &str| {
+                t.replace("    ", "\t")
+                    .replace(" * ", "*")
+                    .replace(" / ", "   /   ")
+                    .replace(";\n", ";\n\n")
+            }),
+        ),
+        (
+            "one line of tokens, then rustfmt",
+            Box::new(|t: &str| {
+                let one_line: proc_macro2::TokenStream = t.parse().unwrap();
+                rustfmt(&one_line.to_string())
+            }),
+        ),
+        (
+            "a unit-test module added",
+            Box::new(|t: &str| {
+                format!("{t}\n#[cfg(test)]\nmod tests {{\n    #[test]\n    fn t() {{ assert_eq!(1 + 1, 2); }}\n}}\n")
+            }),
+        ),
+        (
+            "items reordered",
+            Box::new(|t: &str| {
+                // `impl ContactLaw { … }` before the struct.
+                let i = t.find("impl ContactLaw {").unwrap();
+                let d = t.find("/// Parameters of the linear").unwrap();
+                format!("{}{}\n{}", &t[..d], &t[i..], &t[d..i])
+            }),
+        ),
+    ];
+    for (what, e) in &edits {
+        let files = sim_files(Some((contact, e.as_ref())));
+        let edited = &files.iter().find(|f| f.0 == contact).unwrap().1;
+        assert_ne!(edited, &read(contact), "{what}: the edit did nothing");
+        assert!(syn::parse_file(edited).is_ok(), "{what}: not Rust any more");
+        assert_eq!(fp(&files), base, "{what} changed the SIM fingerprint");
+    }
+}
+
+#[test]
+fn one_token_changes_the_key() {
+    let base = fp(&sim_files(None));
+    let contact = "src/dem/contact.rs";
+    let cases: &[(&str, &str, &str)] = &[
+        ("a constant", "-2.0 * l", "-2.5 * l"),
+        (
+            "an operator",
+            "self.kn / m_eff - 0.25",
+            "self.kn / m_eff + 0.25",
+        ),
+        ("a literal's spelling", "0.25 *", "0.250 *"),
+        ("an attribute", "Copy, PartialEq", "Copy, Eq, PartialEq"),
+        ("a visibility", "pub mu: f64", "pub(crate) mu: f64"),
+        (
+            "an imported name",
+            "use serde::{Deserialize, Serialize};",
+            "use serde::{Deserialize, Serialize as Ser};",
+        ),
+    ];
+    for (what, from, to) in cases {
+        let e = |t: &str| {
+            assert!(t.contains(from), "{what}: `{from}` not in {contact}");
+            t.replacen(from, to, 1)
+        };
+        assert_ne!(
+            fp(&sim_files(Some((contact, &e)))),
+            base,
+            "changing {what} kept the key"
+        );
+    }
+    // A string literal (an error message is part of a stored failure record) and `&&` vs `& &`.
+    let error = "src/dem/error.rs";
+    let e = |t: &str| t.replacen("invalid parameter", "bad parameter", 1);
+    assert_ne!(fp(&sim_files(Some((error, &e)))), base, "a string literal");
+    let a = [(
+        "src/m.rs",
+        "fn f(a: bool, b: bool) -> bool { a && b }".to_string(),
+    )];
+    let b = [(
+        "src/m.rs",
+        "fn f(a: bool, b: bool) -> bool { a & &b }".to_string(),
+    )];
+    assert_ne!(fp(&a), fp(&b), "`&&` and `& &` are different code");
+    // ... while `x=-1` and `x = -1` are the same tokens.
+    let a = [("src/m.rs", "fn f() -> i32 { let x=-1; x }".to_string())];
+    let b = [("src/m.rs", "fn f() -> i32 { let x = -1; x }".to_string())];
+    assert_eq!(fp(&a), fp(&b));
+}
+
+#[test]
+fn a_file_that_does_not_parse_is_hashed_as_text() {
+    let a = [("src/dem/x.rs", "fn f( {".to_string())];
+    let b = [("src/dem/x.rs", "fn f(  {".to_string())];
+    assert_ne!(
+        fp(&a),
+        fp(&b),
+        "an unparsable file falls back to its raw text"
+    );
+    let sp = set(&a);
+    assert_eq!(sp.files["src/dem/x.rs"].items[0].2, "(file does not parse)");
+}
+
+const MOD: &str = "pub mod a;\npub mod b;\npub use a::Law;\n";
+const A: &str = "use serde::Serialize;\n\
+    #[derive(Serialize)]\npub struct Law { pub k: f64 }\n\
+    impl Law {\n    pub fn force(&self, d: f64) -> f64 { self.k * d }\n}\n\
+    pub fn twice(x: f64) -> f64 { 2.0 * x }\n";
+const B: &str = "use super::a::Law;\n\
+    pub fn energy(l: &Law, d: f64) -> f64 { 0.5 * l.force(d) * d }\n";
+
+#[test]
+fn a_verbatim_move_inside_the_set_keeps_the_key() {
+    let before = [
+        ("src/dem/mod.rs", MOD.to_string()),
+        ("src/dem/a.rs", A.to_string()),
+        ("src/dem/b.rs", B.to_string()),
+    ];
+    // `impl Law` and `twice` move to b.rs, `energy` to a.rs; the imports follow the code (b.rs
+    // now needs serde, a.rs no longer does; nobody needs `super::a::Law` any more, a.rs imports
+    // `super::b::twice`).
+    let a2 = "#[derive(serde::Serialize)]\npub struct Law { pub k: f64 }\n\
+        pub fn energy(l: &Law, d: f64) -> f64 { 0.5 * l.force(d) * d }\n\
+        use super::b::twice;\n";
+    let b2 = "use super::a::Law;\nuse serde::Serialize;\n\
+        /// Moved here.\npub fn twice(x: f64) -> f64 { 2.0 * x }\n\
+        impl Law {\n    pub fn force(&self, d: f64) -> f64 { self.k * d }\n}\n";
+    let after = [
+        ("src/dem/mod.rs", MOD.to_string()),
+        ("src/dem/a.rs", a2.to_string()),
+        ("src/dem/b.rs", b2.to_string()),
+    ];
+    // The derive path changed from `Serialize` to `serde::Serialize`: a token change of the struct.
+    assert_ne!(fp(&before), fp(&after));
+    let a3 = a2.replace("#[derive(serde::Serialize)]", "#[derive(Serialize)]")
+        + "use serde::Serialize;\n";
+    let after = [
+        ("src/dem/mod.rs", MOD.to_string()),
+        ("src/dem/a.rs", a3),
+        ("src/dem/b.rs", b2.to_string()),
+    ];
+    assert_eq!(fp(&before), fp(&after), "a verbatim move changed the key");
+    // Splitting a file into a new one (declared in mod.rs: `mod` lines do not count).
+    let c = "use super::a::Law;\npub fn energy(l: &Law, d: f64) -> f64 { 0.5 * l.force(d) * d }\n";
+    let split = [
+        ("src/dem/mod.rs", format!("{MOD}mod c;\n")),
+        ("src/dem/a.rs", A.to_string()),
+        ("src/dem/b.rs", String::new()),
+        ("src/dem/c.rs", c.to_string()),
+    ];
+    assert_eq!(
+        fp(&before),
+        fp(&split),
+        "moving a file's items to a new file"
+    );
+}
+
+#[test]
+fn a_move_that_can_change_a_meaning_is_a_change() {
+    // Two modules define `helper` differently: moving its caller changes which one it calls.
+    let a = "fn helper() -> f64 { 1.0 }\npub fn user() -> f64 { helper() }\n";
+    let b = "fn helper() -> f64 { 2.0 }\n";
+    let a2 = "fn helper() -> f64 { 1.0 }\n";
+    let b2 = "fn helper() -> f64 { 2.0 }\npub fn user() -> f64 { helper() }\n";
+    let set_ab = |a: &str, b: &str| {
+        fp(&[
+            ("src/dem/mod.rs", "mod a;\nmod b;\n".to_string()),
+            ("src/dem/a.rs", a.to_string()),
+            ("src/dem/b.rs", b.to_string()),
+        ])
+    };
+    assert_ne!(set_ab(a, b), set_ab(a2, b2), "a move across a name clash");
+    // `Write` means a different trait in each file.
+    let a = "use std::io::Write;\npub fn put(w: &mut Vec<u8>) { w.write_all(b\"x\").unwrap() }\n";
+    let b = "use std::fmt::Write;\n";
+    let a2 = "use std::io::Write;\n";
+    let b2 = "use std::fmt::Write;\npub fn put(w: &mut Vec<u8>) { w.write_all(b\"x\").unwrap() }\n";
+    assert_ne!(
+        set_ab(a, b),
+        set_ab(a2, b2),
+        "a move across an import clash"
+    );
+    // A set item named like a prelude item: the file decides which one a mention means.
+    let a = "struct Vec;\npub fn v() { let _x = Vec; }\n";
+    let a2 = "struct Vec;\n";
+    let b2 = "pub fn v() { let _x = Vec; }\n";
+    assert_ne!(
+        set_ab(a, ""),
+        set_ab(a2, b2),
+        "a move across prelude shadowing"
+    );
+    // A glob import from outside the set: its file is opaque.
+    let a = "use std::f64::consts::*;\npub fn tau() -> f64 { 2.0 * PI }\n";
+    let a2 = "use std::f64::consts::*;\n";
+    let b2 = "pub fn tau() -> f64 { 2.0 * PI }\n";
+    assert_ne!(
+        set_ab(a, ""),
+        set_ab(a2, b2),
+        "a move out of a glob import's reach"
+    );
+}
+
+#[test]
+fn a_move_out_of_the_set_is_named() {
+    // `twice` leaves the set (src/dem) for src/study/x.rs.
+    let before = [
+        ("src/dem/mod.rs", MOD.to_string()),
+        ("src/dem/a.rs", A.to_string()),
+        ("src/dem/b.rs", B.to_string()),
+    ];
+    let a2 = A.replace("pub fn twice(x: f64) -> f64 { 2.0 * x }\n", "");
+    let after = [
+        ("src/dem/mod.rs", MOD.to_string()),
+        ("src/dem/a.rs", a2),
+        ("src/dem/b.rs", B.to_string()),
+    ];
+    let outside = (
+        "src/study/x.rs",
+        "pub fn twice(x: f64) -> f64 { 2.0 * x }\n".to_string(),
+    );
+    let (sb, sa) = (set(&before), set(&after));
+    assert_ne!(sb.fingerprint, sa.fingerprint);
+    let modules = BTreeSet::new();
+    let out = tokens::tokenize(outside.0, &outside.1, &modules);
+    let sources = vec![(
+        outside.0.to_string(),
+        out.items
+            .iter()
+            .map(|i| format!("{} {}", &i.hash[..12], i.label))
+            .collect::<Vec<_>>(),
+    )];
+    let why =
+        fingerprint::describe_change(Some(&record("SIM", &sb)), &record("SIM", &sa), &sources);
+    assert_eq!(
+        why,
+        "src/dem/a.rs changed since this entry (`fn twice` moved out of the SIM files, to src/study/x.rs)"
+    );
+}
+
+#[test]
+fn the_reason_names_the_changed_file_and_item() {
+    let base = set(&sim_files(None));
+    let e = |t: &str| t.replacen("0.25 *", "0.3 *", 1);
+    let changed = set(&sim_files(Some(("src/dem/contact.rs", &e))));
+    let why =
+        fingerprint::describe_change(Some(&record("SIM", &base)), &record("SIM", &changed), &[]);
+    assert_eq!(
+        why,
+        "src/dem/contact.rs changed since this entry (`impl ContactLaw`)"
+    );
+    // A new file and a removed file of the set.
+    let mut grown = sim_files(None);
+    grown.push(("src/dem/extra.rs", "pub const K: f64 = 1.0;\n".into()));
+    grown.retain(|f| f.0 != "src/dem/error.rs");
+    let why = fingerprint::describe_change(
+        Some(&record("SIM", &base)),
+        &record("SIM", &set(&grown)),
+        &[],
+    );
+    assert!(why.contains("src/dem/extra.rs added (`const K`)"), "{why}");
+    assert!(
+        why.contains("src/dem/error.rs removed (`enum DemError` removed)"),
+        "{why}"
+    );
+    // Entries from before per-file records.
+    assert!(
+        fingerprint::describe_change(None, &record("SIM", &base), &[])
+            .contains("fingerprint scheme changed")
+    );
+    // Only comments changed (the key is the same; a reason is then only asked for when the salt
+    // or the stored format changed): nothing to name.
+    let e = |t: &str| format!("// a comment\n{t}");
+    let why = fingerprint::describe_change(
+        Some(&record("SIM", &base)),
+        &record("SIM", &set(&sim_files(Some(("src/dem/contact.rs", &e))))),
+        &[],
+    );
+    assert!(why.starts_with("no source token differs"), "{why}");
+}
+
+#[test]
+fn old_meta_without_a_code_record_still_parses() {
+    let old = r#"{"stage":"sim","key":"k","spec":{},"granstudy_version":"0.1.0","fingerprint":"f",
+        "host":"h","wall_s":1.0,"threads":1,"created_unix":0,"files":{},"info":null}"#;
+    let m: granstudy::cache::Meta = serde_json::from_str(old).unwrap();
+    assert!(m.code.is_none());
+}
