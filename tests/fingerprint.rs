@@ -433,3 +433,105 @@ fn old_meta_without_a_code_record_still_parses() {
     let m: granstudy::cache::Meta = serde_json::from_str(old).unwrap();
     assert!(m.code.is_none());
 }
+
+/// Rename a cache entry to `new_key` and let `edit` rewrite its `meta.json` (standing in for an
+/// entry computed by other code).
+fn fake_older_entry(entry: &Path, new_key: &str, edit: &dyn Fn(&mut serde_json::Value)) {
+    let stage_dir = entry.parent().unwrap().parent().unwrap();
+    let to = stage_dir.join(&new_key[..2]).join(new_key);
+    std::fs::create_dir_all(to.parent().unwrap()).unwrap();
+    std::fs::rename(entry, &to).unwrap();
+    let mp = to.join("meta.json");
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&mp).unwrap()).unwrap();
+    m["key"] = new_key.into();
+    m["fingerprint"] = "older code".into();
+    edit(&mut m);
+    std::fs::write(&mp, m.to_string()).unwrap();
+}
+
+fn entry_dirs(stage_dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for sh in std::fs::read_dir(stage_dir).unwrap().flatten() {
+        for e in std::fs::read_dir(sh.path()).unwrap().flatten() {
+            if e.path().is_dir() && !e.file_name().to_string_lossy().contains('.') {
+                out.push(e.path());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Replace the hashes of the item labelled `label` in `file` of a meta.json code record.
+fn alter_item(m: &mut serde_json::Value, file: &str, label: &str) {
+    let items = m["code"]["files"][file]["items"].as_array_mut().unwrap();
+    let it = items
+        .iter_mut()
+        .find(|i| i.as_str().unwrap().ends_with(&format!(" {label}")))
+        .unwrap_or_else(|| panic!("no `{label}` in {file}"));
+    *it = format!("000000000000 000000000000 {label}").into();
+}
+
+#[test]
+fn plan_and_run_name_the_changed_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let manifest = read("studies/smoke.toml").replace("[22.0, 24.0]", "[22.0]");
+    std::fs::write(dir.path().join("study.toml"), manifest).unwrap();
+    let gs = |args: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_granstudy"))
+            .current_dir(dir.path())
+            .args(args)
+            .env_remove("GRANSTUDY_FINGERPRINT_SALT")
+            .output()
+            .unwrap();
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(o.status.success(), "granstudy {args:?}:\n{text}");
+        text
+    };
+    gs(&["run", "study.toml", "--no-report", "--plain"]);
+    let sims = entry_dirs(&dir.path().join("cache/sim"));
+    assert_eq!(sims.len(), 1);
+    // The entry records the code that made it: the SIM set (a fixed transient), file by file.
+    let meta: granstudy::cache::Meta =
+        serde_json::from_str(&std::fs::read_to_string(sims[0].join("meta.json")).unwrap()).unwrap();
+    assert_eq!(meta.code.as_ref(), Some(&fingerprint::record("SIM")));
+    // An entry of the same parameters made by code whose `impl ContactLaw` differed.
+    fake_older_entry(&sims[0], &"ab".repeat(32), &|m| {
+        alter_item(m, "src/dem/contact.rs", "impl ContactLaw")
+    });
+    let plan = gs(&["plan", "study.toml"]);
+    let why = "must run: engine fingerprint changed: src/dem/contact.rs changed since this entry (`impl ContactLaw`)";
+    assert!(plan.contains(why), "{plan}");
+    let run = gs(&["run", "study.toml", "--no-report", "--plain"]);
+    assert!(run.contains(why), "{run}");
+    // A profile of the (now cached) simulation made by other measurement code.
+    let profs = entry_dirs(&dir.path().join("cache/profile"));
+    assert_eq!(profs.len(), 1, "{profs:?}");
+    fake_older_entry(&profs[0], &"cd".repeat(32), &|m| {
+        alter_item(m, "src/measure/profile.rs", "fn compute_profiles")
+    });
+    let plan = gs(&["plan", "study.toml"]);
+    assert!(
+        plan.contains("profile stage only: measurement code changed: src/measure/profile.rs changed since this entry (`fn compute_profiles`)"),
+        "{plan}"
+    );
+    // The newest entry of the same parameters is one from before per-file records.
+    let sims = entry_dirs(&dir.path().join("cache/sim"));
+    let current = sims.iter().find(|p| !p.ends_with("ab".repeat(32))).unwrap();
+    fake_older_entry(current, &"ef".repeat(32), &|m| {
+        m.as_object_mut().unwrap().remove("code");
+        m["created_unix"] = u64::MAX.into();
+    });
+    let plan = gs(&["plan", "study.toml"]);
+    assert!(
+        plan.contains(
+            "must run: engine fingerprint changed: the entry predates per-file code records"
+        ),
+        "{plan}"
+    );
+}
