@@ -1011,28 +1011,42 @@ fn why_missing(spec: &RunSpec, idx: &CacheIndex) -> String {
             cache::fingerprint::changes_since(m.code.as_ref(), cache::sim_code_set(spec))
         );
     }
+    // Nearest cached spec by the number of differing simulation leaves: among entries of this
+    // code first; else among entries of other code (the code may have changed a parameter it
+    // derives, such as γ_n from the restitution).
     let mine = spec.leaves();
-    let mut best: Option<(usize, Vec<String>)> = None;
-    for (s, m) in &idx.sims {
-        if m.fingerprint != fp {
-            continue;
+    let nearest = |same_code: bool| -> Option<(Vec<String>, &Meta)> {
+        let mut best: Option<(Vec<String>, &Meta)> = None;
+        for (s, m) in &idx.sims {
+            if (m.fingerprint == fp) != same_code {
+                continue;
+            }
+            let diffs: Vec<String> = mine
+                .iter()
+                .zip(&s.leaves())
+                .filter(|(a, b)| a.0 == b.0 && sim_relevant(&a.0) && a.1 != b.1)
+                .map(|(a, b)| format!("{}: {} → {}", a.0, b.1, a.1))
+                .collect();
+            let better = best.as_ref().is_none_or(|(d, bm)| {
+                diffs.len() < d.len()
+                    || (diffs.len() == d.len() && m.created_unix > bm.created_unix)
+            });
+            if better {
+                best = Some((diffs, m));
+            }
         }
-        let theirs = s.leaves();
-        let diffs: Vec<String> = mine
-            .iter()
-            .zip(&theirs)
-            .filter(|(a, b)| a.0 == b.0 && sim_relevant(&a.0) && a.1 != b.1)
-            .map(|(a, b)| format!("{}: {} → {}", a.0, b.1, a.1))
-            .collect();
-        if best.as_ref().is_none_or(|(n, _)| diffs.len() < *n) {
-            best = Some((diffs.len(), diffs));
-        }
+        best
+    };
+    if let Some((d, _)) = nearest(true).filter(|(d, _)| !d.is_empty() && d.len() <= 3) {
+        return format!("changed parameter vs nearest cached run: {}", d.join(", "));
     }
-    match best {
-        Some((n, d)) if n > 0 && n <= 3 => {
-            format!("changed parameter vs nearest cached run: {}", d.join(", "))
-        }
-        _ => "new point".into(),
+    match nearest(false).filter(|(d, _)| !d.is_empty() && d.len() <= 3) {
+        Some((d, m)) => format!(
+            "{CODE_CHANGED}: {}; and vs that entry: {}",
+            cache::fingerprint::changes_since(m.code.as_ref(), cache::sim_code_set(spec)),
+            d.join(", ")
+        ),
+        None => "new point".into(),
     }
 }
 
