@@ -1,5 +1,5 @@
 //! Contact law L2 of Silbert et al., PRE 64, 051302 (2001): linear spring-dashpot normal force,
-//! tangential spring with history capped by Coulomb friction (PHYSICS.md).
+//! tangential spring with history capped by Coulomb friction (`docs/physics.md`).
 //!
 //! Sign convention of the contact-point velocity (used by the engine's force loop and by
 //! `Simulation::frame`). The unit normal n points from j to i, t = ẑ × n = (−n_y, n_x), and a
@@ -10,8 +10,8 @@
 //!   v_c = v_i − v_j − (R_i ω_i + R_j ω_j) t,   v_t = v_c · t = (v_i − v_j)·t − (R_i ω_i + R_j ω_j),
 //!
 //! which is Silbert et al.'s v_ij − (ω_i R_i + ω_j R_j) × n_ij with n_ij = (r_i − r_j)/|r_i − r_j|.
-//! PHYSICS.md writes "+ (R_i ω_i + R_j ω_j) × n"; with n from j to i that sign is right only if
-//! the product is read as n × (Rω) (= −(Rω) ẑ × n), i.e. it is the same vector as above. The
+//! Written as "+ (R_i ω_i + R_j ω_j) × n" (a common form), with n from j to i the sign is right
+//! only if the product is read as n × (Rω) (= −(Rω) ẑ × n), i.e. it is the same vector. The
 //! tests pin the sign: `oblique_sliding_follows_coulomb_impulse` checks the spin a sliding
 //! impact produces and angular momentum about the contact point, and
 //! `oblique_sticking_reverses_slip` that a spin-only slip reverses. The tangential force

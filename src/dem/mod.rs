@@ -4,17 +4,37 @@
 //! [`ContactLaw`], [`Particles`] and [`Controls`], advance a [`Simulation`] and look at it through
 //! [`Frame`]s (which cannot change the trajectory) and [`SeriesSample`]s.
 //!
-//! Units: σ = m = g = 1, τ = √(σ/g) (PHYSICS.md).
+//! Units: σ = m = g = 1, τ = √(σ/g). The model, its parameters and the sign conventions are
+//! described in `docs/physics.md`; the layering in `docs/architecture.md`.
+//!
+//! Files, one concern each (the split follows LAMMPS: pair style, fix, neighbor, restart):
+//! - [`contact`]: the contact law's parameters and its closed-form collision relations;
+//! - `simulation`: the [`Simulation`] state, its validation and construction;
+//! - `force`: the force loop (normal spring-dashpot, tangential history with Coulomb cap);
+//! - `integrate`: the velocity-Verlet step and its safety checks;
+//! - `drift`: the kick–drift pass over all disks, plain and AVX2 (chosen at run time);
+//! - [`neighbor`]: the cell and Verlet lists; `rebuild`: when to rebuild them, and the cell re-sort;
+//! - `observe`: read-only views ([`Frame`], [`ContactView`], [`SeriesSample`]);
+//! - `restart`: the [`Checkpoint`] format (save and bit-identical restore);
+//! - [`scene`]: geometry, start states and the rough bases; [`error`]: what can stop a run.
 
 pub mod contact;
-pub mod engine;
+mod drift;
 pub mod error;
+mod force;
+mod integrate;
 pub mod neighbor;
+mod observe;
+mod rebuild;
+mod restart;
 pub mod scene;
+mod simulation;
 
 pub use contact::ContactLaw;
-pub use engine::{Checkpoint, ContactView, Frame, SeriesSample, Simulation};
 pub use error::DemError;
+pub use observe::{ContactView, Frame, SeriesSample};
+pub use restart::Checkpoint;
 pub use scene::{
     build_chute, BaseKind, ChuteSpec, Controls, FixedDisk, Particles, Scene, SplitMix64, StartState,
 };
+pub use simulation::Simulation;

@@ -5,9 +5,9 @@
 //! partners are `pj[start[r]..start[r+1]]`, with the tangential history `hist` inline. Pairs with
 //! the fixed base disks are a separate flat list (`bi`, `bk`, `bhist`).
 //!
-//! A pair is listed when its gap is below `skin`; the list stays valid while no disk has moved by
-//! more than skin/2 since the build (the engine tracks a bound on that). Rebuilds are
-//! allocation-free once the buffers have grown: a counting sort bins the disks into cells.
+//! A pair is listed when its gap is below `skin`; the list stays valid while no unlisted pair can
+//! have come into contact, which `rebuild.rs` tests with a rigorous bound after every step. Rebuilds
+//! are allocation-free once the buffers have grown: a counting sort bins the disks into cells.
 //!
 //! History is a scalar ξ: the tangential spring elongation along t = ẑ × n. It is invariant under
 //! swapping i and j (both u_t and t change sign), so it is keyed by the unordered id pair

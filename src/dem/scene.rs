@@ -1,6 +1,6 @@
 //! Scene description: the periodic strip, its rough base, the disks and the run controls.
 //!
-//! SKELETON: types are the contract (fields may be added); bodies are the engine owner's.
+//! The geometry and the bases BC1/BC2 are described in `docs/physics.md`.
 use serde::{Deserialize, Serialize};
 
 /// A disk that never moves (base roughness).
@@ -62,7 +62,7 @@ pub enum StartState {
     /// Disordered loose packing (random positions, no lattice) with small random velocities.
     Random,
     /// Disordered packing with a Bagnold velocity profile u(y) = amplitude·[H^{3/2} − (H − y)^{3/2}]/H^{3/2}
-    /// superposed, to shorten the transient (issue 5/6).
+    /// superposed, to shorten the transient to steady flow.
     Bagnold { amplitude: f64 },
 }
 
@@ -88,7 +88,8 @@ pub struct Controls {
     pub dt: f64,
     /// Verlet-list skin [σ].
     pub skin: f64,
-    /// Refuse dt with fewer steps per collision than this (PHYSICS.md: 20).
+    /// Refuse dt with fewer steps per collision than this (default 20; the shortest contact time
+    /// is computed in `Simulation::new`).
     pub min_steps_per_collision: f64,
     /// Stop when an overlap exceeds this fraction of the pair's mean diameter.
     pub max_overlap: f64,
@@ -162,7 +163,7 @@ impl BaseKind {
 /// (sin θ, −cos θ), and N = round(H·L) flowing disks in a disordered, seeded start state.
 ///
 /// Start state: disks (diameters uniform in [1 − p, 1 + p]σ, m = d², I = m d²/10) are placed by
-/// random sequential addition (no overlaps, no lattice, PHYSICS.md "Hazards") at area fraction
+/// random sequential addition (no overlaps, and no lattice that could seed crystallisation) at area fraction
 /// 0.45 in a box starting just above the base; ids are then sorted by height (memory locality
 /// of the force loop). Velocities are uniform in ±0.1 σ/τ, spins zero. `Bagnold{amplitude}` adds
 /// v_x = A·[H^{3/2} − (H − y′)^{3/2}]/H^{3/2}, where y′ ∈ [0, H] is the height the disk will have

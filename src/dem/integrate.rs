@@ -1,0 +1,197 @@
+//! Time integration: velocity Verlet for translation and rotation, with the safety checks of
+//! every step.
+//!
+//! Integrator (LAMMPS fix nve/sphere): v += ½dt F/m, x += dt v, ω += ½dt T/I; forces at the new
+//! positions with these half-step velocities; v += ½dt F/m, ω += ½dt T/I. It is run in its
+//! leapfrog form (one kick of dt per step on the half-step velocities, see `run`), which gives
+//! the same trajectory with one pass over the disks.
+use super::drift::{DriftArgs, RefState};
+use super::{DemError, Simulation};
+
+impl Simulation {
+    /// Advance `n` steps, checking safety.
+    ///
+    /// On error the state is left at the failing step (for inspection: it is the state that
+    /// violated the check) and every later call returns the same error; the run cannot continue.
+    pub fn step(&mut self, n: u64) -> Result<(), DemError> {
+        if let Some(e) = &self.error {
+            return Err(e.clone());
+        }
+        let r = match (self.mono, self.fric) {
+            (true, true) => self.run::<true, true>(n),
+            (true, false) => self.run::<true, false>(n),
+            (false, true) => self.run::<false, true>(n),
+            (false, false) => self.run::<false, false>(n),
+        };
+        if let Err(e) = &r {
+            self.error = Some(e.clone());
+        }
+        r
+    }
+
+    fn run<const M: bool, const F: bool>(&mut self, n: u64) -> Result<(), DemError> {
+        let dt = self.controls.dt;
+        let l = self.scene.length;
+        let floor = self.scene.floor.unwrap_or(f64::NEG_INFINITY);
+        let np = self.p.len();
+        let mut result = Ok(());
+        for _ in 0..n {
+            // Kick and drift in one pass (leapfrog form of velocity Verlet): the internal
+            // velocities u are v_{k−1/2}, so u += (dt/m) F_k gives v_{k+1/2} in one step; the very
+            // first step uses ½dt (u_0 = v_0). The full-step velocities v_k = u + (½dt/m) F_k are
+            // computed for observers only (`sync_external`), never fed back, so observation
+            // cannot change the trajectory. `bad` collects non-finite values and disks below
+            // the floor without a branch per disk (a NaN/inf force or velocity makes x or y
+            // non-finite in this same pass).
+            let first = self.steps == 0;
+            let d = DriftArgs {
+                dt,
+                l,
+                floor,
+                c_mono: if first { self.hdt_im[0] } else { self.dt_im[0] },
+                tau: (self.since_rebuild + 1) as f64 * dt,
+            };
+            let fac_m = if first {
+                &self.hdt_im[..np]
+            } else {
+                &self.dt_im[..np]
+            };
+            let (emax2, mut bad) = {
+                let rf = RefState {
+                    x0: &self.x0,
+                    y0: &self.y0,
+                    u: &self.u0,
+                };
+                let p = &mut self.p;
+                let (x, y, vx, vy, fx, fy) = (
+                    &mut p.x[..np],
+                    &mut p.y[..np],
+                    &mut self.vxh[..np],
+                    &mut self.vyh[..np],
+                    &mut self.fx[..np],
+                    &mut self.fy[..np],
+                );
+                let (gx, gy) = (&self.gxm[..np], &self.gym[..np]);
+                self.drift_path
+                    .run::<M>(&d, x, y, vx, vy, fx, fy, fac_m, gx, gy, &rf)
+            };
+            if F {
+                let fac_i = if first {
+                    &self.hdt_ii[..np]
+                } else {
+                    &self.dt_ii[..np]
+                };
+                for ((w, tq), &c) in self.wh[..np].iter_mut().zip(&mut self.tq[..np]).zip(fac_i) {
+                    let u = *w + *tq * c;
+                    *w = u;
+                    *tq = 0.0;
+                    bad |= !u.is_finite();
+                }
+            }
+            if bad {
+                result = Err(self.position_error());
+                break;
+            }
+            self.since_rebuild += 1;
+            let natural = self.needs_rebuild(emax2.sqrt(), self.since_rebuild as f64 * dt);
+            if natural || (self.rebuild_every > 0 && self.since_rebuild >= self.rebuild_every) {
+                self.rebuild::<F>(!natural);
+            }
+            let over = self.forces::<M, F>(self.steps + 1);
+            self.steps += 1;
+            if over {
+                result = Err(self.overlap_error(self.steps as f64 * dt, self.steps));
+                break;
+            }
+        }
+        self.sync_external();
+        result
+    }
+
+    /// Full-step velocities and spins for observers: v_k = u + (½dt/m) F_k (u_0 = v_0 at step 0).
+    pub(super) fn sync_external(&mut self) {
+        let np = self.p.len();
+        if self.steps == 0 {
+            self.p.vx.copy_from_slice(&self.vxh);
+            self.p.vy.copy_from_slice(&self.vyh);
+            self.p.omega.copy_from_slice(&self.wh);
+        } else {
+            for i in 0..np {
+                self.p.vx[i] = self.vxh[i] + self.fx[i] * self.hdt_im[i];
+                self.p.vy[i] = self.vyh[i] + self.fy[i] * self.hdt_im[i];
+            }
+            if self.fric {
+                for i in 0..np {
+                    self.p.omega[i] = self.wh[i] + self.tq[i] * self.hdt_ii[i];
+                }
+            }
+        }
+        // Scatter into id order for observers.
+        let e = &mut self.ext;
+        if e.len() != np {
+            *e = self.p.clone();
+        }
+        for k in 0..np {
+            let id = self.perm[k] as usize;
+            e.x[id] = self.p.x[k];
+            e.y[id] = self.p.y[k];
+            e.vx[id] = self.p.vx[k];
+            e.vy[id] = self.p.vy[k];
+            e.omega[id] = self.p.omega[k];
+            e.radius[id] = self.p.radius[k];
+            e.mass[id] = self.p.mass[k];
+            e.inertia[id] = self.p.inertia[k];
+        }
+    }
+
+    fn position_error(&self) -> DemError {
+        let (t, step) = ((self.steps + 1) as f64 * self.controls.dt, self.steps + 1);
+        let floor = self.scene.floor.unwrap_or(f64::NEG_INFINITY);
+        for i in 0..self.p.len() {
+            for (q, v) in [
+                ("x velocity", self.vxh[i]),
+                ("y velocity", self.vyh[i]),
+                ("spin", self.wh[i]),
+            ] {
+                if !v.is_finite() {
+                    return DemError::NonFinite {
+                        t,
+                        step,
+                        particle: self.perm[i] as usize,
+                        quantity: q,
+                    };
+                }
+            }
+            if !self.p.x[i].is_finite() {
+                return DemError::NonFinite {
+                    t,
+                    step,
+                    particle: self.perm[i] as usize,
+                    quantity: "x position",
+                };
+            }
+            if !self.p.y[i].is_finite() {
+                return DemError::NonFinite {
+                    t,
+                    step,
+                    particle: self.perm[i] as usize,
+                    quantity: "y position",
+                };
+            }
+            if self.p.y[i] < floor {
+                return DemError::ThroughBase {
+                    t,
+                    step,
+                    particle: self.perm[i] as usize,
+                    y: self.p.y[i],
+                };
+            }
+        }
+        DemError::NonFinite {
+            t,
+            step,
+            particle: 0,
+            quantity: "position (sum overflowed)",
+        }
+    }
+}
