@@ -54,3 +54,12 @@ pub enum DemError {
     #[error("checkpoint does not match: {0}")]
     Checkpoint(String),
 }
+
+/// The error for a parameter outside its range (`name` as the caller knows it).
+pub(super) fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> DemError {
+    DemError::InvalidParameter {
+        name,
+        value,
+        reason: reason.into(),
+    }
+}

@@ -1,6 +1,7 @@
 //! Scene description: the periodic strip, its rough base, the disks and the run controls.
 //!
 //! The geometry and the bases BC1/BC2 are described in `docs/physics.md`.
+use super::error::invalid;
 use serde::{Deserialize, Serialize};
 
 /// A disk that never moves (base roughness).
@@ -129,14 +130,6 @@ impl SplitMix64 {
     /// Uniform in [a, b).
     pub fn range(&mut self, a: f64, b: f64) -> f64 {
         a + (b - a) * self.uniform()
-    }
-}
-
-fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> crate::dem::DemError {
-    crate::dem::DemError::InvalidParameter {
-        name,
-        value,
-        reason: reason.into(),
     }
 }
 

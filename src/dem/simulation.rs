@@ -1,6 +1,7 @@
 //! The engine state and its construction: parameter validation, the steps-per-collision guard,
 //! the first list build and force evaluation, and the read-only accessors.
 use super::drift::DriftPath;
+use super::error::invalid;
 use super::force::Kernel;
 use super::neighbor::NeighborList;
 use super::observe::ContactView;
@@ -80,14 +81,6 @@ pub struct Simulation {
     pub(super) bslip_at: Vec<u64>,
 }
 
-fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> DemError {
-    DemError::InvalidParameter {
-        name,
-        value,
-        reason: reason.into(),
-    }
-}
-
 fn check_finite_pos(name: &'static str, v: f64, positive: bool) -> Result<(), DemError> {
     if !v.is_finite() || (positive && v <= 0.0) || v < 0.0 {
         return Err(invalid(
@@ -99,6 +92,167 @@ fn check_finite_pos(name: &'static str, v: f64, positive: bool) -> Result<(), De
                 "must be finite and ≥ 0"
             },
         ));
+    }
+    Ok(())
+}
+
+/// Finite, in-range geometry, contact law and controls (the ranges are listed at [`Simulation::new`]).
+fn check_setup(scene: &Scene, law: &ContactLaw, controls: &Controls) -> Result<(), DemError> {
+    check_finite_pos("length", scene.length, true)?;
+    for g in scene.gravity {
+        if !g.is_finite() {
+            return Err(invalid("gravity", g, "must be finite"));
+        }
+    }
+    for b in &scene.base {
+        if !(b.x.is_finite() && b.y.is_finite()) {
+            return Err(invalid(
+                "base.x/y",
+                if b.x.is_finite() { b.y } else { b.x },
+                "base disk position must be finite",
+            ));
+        }
+        check_finite_pos("base.radius", b.radius, true)?;
+    }
+    if let Some(f) = scene.floor {
+        if f.is_nan() {
+            return Err(invalid("floor", f, "must not be NaN"));
+        }
+    }
+    check_finite_pos("kn", law.kn, true)?;
+    check_finite_pos("kt", law.kt, false)?;
+    check_finite_pos("gamma_n", law.gamma_n, false)?;
+    check_finite_pos("gamma_t", law.gamma_t, false)?;
+    check_finite_pos("mu", law.mu, false)?;
+    check_finite_pos("dt", controls.dt, true)?;
+    check_finite_pos("skin", controls.skin, true)?;
+    check_finite_pos(
+        "min_steps_per_collision",
+        controls.min_steps_per_collision,
+        true,
+    )?;
+    if !(controls.max_overlap > 0.0 && controls.max_overlap < 1.0) {
+        return Err(invalid(
+            "max_overlap",
+            controls.max_overlap,
+            "must be in (0, 1)",
+        ));
+    }
+    Ok(())
+}
+
+/// The flowing disks: at least one, arrays of equal length, a finite state, and positive radius,
+/// mass and inertia. Wraps x into [0, L).
+fn check_particles(p: &mut Particles, l: f64) -> Result<(), DemError> {
+    let n = p.len();
+    if n == 0 {
+        return Err(invalid(
+            "particles",
+            0.0,
+            "at least one flowing disk is needed",
+        ));
+    }
+    if n >= u32::MAX as usize / 2 {
+        return Err(invalid("particles", n as f64, "too many disks"));
+    }
+    let lens = [
+        p.y.len(),
+        p.vx.len(),
+        p.vy.len(),
+        p.omega.len(),
+        p.radius.len(),
+        p.mass.len(),
+        p.inertia.len(),
+    ];
+    if lens.iter().any(|&k| k != n) {
+        return Err(invalid(
+            "particles",
+            n as f64,
+            format!("arrays have different lengths {lens:?} (x has {n})"),
+        ));
+    }
+    for i in 0..n {
+        for (name, v) in [
+            ("x", p.x[i]),
+            ("y", p.y[i]),
+            ("vx", p.vx[i]),
+            ("vy", p.vy[i]),
+            ("omega", p.omega[i]),
+        ] {
+            if !v.is_finite() {
+                return Err(invalid(name, v, format!("particle {i}: must be finite")));
+            }
+        }
+        for (name, v) in [
+            ("radius", p.radius[i]),
+            ("mass", p.mass[i]),
+            ("inertia", p.inertia[i]),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(
+                    name,
+                    v,
+                    format!("particle {i}: must be finite and > 0"),
+                ));
+            }
+        }
+        p.x[i] = p.x[i].rem_euclid(l);
+        if p.x[i] >= l {
+            p.x[i] = 0.0;
+        }
+    }
+    Ok(())
+}
+
+/// No overdamped pair, and the shortest contact time (normal; tangential with rotation when
+/// `fric`) resolved by at least `min_steps_per_collision` steps (formulas at [`Simulation::new`]).
+fn check_resolution(
+    scene: &Scene,
+    law: &ContactLaw,
+    p: &Particles,
+    controls: &Controls,
+    fric: bool,
+) -> Result<(), DemError> {
+    let n = p.len();
+    // Shortest contact time over all pair kinds.
+    let mut ms: Vec<f64> = p.mass.clone();
+    ms.sort_by(f64::total_cmp);
+    let mut meff_min = f64::INFINITY;
+    if n >= 2 {
+        meff_min = ms[0] * ms[1] / (ms[0] + ms[1]);
+    }
+    if !scene.base.is_empty() {
+        meff_min = meff_min.min(ms[0]);
+    }
+    if meff_min.is_finite() {
+        let w2 = law.kn / meff_min;
+        if law.gamma_n * law.gamma_n >= 4.0 * w2 {
+            return Err(invalid(
+                "gamma_n",
+                law.gamma_n,
+                format!("overdamped contact: γ_n must be < 2√(k_n/m_eff) = {:.6e} for the lightest pair", 2.0 * w2.sqrt()),
+            ));
+        }
+        let mut t_c = law.collision_time(meff_min);
+        if fric && law.kt > 0.0 {
+            let s = (0..n)
+                .map(|i| 1.0 / p.mass[i] + p.radius[i].powi(2) / p.inertia[i])
+                .fold(0.0, f64::max);
+            let s_pair = if n >= 2 { 2.0 * s } else { 0.0 };
+            let s_base = if scene.base.is_empty() { 0.0 } else { s };
+            let t_t = std::f64::consts::PI / (law.kt * s_pair.max(s_base)).sqrt();
+            t_c = t_c.min(t_t);
+        }
+        let steps = t_c / controls.dt;
+        if steps < controls.min_steps_per_collision {
+            return Err(DemError::UnresolvedCollision {
+                dt: controls.dt,
+                t_c,
+                steps,
+                min_steps: controls.min_steps_per_collision,
+                dt_max: t_c / controls.min_steps_per_collision,
+            });
+        }
     }
     Ok(())
 }
@@ -138,104 +292,10 @@ impl Simulation {
         p: &mut Particles,
         controls: Controls,
     ) -> Result<Self, DemError> {
-        check_finite_pos("length", scene.length, true)?;
-        for g in scene.gravity {
-            if !g.is_finite() {
-                return Err(invalid("gravity", g, "must be finite"));
-            }
-        }
-        for b in &scene.base {
-            if !(b.x.is_finite() && b.y.is_finite()) {
-                return Err(invalid(
-                    "base.x/y",
-                    if b.x.is_finite() { b.y } else { b.x },
-                    "base disk position must be finite",
-                ));
-            }
-            check_finite_pos("base.radius", b.radius, true)?;
-        }
-        if let Some(f) = scene.floor {
-            if f.is_nan() {
-                return Err(invalid("floor", f, "must not be NaN"));
-            }
-        }
-        check_finite_pos("kn", law.kn, true)?;
-        check_finite_pos("kt", law.kt, false)?;
-        check_finite_pos("gamma_n", law.gamma_n, false)?;
-        check_finite_pos("gamma_t", law.gamma_t, false)?;
-        check_finite_pos("mu", law.mu, false)?;
-        check_finite_pos("dt", controls.dt, true)?;
-        check_finite_pos("skin", controls.skin, true)?;
-        check_finite_pos(
-            "min_steps_per_collision",
-            controls.min_steps_per_collision,
-            true,
-        )?;
-        if !(controls.max_overlap > 0.0 && controls.max_overlap < 1.0) {
-            return Err(invalid(
-                "max_overlap",
-                controls.max_overlap,
-                "must be in (0, 1)",
-            ));
-        }
-        let n = p.len();
-        if n == 0 {
-            return Err(invalid(
-                "particles",
-                0.0,
-                "at least one flowing disk is needed",
-            ));
-        }
-        if n >= u32::MAX as usize / 2 {
-            return Err(invalid("particles", n as f64, "too many disks"));
-        }
-        let lens = [
-            p.y.len(),
-            p.vx.len(),
-            p.vy.len(),
-            p.omega.len(),
-            p.radius.len(),
-            p.mass.len(),
-            p.inertia.len(),
-        ];
-        if lens.iter().any(|&k| k != n) {
-            return Err(invalid(
-                "particles",
-                n as f64,
-                format!("arrays have different lengths {lens:?} (x has {n})"),
-            ));
-        }
+        check_setup(&scene, &law, &controls)?;
         let l = scene.length;
-        for i in 0..n {
-            for (name, v) in [
-                ("x", p.x[i]),
-                ("y", p.y[i]),
-                ("vx", p.vx[i]),
-                ("vy", p.vy[i]),
-                ("omega", p.omega[i]),
-            ] {
-                if !v.is_finite() {
-                    return Err(invalid(name, v, format!("particle {i}: must be finite")));
-                }
-            }
-            for (name, v) in [
-                ("radius", p.radius[i]),
-                ("mass", p.mass[i]),
-                ("inertia", p.inertia[i]),
-            ] {
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(invalid(
-                        name,
-                        v,
-                        format!("particle {i}: must be finite and > 0"),
-                    ));
-                }
-            }
-            p.x[i] = p.x[i].rem_euclid(l);
-            if p.x[i] >= l {
-                p.x[i] = 0.0;
-            }
-        }
+        check_particles(p, l)?;
+        let n = p.len();
         let rmax = p.radius.iter().cloned().fold(0.0, f64::max);
         let rbmax = scene.base.iter().map(|b| b.radius).fold(0.0, f64::max);
         let cell = NeighborList::cell_size(rmax, controls.skin);
@@ -250,47 +310,8 @@ impl Simulation {
                 ),
             ));
         }
-        // Shortest contact time over all pair kinds.
-        let mut ms: Vec<f64> = p.mass.clone();
-        ms.sort_by(f64::total_cmp);
-        let mut meff_min = f64::INFINITY;
-        if n >= 2 {
-            meff_min = ms[0] * ms[1] / (ms[0] + ms[1]);
-        }
-        if !scene.base.is_empty() {
-            meff_min = meff_min.min(ms[0]);
-        }
         let fric = law.mu > 0.0 && (law.kt > 0.0 || law.gamma_t > 0.0);
-        if meff_min.is_finite() {
-            let w2 = law.kn / meff_min;
-            if law.gamma_n * law.gamma_n >= 4.0 * w2 {
-                return Err(invalid(
-                    "gamma_n",
-                    law.gamma_n,
-                    format!("overdamped contact: γ_n must be < 2√(k_n/m_eff) = {:.6e} for the lightest pair", 2.0 * w2.sqrt()),
-                ));
-            }
-            let mut t_c = law.collision_time(meff_min);
-            if fric && law.kt > 0.0 {
-                let s = (0..n)
-                    .map(|i| 1.0 / p.mass[i] + p.radius[i].powi(2) / p.inertia[i])
-                    .fold(0.0, f64::max);
-                let s_pair = if n >= 2 { 2.0 * s } else { 0.0 };
-                let s_base = if scene.base.is_empty() { 0.0 } else { s };
-                let t_t = std::f64::consts::PI / (law.kt * s_pair.max(s_base)).sqrt();
-                t_c = t_c.min(t_t);
-            }
-            let steps = t_c / controls.dt;
-            if steps < controls.min_steps_per_collision {
-                return Err(DemError::UnresolvedCollision {
-                    dt: controls.dt,
-                    t_c,
-                    steps,
-                    min_steps: controls.min_steps_per_collision,
-                    dt_max: t_c / controls.min_steps_per_collision,
-                });
-            }
-        }
+        check_resolution(&scene, &law, p, &controls, fric)?;
         let mono =
             p.radius.iter().all(|&r| r == p.radius[0]) && p.mass.iter().all(|&m| m == p.mass[0]);
         let kern = Kernel {
