@@ -3,7 +3,8 @@
 //!
 //! Normal: F_n = k_n δ − m_eff γ_n v_n along n (from j to i), δ = r_i + r_j − |x_i − x_j|.
 //! Tangential: a spring on the accumulated slip ξ with a dashpot, capped by Coulomb friction
-//! (`tangential`). Torques −R F_t on both disks. Sign conventions: [`super::contact`].
+//! (`tangential`). Torques −R F_t on both disks. Sign conventions: [`super::contact`]; the law,
+//! its parameters and the restitution relation: `docs/physics.md`.
 use super::{DemError, Simulation};
 
 /// Constants of the force kernel for one run.
