@@ -256,6 +256,10 @@ fn near_stop_angle_regime_is_definite_and_reported() {
         ..SynthOptions::default()
     });
     let (_, regime, t, ke) = answers.swap_remove(0);
+    // One steadiness story: the run's summary carries the measurement's verdict on the same window.
+    st.runs[0].summary.steady = granstudy::report::regime::window_verdict(&t, &ke)
+        .expect("verdict")
+        .0;
     let mut tb = granstudy::table::Table::new();
     tb.push_f64("t", t).unwrap();
     tb.push_f64("ke", ke).unwrap();

@@ -9,35 +9,139 @@ pub fn mean(x: &[f64]) -> f64 {
     x.iter().sum::<f64>() / x.len() as f64
 }
 
+/// Blocks (or jackknife groups) are at least this many integrated autocorrelation times long.
+///
+/// Why 5: for blocks of b samples the variance of the block means underestimates the variance of
+/// the mean by the fraction ≈ 2 Σ_k min(k, b) ρ_k / (2 τ_int b) — for an exponential decay
+/// about τ_int/b (Flyvbjerg & Petersen, J. Chem. Phys. 91, 461 (1989)). At b = 2 τ_int (the old
+/// rule) that is ≈ 50 % of the variance; at 5 τ_int ≈ 20 %, which [`Autocorr::block_efficiency`]
+/// then removes using the measured ρ_k. Longer blocks would leave too few of them in a run.
+pub const BLOCK_TAUS: f64 = 5.0;
+
+/// Normalised autocorrelation of an evenly sampled series up to Sokal's automatic window.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Autocorr {
+    /// τ_int = ½ + Σ_{k=1}^{M} ρ_k, in sampling intervals.
+    pub tau_int: f64,
+    /// ρ_1 … ρ_M (ρ_0 = 1 is implied).
+    pub rho: Vec<f64>,
+    /// Sample variance c_0 of the series.
+    pub var: f64,
+}
+
+impl Autocorr {
+    /// Sokal's automatic windowing (A. D. Sokal, "Monte Carlo methods in statistical mechanics",
+    /// Cargèse lectures 1996, §3): the sum of ρ_k stops at the smallest M ≥ c·τ_int(M), c = 5, which
+    /// balances the bias of the truncated tail (≈ e^{−c} for an exponential decay) against the
+    /// variance of the summed noise (∝ M/n). `None` for fewer than 8 samples or a constant series.
+    pub fn measure(x: &[f64]) -> Option<Autocorr> {
+        let n = x.len();
+        if n < 8 {
+            return None;
+        }
+        let m = mean(x);
+        let d: Vec<f64> = x.iter().map(|v| v - m).collect();
+        let c0: f64 = d.iter().map(|v| v * v).sum::<f64>() / n as f64;
+        if c0.is_nan() || c0 <= 0.0 || !c0.is_finite() {
+            return None;
+        }
+        let mut tau = 0.5;
+        let mut rho = Vec::new();
+        for k in 1..n / 2 {
+            let ck: f64 = d[..n - k]
+                .iter()
+                .zip(&d[k..])
+                .map(|(a, b)| a * b)
+                .sum::<f64>()
+                / n as f64;
+            rho.push(ck / c0);
+            tau += ck / c0;
+            if (k as f64) >= 5.0 * tau {
+                break;
+            }
+        }
+        Some(Autocorr {
+            tau_int: tau.max(0.5),
+            rho,
+            var: c0,
+        })
+    }
+
+    /// Expected b·Var(block mean)/(2 τ_int c_0) for blocks of `b` samples: the fraction of the
+    /// true variance of the mean that block means of that length see,
+    /// [1 + 2 Σ_{k<b} (1 − k/b) ρ_k] / (2 τ_int) (exact for a stationary series; the sum runs over
+    /// the measured window). Clamped to [0.5, 1]: a block shorter than ~τ_int is not rescued by
+    /// a correction that large, and noise in ρ_k must not inflate the error.
+    pub fn block_efficiency(&self, b: f64) -> f64 {
+        if !(b.is_finite() && b >= 1.0) {
+            return 0.5;
+        }
+        let mut s = 1.0;
+        for (i, r) in self.rho.iter().enumerate() {
+            let k = (i + 1) as f64;
+            if k >= b {
+                break;
+            }
+            s += 2.0 * (1.0 - k / b) * r;
+        }
+        (s / (2.0 * self.tau_int)).clamp(0.5, 1.0)
+    }
+}
+
 /// Integrated autocorrelation time of an evenly sampled series, in units of the sampling interval:
-/// τ_int = ½ + Σ_{k=1}^{M} ρ_k, with Sokal's automatic window (smallest M ≥ 5 τ_int(M)), so that
+/// τ_int = ½ + Σ_{k=1}^{M} ρ_k, with Sokal's automatic window (see [`Autocorr::measure`]), so that
 /// the variance of the mean of n samples is 2 τ_int σ²/n. Returns NaN for fewer than 8 samples or a
 /// constant series (then there is nothing to correlate).
 pub fn integrated_autocorr(x: &[f64]) -> f64 {
-    let n = x.len();
-    if n < 8 {
-        return f64::NAN;
+    Autocorr::measure(x).map_or(f64::NAN, |a| a.tau_int)
+}
+
+/// A mean with its calibrated standard error and how it was obtained.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeanError {
+    pub mean: f64,
+    /// Standard error of the mean (NaN with fewer than 2 blocks).
+    pub err: f64,
+    /// Measured τ_int [samples] and the block length used [samples].
+    pub tau_int: f64,
+    pub block_len: usize,
+    pub n_blocks: usize,
+}
+
+/// Standard error of the mean of a correlated series: blocks of ⌈[`BLOCK_TAUS`] · τ_int⌉ samples
+/// (τ_int measured on the series itself by Sokal's windowing), the standard error of the block
+/// means, divided by √[`Autocorr::block_efficiency`] to remove the residual bias of finite blocks.
+/// Why blocks and not 2 τ_int c_0/n directly: the jackknife over the same blocks carries the
+/// estimate to ratios and differences of means (profile errors), and both must agree.
+pub fn mean_error(x: &[f64]) -> MeanError {
+    let Some(ac) = Autocorr::measure(x) else {
+        let (m, e, nb) = block_error(x, 1);
+        return MeanError {
+            mean: m,
+            err: e,
+            tau_int: f64::NAN,
+            block_len: 1,
+            n_blocks: nb,
+        };
+    };
+    let len = block_len(ac.tau_int);
+    let (m, e, nb) = block_error(x, len);
+    MeanError {
+        mean: m,
+        err: e / ac.block_efficiency(len as f64).sqrt(),
+        tau_int: ac.tau_int,
+        block_len: len,
+        n_blocks: nb,
     }
-    let m = mean(x);
-    let d: Vec<f64> = x.iter().map(|v| v - m).collect();
-    let c0: f64 = d.iter().map(|v| v * v).sum::<f64>() / n as f64;
-    if c0.is_nan() || c0 <= 0.0 || !c0.is_finite() {
-        return f64::NAN;
+}
+
+/// Block length [samples] for a measured τ_int [samples]: ⌈[`BLOCK_TAUS`] · τ_int⌉, at least 1.
+pub fn block_len(tau_int: f64) -> usize {
+    if tau_int.is_finite() && tau_int > 0.0 {
+        ((BLOCK_TAUS * tau_int).ceil() as usize).max(1)
+    } else {
+        1
     }
-    let mut tau = 0.5;
-    for k in 1..n / 2 {
-        let ck: f64 = d[..n - k]
-            .iter()
-            .zip(&d[k..])
-            .map(|(a, b)| a * b)
-            .sum::<f64>()
-            / n as f64;
-        tau += ck / c0;
-        if (k as f64) >= 5.0 * tau {
-            break;
-        }
-    }
-    tau.max(0.5)
 }
 
 /// Standard error of the mean from block means of `x` (blocks of `len` samples, remainder dropped).

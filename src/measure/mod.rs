@@ -19,7 +19,8 @@
 //!   steady momentum and energy balances exactly, slab by slab.
 //! * Fluctuations about the local mean: the bin's least-squares line v_x(y) for T (sub-bin shear
 //!   removed), the bin mean elsewhere; q_y = total energy flux − Π_yβ v_β.
-//! * Errors: jackknife over groups of consecutive blocks at least 2 correlation times long.
+//! * Errors: jackknife over groups of consecutive blocks at least 5 correlation times long,
+//!   corrected for the finite group length (see [`blocks::BLOCK_TAUS`]).
 //! * Dissipation twice: the engine's per-contact `power` (the contract's Γ) and the work-based
 //!   −f·(u_i − u_j) (unbiased, reproduces each collision's energy loss to 2·10⁻⁴, noisier).
 

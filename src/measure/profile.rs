@@ -40,10 +40,15 @@
 //! groups of consecutive stored blocks: θ_(k) recomputed from all groups but k,
 //! σ² = (n−1)/n Σ (θ_(k) − θ̄)². For a plain mean this is the standard error of the block means;
 //! for ratios and differences it propagates correlations between numerator and denominator
-//! without linearising by hand. The stored blocks are merged into groups of at least 2 integrated
-//! correlation times of the series' ke and vx_mean (the longer of the two), keeping ≥ 4 groups;
-//! `RunSummary.block_tau` is the group length and `corr_tau` the measured time.
-use super::blocks::{group_ranges, integrated_autocorr, jackknife_err, mean};
+//! without linearising by hand. The stored blocks are merged into groups of at least
+//! [`BLOCK_TAUS`] = 5 integrated correlation times (Sokal window) of the series' ke and vx_mean
+//! (the slower of the two), keeping ≥ 4 groups, and every error is divided by √efficiency, the
+//! fraction of the variance of the mean that groups of that length see given the measured ρ_k
+//! ([`Autocorr::block_efficiency`]; ≈ 0.8 at 5 τ_int for an exponential decay).
+//! `RunSummary.block_tau` is the group length and `corr_tau` the measured time. Slow modes longer
+//! than the window cannot be seen by any within-run estimator: the report compares these errors
+//! with the scatter between independent replicas.
+use super::blocks::{group_ranges, jackknife_err, mean, Autocorr, BLOCK_TAUS};
 use super::sample::{
     AREA, COUNT, CXX, CYX, CYX_U, CYY, DISS, FIELDS, INERTIA, IW, IWW, IWWCY, MASS, MASS_AREA,
     MC2CY, MU, MUU, MXU, MXX, MXY, MYY, NCONTACT, NF, PSI6, PX, PY, QC, WDISS,
@@ -179,6 +184,13 @@ pub struct RunSummary {
     pub bulk: BTreeMap<String, (f64, f64)>,
     /// Mass per unit length measured / expected (N m / L).
     pub mass_ratio: f64,
+    /// Half-to-half drift of each bulk mean over the averaging window: (second-half mean −
+    /// first-half mean, its 1σ ≈ 2 × the whole window's error, as each half has half the data).
+    /// For a linear drift it is also how far the window's mean lies from the value at its end:
+    /// the bound a slowly drifting run puts on each quantity. Empty when there is no bulk or
+    /// fewer than 2 stored blocks per half.
+    #[serde(default)]
+    pub bulk_drift: BTreeMap<String, (f64, f64)>,
 }
 
 /// Steadiness of the averaging window, as stored in the summary.
@@ -573,16 +585,21 @@ pub fn compute_profiles(
         window = series.to_vec();
     }
     // Correlation time (integrated, of ke and vx_mean) and block grouping.
+    // The slower of the two series (larger τ_int) sets the block length and the finite-block
+    // correction of every error.
+    let mut slowest: Option<(Autocorr, f64, &str)> = None;
     let corr_tau = if window.len() >= 8 {
         let dt = (window[window.len() - 1].t - window[0].t) / (window.len() - 1) as f64;
         let ke: Vec<f64> = window.iter().map(|s| s.ke).collect();
         let vx: Vec<f64> = window.iter().map(|s| s.vx_mean).collect();
-        let t = integrated_autocorr(&ke).max(integrated_autocorr(&vx));
-        if t.is_finite() {
-            t * dt
-        } else {
-            0.0
+        for (name, x) in [("ke", &ke), ("vx_mean", &vx)] {
+            if let Some(ac) = Autocorr::measure(x) {
+                if slowest.as_ref().is_none_or(|s| ac.tau_int > s.0.tau_int) {
+                    slowest = Some((ac, dt, name));
+                }
+            }
         }
+        slowest.as_ref().map_or(0.0, |(ac, dt, _)| ac.tau_int * dt)
     } else {
         notes
             .push("no usable time series: correlation time not measured, blocks not merged".into());
@@ -590,7 +607,7 @@ pub fn compute_profiles(
     };
     let nbk = store.n_blocks;
     let want = if corr_tau.is_finite() {
-        (2.0 * corr_tau / block_tau).ceil().max(1.0)
+        (BLOCK_TAUS * corr_tau / block_tau).ceil().max(1.0)
     } else {
         1.0
     };
@@ -599,8 +616,8 @@ pub fn compute_profiles(
     if n_groups < min_groups {
         n_groups = min_groups;
         notes.push(format!(
-            "blocks shorter than 2 correlation times ({corr_tau:.3} τ) even after merging to {n_groups} \
-             groups: errors are underestimated; average longer"
+            "groups shorter than {BLOCK_TAUS} correlation times ({corr_tau:.3} τ) even after merging to \
+             {n_groups} groups: errors rest on the finite-block correction; average longer"
         ));
     }
     let ranges = group_ranges(nbk, n_groups);
@@ -608,7 +625,23 @@ pub fn compute_profiles(
     if n_groups < nbk {
         notes.push(format!(
             "stored blocks of {block_tau} τ merged into {n_groups} groups of ≈{group_tau:.3} τ \
-             (≥ 2 × correlation time {corr_tau:.3} τ)"
+             (≥ {BLOCK_TAUS} × correlation time {corr_tau:.3} τ)"
+        ));
+    }
+    // Finite-group correction: groups of b samples see the fraction `efficiency` of the variance
+    // of the mean (measured ρ_k of the slowest series); every jackknife error is divided by its
+    // square root.
+    let efficiency = slowest
+        .as_ref()
+        .map_or(1.0, |(ac, dt, _)| ac.block_efficiency(group_tau / dt));
+    let err_scale = 1.0 / efficiency.sqrt();
+    let jk = |r: &[f64]| jackknife_err(r) * err_scale;
+    if let Some((ac, _, name)) = &slowest {
+        notes.push(format!(
+            "errors: jackknife over {n_groups} groups, × {err_scale:.4} for finite groups \
+             (slowest series {name}, τ_int = {:.3} samples, groups see {:.1} % of the variance)",
+            ac.tau_int,
+            100.0 * efficiency
         ));
     }
 
@@ -682,13 +715,13 @@ pub fn compute_profiles(
             (0..n_bins)
                 .map(|b| {
                     let r: Vec<f64> = reps.iter().map(|e| e.cols[c][b]).collect();
-                    jackknife_err(&r)
+                    jk(&r)
                 })
                 .collect()
         })
         .collect();
     let surface = full.surface;
-    let surface_err = jackknife_err(&reps.iter().map(|e| e.surface).collect::<Vec<_>>());
+    let surface_err = jk(&reps.iter().map(|e| e.surface).collect::<Vec<_>>());
 
     // Regions.
     let y: Vec<f64> = (0..n_bins)
@@ -752,7 +785,7 @@ pub fn compute_profiles(
                 .iter()
                 .map(|e| mean_over(&e.cols[c], &bulk_idx))
                 .collect();
-            bulk.insert(name.to_string(), (v, jackknife_err(&r)));
+            bulk.insert(name.to_string(), (v, jk(&r)));
         }
         if let Some(&v) = bulk.get("mu") {
             bulk.insert("S_over_N".into(), v);
@@ -770,7 +803,23 @@ pub fn compute_profiles(
             ("energy_residual_work_over_Sgdot", "energy_residual_work"),
         ] {
             let r: Vec<f64> = reps.iter().map(|e| rel(&e.cols, res)).collect();
-            bulk.insert(key.into(), (rel(&full.cols, res), jackknife_err(&r)));
+            bulk.insert(key.into(), (rel(&full.cols, res), jk(&r)));
+        }
+    }
+
+    // Half-to-half drift of the bulk means.
+    let mut bulk_drift = BTreeMap::new();
+    if !bulk_idx.is_empty() && nbk >= 4 {
+        let h2 = nbk / 2;
+        let halves = sum_groups(&[0..h2, h2..2 * h2]);
+        let (e1, e2) = (estimate(&halves[0], h2), estimate(&halves[1], h2));
+        for (c, name) in COLUMNS.iter().enumerate() {
+            let d = mean_over(&e2.cols[c], &bulk_idx) - mean_over(&e1.cols[c], &bulk_idx);
+            let err = bulk.get(*name).map_or(f64::NAN, |v| 2.0 * v.1);
+            bulk_drift.insert(name.to_string(), (d, err));
+        }
+        if let Some(&v) = bulk_drift.get("mu") {
+            bulk_drift.insert("S_over_N".into(), v);
         }
     }
 
@@ -855,7 +904,7 @@ pub fn compute_profiles(
                 power_ratio(&sums, field)
             })
             .collect();
-        let pr_err = jackknife_err(&pr_reps);
+        let pr_err = jk(&pr_reps);
         bulk.insert(name.into(), (pr, pr_err));
         notes.push(format!(
             "global power balance: {name} = {pr:.5} ± {pr_err:.5}"
@@ -888,10 +937,15 @@ pub fn compute_profiles(
     md.insert("profile.block_tau".into(), format!("{group_tau:?}"));
     md.insert("profile.corr_tau".into(), format!("{corr_tau:?}"));
     md.insert("profile.n_groups".into(), n_groups.to_string());
+    md.insert("profile.err_scale".into(), format!("{err_scale:?}"));
     md.insert("profile.blocking".into(), blocking);
     md.insert(
         "profile.error_method".into(),
-        "jackknife over groups of consecutive blocks (leave one group out)".into(),
+        format!(
+            "jackknife over groups of consecutive blocks (leave one group out), groups ≥ {BLOCK_TAUS} \
+             τ_int of the slowest of ke, vx_mean (Sokal window), errors × {err_scale:?} \
+             (finite-group correction)"
+        ),
     );
     md.insert(
         "profile.units".into(),
@@ -914,6 +968,7 @@ pub fn compute_profiles(
         n_blocks: n_groups,
         bulk,
         mass_ratio,
+        bulk_drift,
     };
     Ok((t, summary))
 }

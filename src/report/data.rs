@@ -1,6 +1,7 @@
 //! Read access to a run's profile table by the contract column names (DESIGN.md), tolerant of
 //! missing columns: every accessor returns `Option` so that an invariant which cannot be evaluated
 //! says why instead of panicking.
+use super::regime::{Regime, RegimeVerdict};
 use super::stats;
 use super::RunResult;
 
@@ -142,11 +143,18 @@ impl<'a> RunView<'a> {
     pub fn exclusion(&self) -> Option<String> {
         let s = &self.run.summary;
         let mut why = Vec::new();
-        if !s.steady.steady {
-            why.push(format!("not steady ({})", s.steady.detail));
-        }
-        if s.crystallized {
-            why.push("crystallised (ψ6 above threshold in the bulk)".to_string());
+        let class = self.regime();
+        match class.regime {
+            Regime::Steady | Regime::SlowlyDrifting => {}
+            Regime::Crystallised => {
+                why.push("crystallised (ψ6 above threshold in the bulk)".to_string())
+            }
+            Regime::Accelerating | Regime::Decelerating | Regime::NotJudged => why.push(format!(
+                "not steady: {} ({})",
+                class.regime.as_str(),
+                s.steady.detail
+            )),
+            Regime::Creeping | Regime::Stopped => why.push(class.detail.clone()),
         }
         if self.bulk_rows().is_empty() {
             why.push("no bulk bins".to_string());
@@ -155,6 +163,10 @@ impl<'a> RunView<'a> {
     }
     pub fn usable(&self) -> bool {
         self.exclusion().is_none()
+    }
+    /// The run's one steadiness classification (see [`super::regime`]).
+    pub fn regime(&self) -> RegimeVerdict {
+        super::regime::classify_run(self.run)
     }
 }
 

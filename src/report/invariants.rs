@@ -8,6 +8,7 @@
 //! (∂_y q ≪ Sγ̇, the sign of a slope) pass only when the bound holds at 2σ, so noise never passes them.
 //! Runs that crystallised, never became steady or have no bulk are named and kept out of the fits.
 use super::data::{fmt_num, g, RunView};
+use super::regime::Regime;
 use super::stats::{self, LineFit};
 use super::{Invariant, ReportSettings, StudyResults};
 use crate::theory::kinetic::{self, KineticParams, PAPER_TROT_FACTORS};
@@ -358,20 +359,26 @@ fn check_steady(views: &[RunView]) -> Invariant {
     }
     let bad: Vec<String> = views
         .iter()
-        .filter(|v| !v.run.summary.steady.steady)
-        .map(|v| {
+        .filter_map(|v| {
+            let c = v.regime();
             let s = &v.run.summary.steady;
-            format!(
-                "{} (drift {} ± {}: {})",
-                v.name(),
-                g(s.drift),
-                g(s.drift_err),
-                s.detail
+            matches!(
+                c.regime,
+                Regime::Accelerating | Regime::Decelerating | Regime::NotJudged
             )
+            .then(|| format!("{} ({}: {})", v.name(), c.detail, s.detail))
         })
         .collect();
+    let count = |r: Regime| views.iter().filter(|v| v.regime().regime == r).count();
+    let drifting = count(Regime::SlowlyDrifting);
+    let other = views.len() - count(Regime::Steady) - drifting - bad.len();
     let detail = if bad.is_empty() {
-        format!("all {} runs steady over the averaging window", views.len())
+        format!(
+            "no run accelerates or decelerates over its averaging window ({} steady, {drifting} \
+             slowly drifting with the bounds stated in the Runs table, {other} excluded as \
+             stopped, creeping or crystallised)",
+            count(Regime::Steady)
+        )
     } else {
         format!(
             "{} of {} runs not steady, excluded: {}",
@@ -1233,7 +1240,7 @@ fn check_momentum(views: &[RunView], set: &ReportSettings, all: bool) -> Invaria
     let mut worst: Option<(f64, f64, f64)> = None;
     let mut ok = true;
     let mut lines = Vec::new();
-    for v in views.iter().filter(|v| all || v.run.summary.steady.steady) {
+    for v in views.iter().filter(|v| all || v.regime().regime.usable()) {
         let Some((r, e)) = bulk_of(v, "S_over_N").or_else(|| bulk_of(v, "mu")) else {
             continue;
         };
@@ -1284,7 +1291,7 @@ fn check_energy(views: &[RunView], set: &ReportSettings, all: bool) -> Invariant
     let mut worst: Option<(f64, f64, f64)> = None;
     let mut ok = true;
     let mut lines = Vec::new();
-    for v in views.iter().filter(|v| all || v.run.summary.steady.steady) {
+    for v in views.iter().filter(|v| all || v.regime().regime.usable()) {
         let r = v.bulk("energy_residual_over_Sgdot").or_else(|| {
             let rows = v.bulk_rows();
             let (dq, s, gd, d) = (

@@ -15,6 +15,7 @@ pub mod figures;
 pub mod invariants;
 pub mod regime;
 pub mod render;
+pub mod replicas;
 pub mod stats;
 pub mod synthetic;
 
@@ -126,10 +127,13 @@ pub enum ReportError {
 /// Write report.md, report.html, figures (SVG + PNG) and summary.json into `out_dir`; returns
 /// the invariants (a failed invariant is a finding, not an error).
 pub fn write_report(study: &StudyResults, out_dir: &Path) -> Result<Vec<Invariant>, ReportError> {
-    let an = invariants::analyse(study);
+    // The fits and figures see one run per point (replicas merged, calibrated errors); the Runs
+    // table, the calibration and summary.json list every replica.
+    let fitted = replicas::aggregate(study);
+    let an = invariants::analyse(&fitted);
     let fig_dir = out_dir.join("figures");
     std::fs::create_dir_all(&fig_dir).map_err(|e| io_err(&fig_dir, e))?;
-    let figs = figures::draw_all(study, &an)?;
+    let figs = figures::draw_all(&fitted, &an)?;
     for f in &figs {
         let svg = fig_dir.join(format!("{}.svg", f.name));
         std::fs::write(&svg, &f.svg).map_err(|e| io_err(&svg, e))?;
@@ -154,7 +158,7 @@ pub fn write_report(study: &StudyResults, out_dir: &Path) -> Result<Vec<Invarian
 
 /// Compute the invariants only (no files), e.g. for `--strict` checks or tests.
 pub fn compute_invariants(study: &StudyResults) -> Vec<Invariant> {
-    invariants::analyse(study).invariants
+    invariants::analyse(&replicas::aggregate(study)).invariants
 }
 
 fn io_err(path: &Path, source: std::io::Error) -> ReportError {

@@ -1,17 +1,26 @@
-//! Flow regime of a run from its kinetic-energy time series (issue 6 item 4): near θ_stop a pile
-//! creeps, stops or flows, above the steady range it keeps accelerating; the report says which
-//! instead of averaging a transient.
+//! One steadiness story per run: a single classification that the Runs table, its `regime` and
+//! `steady` columns, the exclusions from the fits and summary.json all read, so that they cannot
+//! disagree.
 //!
-//! Pure function of the series (t, ke per disk, mean flow included). Judged on the last half
-//! (the part a run would average). v = √(2 ke) is the RMS disk speed [√(gσ)].
-//! - **stopped**: mean v over the last tenth below [`V_STOP`];
-//! - **accelerating** / **decelerating**: the trend of ke over the last half, from a straight-line
-//!   fit to 10 block means (error from their scatter), changes ke by more than [`TREND_MIN`]
-//!   (relative) and is more than 3σ from zero;
-//! - **creeping**: not stopped, no such rise, and mean v over the last tenth below [`V_CREEP`];
-//! - **flowing**: otherwise (a steady flow).
-use super::stats;
+//! The inputs are the measurement's own verdict on the averaging window (half-to-half drift of
+//! the kinetic energy and of the mean velocity against their block errors, with the averaging
+//! drift floor, `measure::profile::averaging_verdict`), its crystal/plug detection, and the RMS
+//! disk speed v = √(2 ke) over the last tenth of the averaging window. In order of precedence:
+//! - **stopped**: v < [`V_STOP`];
+//! - **crystallised**: a crystalline or plug layer in or above the bulk (measurement flag);
+//! - **creeping**: v < [`V_CREEP`];
+//! - **accelerating** / **decelerating**: the averaging window is not steady; the sign of its
+//!   drift (that of ke or vx_mean, whichever is the more significant) says which;
+//! - **not judged**: too few samples for a verdict;
+//! - **slowly drifting**: accepted as steady although the drift is significant (|drift| > 3σ,
+//!   below the accepted floor); the half-to-half drift of each bulk quantity is its bound;
+//! - **steady**: otherwise.
+//!
+//! Only steady and slowly drifting runs enter the fits.
+use super::RunResult;
+use crate::measure::profile::SteadyVerdictSummary;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 /// RMS speed [√(gσ)] below which the pile counts as stopped: elastic vibrations of a static
 /// pile at k_n = 2×10⁵ decay (γ_n ≈ 34 τ⁻¹) to far below this within a few τ.
@@ -19,133 +28,291 @@ pub const V_STOP: f64 = 1e-3;
 /// RMS speed [√(gσ)] below which a moving pile counts as creeping (one diameter per 10 τ; a
 /// flowing H = 50 pile at 22° moves at ~15–25 √(gσ)).
 pub const V_CREEP: f64 = 0.1;
-/// Relative change of ke across the judged half that counts as a trend (5 %, the steadiness
-/// rule's largest accepted drift).
-pub const TREND_MIN: f64 = 0.05;
+/// Significance (in σ) above which an accepted drift is reported as a drift.
+pub const DRIFT_SIGMAS: f64 = 3.0;
+
+/// The bulk quantities whose drift bound a slowly drifting run states.
+pub const BOUND_QUANTITIES: &[&str] = &[
+    "nu",
+    "T_over_gdot2",
+    "S_over_N",
+    "T_rot_over_T",
+    "dq_over_Sgdot",
+    "vx",
+];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum Regime {
-    Stopped,
-    Creeping,
-    Flowing,
+    Steady,
+    SlowlyDrifting,
     Accelerating,
     Decelerating,
+    Crystallised,
+    Creeping,
+    Stopped,
+    NotJudged,
 }
 
 impl Regime {
     pub fn as_str(self) -> &'static str {
         match self {
-            Regime::Stopped => "stopped",
-            Regime::Creeping => "creeping",
-            Regime::Flowing => "flowing",
+            Regime::Steady => "steady",
+            Regime::SlowlyDrifting => "slowly drifting",
             Regime::Accelerating => "accelerating",
             Regime::Decelerating => "decelerating",
+            Regime::Crystallised => "crystallised",
+            Regime::Creeping => "creeping",
+            Regime::Stopped => "stopped",
+            Regime::NotJudged => "not judged",
+        }
+    }
+    /// Whether runs of this class enter the fits.
+    pub fn usable(self) -> bool {
+        matches!(self, Regime::Steady | Regime::SlowlyDrifting)
+    }
+}
+
+/// The classification with the numbers behind it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RegimeVerdict {
+    pub regime: Regime,
+    /// Mean RMS speed √(2 ke) over the last tenth of the averaging window (NaN without series).
+    pub v_end: f64,
+    /// The averaging window's relative half-to-half drift and its 1σ (measurement verdict).
+    pub drift: f64,
+    pub drift_err: f64,
+    /// For a slowly drifting run: bulk quantity → |half-to-half drift| (the bound on its mean).
+    pub bounds: BTreeMap<String, f64>,
+    pub detail: String,
+}
+
+impl RegimeVerdict {
+    /// The Runs table's `steady` cell: "yes" (steady), "drifting" (slowly drifting, used),
+    /// "no" (accelerating, decelerating, not judged), "—" when another class excludes it.
+    pub fn steady_label(&self) -> &'static str {
+        match self.regime {
+            Regime::Steady => "yes",
+            Regime::SlowlyDrifting => "drifting",
+            Regime::Accelerating | Regime::Decelerating | Regime::NotJudged => "no",
+            Regime::Crystallised | Regime::Creeping | Regime::Stopped => "—",
         }
     }
 }
 
-/// The verdict with the numbers behind it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RegimeVerdict {
-    pub regime: Regime,
-    /// Mean RMS speed √(2 ke) over the last tenth of the series.
-    pub v_end: f64,
-    /// Change of ke across the judged half from the straight-line fit (slope × span), relative to
-    /// the half's mean ke, and its 1σ (a decay to rest can exceed −100 % on this scale).
-    pub change: f64,
-    pub change_err: f64,
-    pub detail: String,
-}
-
-/// Classify a series; `None` when it has fewer than 20 finite samples.
-pub fn classify(t: &[f64], ke: &[f64]) -> Option<RegimeVerdict> {
+/// The measurement's averaging-window verdict on a bare (t, ke) series: the last half (the part
+/// a run would average), judged by `measure::profile::averaging_verdict` with the kinetic
+/// energy standing in for both of its series. `None` for fewer than 20 finite samples.
+pub fn window_verdict(t: &[f64], ke: &[f64]) -> Option<(SteadyVerdictSummary, Vec<f64>)> {
     let pts: Vec<(f64, f64)> = t
         .iter()
         .zip(ke)
         .filter(|(a, b)| a.is_finite() && b.is_finite())
-        .map(|(a, b)| (*a, b.max(0.0)))
+        .map(|(a, b)| (*a, *b))
         .collect();
-    let n = pts.len();
-    if n < 20 {
+    if pts.len() < 20 {
         return None;
     }
-    let tail = &pts[n - n / 10..];
-    let v_end = tail.iter().map(|p| (2.0 * p.1).sqrt()).sum::<f64>() / tail.len() as f64;
-    let half = &pts[n / 2..];
-    let nb = 10;
-    let bl = half.len() / nb;
-    let (mut bt, mut bk) = (Vec::new(), Vec::new());
-    for b in 0..nb {
-        let s = &half[b * bl..(b + 1) * bl];
-        bt.push(s.iter().map(|p| p.0).sum::<f64>() / bl as f64);
-        bk.push(s.iter().map(|p| p.1).sum::<f64>() / bl as f64);
-    }
-    let span = half[half.len() - 1].0 - half[0].0;
-    let mean = bk.iter().sum::<f64>() / nb as f64;
-    let (change, change_err) = match stats::line_fit(&bt, &bk, None) {
-        Some(f) if mean > 0.0 => (f.b * span / mean, f.sb * span / mean),
-        _ => (0.0, 0.0),
-    };
-    let trend = change.abs() > TREND_MIN && change.abs() > 3.0 * change_err;
-    let regime = if v_end < V_STOP {
-        Regime::Stopped
-    } else if trend && change > 0.0 {
-        Regime::Accelerating
-    } else if v_end < V_CREEP {
-        Regime::Creeping
-    } else if trend {
-        Regime::Decelerating
-    } else {
-        Regime::Flowing
-    };
-    let detail = format!(
-        "{}: RMS speed at the end {:.3e} √(gσ); trend of ke over the last half ({:.0} τ): {:+.1} % ± {:.1} % of its mean",
-        regime.as_str(),
-        v_end,
-        span,
-        100.0 * change,
-        100.0 * change_err
-    );
-    Some(RegimeVerdict {
-        regime,
-        v_end,
-        change,
-        change_err,
-        detail,
-    })
+    let half = &pts[pts.len() / 2..];
+    let window: Vec<crate::dem::SeriesSample> = half
+        .iter()
+        .map(|&(t, k)| crate::dem::SeriesSample {
+            t,
+            ke: k,
+            ke_rot: 0.0,
+            vx_mean: k,
+            surface: 0.0,
+            max_overlap: 0.0,
+        })
+        .collect();
+    Some((
+        crate::measure::profile::averaging_verdict(&window),
+        half.iter().map(|p| p.1).collect(),
+    ))
 }
 
-/// Classify a run's series table (columns `t`, `ke`).
-pub fn classify_run(run: &super::RunResult) -> Option<RegimeVerdict> {
-    classify(run.series.f64("t")?, run.series.f64("ke")?)
+/// Classify a bare (t, ke) series (no profile: not crystallised, no bulk bounds) by the same
+/// rules as a run: [`window_verdict`] then [`classify_parts`].
+pub fn classify(t: &[f64], ke: &[f64]) -> Option<RegimeVerdict> {
+    let (v, window) = window_verdict(t, ke)?;
+    Some(classify_parts(&v, false, &window, &BTreeMap::new()))
+}
+
+/// Classify from the measurement's verdict, its crystal flag, the averaging-window kinetic
+/// energy series and the bulk drifts (see the module documentation for the rules).
+pub fn classify_parts(
+    steady: &SteadyVerdictSummary,
+    crystallized: bool,
+    ke_window: &[f64],
+    bulk_drift: &BTreeMap<String, (f64, f64)>,
+) -> RegimeVerdict {
+    let ke: Vec<f64> = ke_window
+        .iter()
+        .copied()
+        .filter(|k| k.is_finite())
+        .collect();
+    let v_end = if ke.is_empty() {
+        f64::NAN
+    } else {
+        let tail = &ke[ke.len() - (ke.len() / 10).max(1)..];
+        tail.iter().map(|k| (2.0 * k.max(0.0)).sqrt()).sum::<f64>() / tail.len() as f64
+    };
+    let (d, e) = (steady.drift, steady.drift_err);
+    let significant = d.is_finite() && (!(e > 0.0) && d != 0.0 || d.abs() > DRIFT_SIGMAS * e);
+    let regime = if v_end < V_STOP {
+        Regime::Stopped
+    } else if crystallized {
+        Regime::Crystallised
+    } else if v_end < V_CREEP {
+        Regime::Creeping
+    } else if !d.is_finite() {
+        Regime::NotJudged
+    } else if !steady.steady {
+        if d > 0.0 {
+            Regime::Accelerating
+        } else {
+            Regime::Decelerating
+        }
+    } else if significant {
+        Regime::SlowlyDrifting
+    } else {
+        Regime::Steady
+    };
+    let mut bounds = BTreeMap::new();
+    if regime == Regime::SlowlyDrifting {
+        for q in BOUND_QUANTITIES {
+            if let Some(&(dq, _)) = bulk_drift.get(*q) {
+                if dq.is_finite() {
+                    bounds.insert(q.to_string(), dq.abs());
+                }
+            }
+        }
+    }
+    let mut detail = format!(
+        "{}: averaging-window drift {:+.2} % ± {:.2} %, RMS speed at the end {:.3e} √(gσ)",
+        regime.as_str(),
+        100.0 * d,
+        100.0 * e,
+        v_end
+    );
+    if !bounds.is_empty() {
+        let b: Vec<String> = bounds
+            .iter()
+            .map(|(q, v)| format!("{q} {}", super::data::g(*v)))
+            .collect();
+        detail.push_str(&format!(
+            "; bound on the bulk means (|half-to-half drift|): {}",
+            b.join(", ")
+        ));
+    }
+    RegimeVerdict {
+        regime,
+        v_end,
+        drift: d,
+        drift_err: e,
+        bounds,
+        detail,
+    }
+}
+
+/// Classify a run: its summary and the averaging phase of its series table (columns `t`, `ke`,
+/// `phase`; without a `phase` column the whole series).
+pub fn classify_run(run: &RunResult) -> RegimeVerdict {
+    let ke = run.series.f64("ke").unwrap_or(&[]);
+    let window: Vec<f64> = match run.series.str("phase") {
+        Some(ph) => ke
+            .iter()
+            .zip(ph)
+            .filter(|(_, p)| p.as_str() == "average")
+            .map(|(k, _)| *k)
+            .collect(),
+        None => ke.to_vec(),
+    };
+    classify_parts(
+        &run.summary.steady,
+        run.summary.crystallized,
+        &window,
+        &run.summary.bulk_drift,
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn series(f: impl Fn(f64) -> f64) -> (Vec<f64>, Vec<f64>) {
-        let t: Vec<f64> = (0..400).map(|k| k as f64 * 0.5).collect();
-        let ke = t.iter().map(|&t| f(t)).collect();
-        (t, ke)
+    fn verdict(steady: bool, drift: f64, err: f64) -> SteadyVerdictSummary {
+        SteadyVerdictSummary {
+            steady,
+            drift,
+            drift_err: err,
+            detail: String::new(),
+        }
     }
 
     #[test]
-    fn regimes_of_known_series() {
-        // Noise: a deterministic ±2 % wiggle, far from a 5 % trend.
+    fn classes_of_known_cases() {
+        let flowing = vec![300.0; 100];
+        let none = BTreeMap::new();
+        let c = |s: &SteadyVerdictSummary, cr: bool, ke: &[f64]| classify_parts(s, cr, ke, &none).regime;
+        assert_eq!(
+            c(&verdict(true, 0.001, 0.002), false, &flowing),
+            Regime::Steady
+        );
+        assert_eq!(
+            c(&verdict(true, 0.015, 0.003), false, &flowing),
+            Regime::SlowlyDrifting
+        );
+        assert_eq!(
+            c(&verdict(false, 0.08, 0.01), false, &flowing),
+            Regime::Accelerating
+        );
+        assert_eq!(
+            c(&verdict(false, -0.08, 0.01), false, &flowing),
+            Regime::Decelerating
+        );
+        assert_eq!(
+            c(&verdict(true, 0.0, 0.0), true, &flowing),
+            Regime::Crystallised
+        );
+        // v = √(2·5e-4) ≈ 0.03: creeping; v = √(2·1e-8): stopped, even when "steady".
+        assert_eq!(
+            c(&verdict(true, 0.0, 0.01), false, &[5e-4; 50]),
+            Regime::Creeping
+        );
+        assert_eq!(
+            c(&verdict(true, 0.0, 0.0), false, &[1e-8; 50]),
+            Regime::Stopped
+        );
+        assert_eq!(
+            c(&verdict(false, f64::NAN, f64::NAN), false, &flowing),
+            Regime::NotJudged
+        );
+    }
+
+    #[test]
+    fn bare_series() {
+        let t: Vec<f64> = (0..400).map(|k| k as f64 * 0.5).collect();
         let w = |t: f64| 1.0 + 0.02 * (1.7 * t).sin();
-        let (t, k) = series(|t| 300.0 * w(t));
-        assert_eq!(classify(&t, &k).unwrap().regime, Regime::Flowing);
-        let (t, k) = series(|t| 0.01 * t * t * w(t));
-        assert_eq!(classify(&t, &k).unwrap().regime, Regime::Accelerating);
-        let (t, k) = series(|t| 300.0 * (-t / 5.0).exp());
-        assert_eq!(classify(&t, &k).unwrap().regime, Regime::Stopped);
-        // v = √(2·0.0005) ≈ 0.03: creeping.
-        let (t, k) = series(|t| 5e-4 * w(t));
-        assert_eq!(classify(&t, &k).unwrap().regime, Regime::Creeping);
-        let (t, k) = series(|t| 300.0 * (1.0 - t / 400.0));
-        assert_eq!(classify(&t, &k).unwrap().regime, Regime::Decelerating);
-        assert!(classify(&t[..10], &k[..10]).is_none());
+        let ke: Vec<f64> = t.iter().map(|&t| 300.0 * w(t)).collect();
+        assert_eq!(classify(&t, &ke).unwrap().regime, Regime::Steady);
+        let ke: Vec<f64> = t.iter().map(|&t| 0.01 * t * t * w(t)).collect();
+        assert_eq!(classify(&t, &ke).unwrap().regime, Regime::Accelerating);
+        let ke: Vec<f64> = t.iter().map(|&t| 300.0 * (1.0 - t / 400.0)).collect();
+        assert_eq!(classify(&t, &ke).unwrap().regime, Regime::Decelerating);
+        let ke: Vec<f64> = t.iter().map(|&t| 300.0 * (-t / 5.0).exp()).collect();
+        assert_eq!(classify(&t, &ke).unwrap().regime, Regime::Stopped);
+        assert!(classify(&t[..10], &ke[..10]).is_none());
+    }
+
+    #[test]
+    fn drifting_run_states_bounds() {
+        let mut bd = BTreeMap::new();
+        bd.insert("nu".to_string(), (-0.0012, 0.0008));
+        bd.insert("T_over_gdot2".to_string(), (0.03, 0.02));
+        let v = classify_parts(&verdict(true, 0.015, 0.003), false, &[300.0; 40], &bd);
+        assert_eq!(v.regime, Regime::SlowlyDrifting);
+        assert_eq!(v.bounds["nu"], 0.0012);
+        assert_eq!(v.bounds["T_over_gdot2"], 0.03);
+        assert!(v.detail.contains("bound"), "{}", v.detail);
     }
 }

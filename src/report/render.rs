@@ -295,6 +295,10 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
         ));
     }
     b.push(Block::H(2, "Runs".into()));
+    b.push(Block::P(
+        "One steadiness story per run: `regime` is the single classification (steady, slowly drifting, accelerating, decelerating, crystallised, creeping, stopped, not judged) of the averaging window, from the half-to-half drift of its kinetic energy and mean velocity against their errors, the crystal/plug detection and the final RMS speed; `steady` is read from it (yes, drifting ± its size, no, or — when another class excludes the run). Only steady and slowly drifting runs enter the fits; a slowly drifting run's bound on each bulk mean (its half-to-half drift) is in summary.json (`regime.bounds`).".into(),
+    ));
+    let with_reps = super::replicas::has_replicas(&study.runs);
     let mut rows = Vec::new();
     for r in &study.runs {
         let v = RunView::new(r);
@@ -311,10 +315,17 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
             format!("{} ± {}", g(r.summary.surface), g(r.summary.surface_err)),
             bulk("nu"),
             bulk("T_rot_over_T"),
-            if r.summary.steady.steady {
-                "yes".into()
-            } else {
-                "NO".into()
+            {
+                let c = v.regime();
+                if c.regime == super::regime::Regime::SlowlyDrifting {
+                    format!(
+                        "drifting {:+.2} % ± {:.2} %",
+                        100.0 * c.drift,
+                        100.0 * c.drift_err
+                    )
+                } else {
+                    c.steady_label().to_string()
+                }
             },
             if r.summary.crystallized {
                 "YES".into()
@@ -329,32 +340,43 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
                 }
             }),
             format!("{:.1}", r.wall_s),
-            super::regime::classify_run(r).map_or("n/a (series too short)".into(), |v| {
-                v.regime.as_str().to_string()
-            }),
+            v.regime().regime.as_str().to_string(),
         ]);
+        if with_reps {
+            let row = rows.last_mut().expect("just pushed");
+            row.insert(
+                1,
+                super::replicas::replica_of(r).map_or("n/a".into(), |x| x.to_string()),
+            );
+        }
+    }
+    let mut head: Vec<&str> = vec!["key"];
+    if with_reps {
+        head.push("replica");
     }
     b.push(Block::Table(
-        [
-            "key",
-            "θ [°]",
-            "H [σ]",
-            "BC",
-            "e_p",
-            "surface [σ]",
-            "bulk ν",
-            "bulk T̃/T",
-            "steady",
-            "crystallised",
-            "transient [τ]",
-            "wall [s]",
-            "regime",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect(),
+        head.into_iter()
+            .chain([
+                "θ [°]",
+                "H [σ]",
+                "BC",
+                "e_p",
+                "surface [σ]",
+                "bulk ν",
+                "bulk T̃/T",
+                "steady",
+                "crystallised",
+                "transient [τ]",
+                "wall [s]",
+                "regime",
+            ])
+            .map(|s| s.to_string())
+            .collect(),
         rows,
     ));
+    if with_reps {
+        replica_blocks(&mut b, study);
+    }
     if let Some(c) = super::convergence::analyse(study) {
         convergence_blocks(&mut b, &c, figs);
     }
@@ -416,6 +438,93 @@ fn md_cell(s: &str) -> String {
 }
 
 /// The Markdown report (figures referenced as PNG files under `figures/`).
+/// The replica section: the calibration of the within-run errors and, per point, the
+/// between-replica and within-run errors of every calibrated quantity.
+fn replica_blocks(b: &mut Vec<Block>, study: &StudyResults) {
+    use super::replicas::{calibration, point_quantities, CALIBRATED};
+    b.push(Block::H(
+        2,
+        "Replicas and the calibration of the errors".into(),
+    ));
+    b.push(Block::P(
+        "Each point was run as independent replicas (different start seeds). For every pair of usable replicas of a point, z = (x_a − x_b)/√(e_a² + e_b²) with e the within-run (jackknife, finite-block corrected) errors: honest errors give z a unit spread. The fits use each point's replica mean with the calibrated error max(between-replica standard error, within-run error of the mean). Pairs sharing a replica are correlated: with R replicas per point the RMS's own uncertainty exceeds 1/√(2 n_pairs).".into(),
+    ));
+    let rows: Vec<Vec<String>> = calibration(study)
+        .iter()
+        .map(|c| {
+            let verdict = if c.n_pairs == 0 {
+                "no pairs".to_string()
+            } else if (0.7..=1.4).contains(&c.z_rms) {
+                "calibrated".to_string()
+            } else if c.z_rms > 1.4 {
+                "within-run errors too small".to_string()
+            } else {
+                "within-run errors too large".to_string()
+            };
+            vec![
+                c.label.clone(),
+                c.n_pairs.to_string(),
+                g(c.z_rms),
+                g(c.median_ratio),
+                verdict,
+            ]
+        })
+        .collect();
+    b.push(Block::Table(
+        [
+            "quantity",
+            "pairs",
+            "RMS of z",
+            "median between/within",
+            "calibration (RMS z in [0.7, 1.4])",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
+        rows,
+    ));
+    let pq = point_quantities(study);
+    if pq.is_empty() {
+        return;
+    }
+    let rows: Vec<Vec<String>> = pq
+        .iter()
+        .map(|q| {
+            let label = CALIBRATED
+                .iter()
+                .find(|c| c.0 == q.key)
+                .map_or(q.key.as_str(), |c| c.1);
+            let c = &q.combined;
+            vec![
+                q.point.clone(),
+                label.to_string(),
+                c.n.to_string(),
+                g(c.mean),
+                g(c.between),
+                g(c.within),
+                g(c.ratio()),
+                g(c.calibrated()),
+            ]
+        })
+        .collect();
+    b.push(Block::Table(
+        [
+            "point",
+            "quantity",
+            "replicas",
+            "mean",
+            "between-replica SE",
+            "within-run SE",
+            "ratio",
+            "calibrated ± 1σ",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
+        rows,
+    ));
+}
+
 pub fn markdown(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> String {
     let mut s = String::new();
     for bl in blocks(study, an, figs) {
@@ -523,6 +632,19 @@ fn inv_json(i: &Invariant) -> Value {
 
 /// summary.json: the DESIGN.md contract {"study", "invariants", "runs"} plus provenance.
 /// Non-finite numbers become null. No timestamps: same inputs give the same bytes.
+/// summary.json `replicas`: null without replicas; else the calibration per quantity and the
+/// per-point combination (mean, between, within, ratio, calibrated).
+fn replicas_json(study: &StudyResults) -> Value {
+    use super::replicas::{calibration, point_quantities};
+    if !super::replicas::has_replicas(&study.runs) {
+        return Value::Null;
+    }
+    json!({
+        "calibration": calibration(study).iter().map(|c| json!({"quantity": c.key, "n_pairs": c.n_pairs, "z_rms": num(c.z_rms), "median_between_over_within": num(c.median_ratio)})).collect::<Vec<_>>(),
+        "points": point_quantities(study).iter().map(|q| json!({"point": q.point, "quantity": q.key, "n": q.combined.n, "mean": num(q.combined.mean), "between": num(q.combined.between), "within": num(q.combined.within), "ratio": num(q.combined.ratio()), "calibrated": num(q.combined.calibrated())})).collect::<Vec<_>>(),
+    })
+}
+
 pub fn summary_json(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Value {
     let runs: Vec<Value> = study
         .runs
@@ -535,6 +657,9 @@ pub fn summary_json(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Val
             }
             let spec: Value = serde_json::from_str(&r.spec_json).unwrap_or(Value::String(r.spec_json.clone()));
             let coords: Map<String, Value> = r.coords.iter().map(|(k, v)| (k.clone(), Value::String(v.clone()))).collect();
+            let c = v.regime();
+            let bounds: Map<String, Value> = c.bounds.iter().map(|(k, x)| (k.clone(), num(*x))).collect();
+            let regime = json!({"regime": c.regime.as_str(), "usable": c.regime.usable(), "v_end": num(c.v_end), "drift": num(c.drift), "drift_err": num(c.drift_err), "bounds": bounds, "detail": c.detail});
             json!({
                 "key": r.key,
                 "theta_deg": num(r.theta_deg),
@@ -545,7 +670,7 @@ pub fn summary_json(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Val
                 "restitution": num(r.restitution),
                 "mu": num(r.mu),
                 "coords": coords,
-                "steady": r.summary.steady.steady,
+                "steady": v.regime().regime.usable(),
                 "steady_detail": r.summary.steady.detail,
                 "crystallized": r.summary.crystallized,
                 "excluded": v.exclusion(),
@@ -558,7 +683,7 @@ pub fn summary_json(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Val
                 "corr_tau": num(r.summary.corr_tau),
                 "n_blocks": r.summary.n_blocks,
                 "mass_ratio": num(r.summary.mass_ratio),
-                "regime": super::regime::classify_run(r).map(|v| json!({"regime": v.regime.as_str(), "v_end": num(v.v_end), "change": num(v.change), "change_err": num(v.change_err), "detail": v.detail})),
+                "regime": regime,
                 "T_rot_factor": an.run_trot_factor.get(&r.key).map(|(f, e)| json!({"value": num(*f), "err": num(*e)})),
                 "bulk": bulk,
                 "spec": spec,
@@ -573,6 +698,7 @@ pub fn summary_json(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Val
         "invariants": an.invariants.iter().map(inv_json).collect::<Vec<_>>(),
         "runs": runs,
         "missing": study.missing,
+        "replicas": replicas_json(study),
         "excluded": an.excluded.iter().map(|(n, w)| json!({"run": n, "reason": w})).collect::<Vec<_>>(),
         "theory": {
             "source": "Mitarai & Nakanishi PRL 94 128001 (2005) Table I (Jenkins & Richman 1985); g0 Volfson, Tsimring & Aranson PRE 68 021301 (2003); f4 2D Enskog smooth elastic form (JR85 rough-disk form not retrieved)",

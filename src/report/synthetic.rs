@@ -395,6 +395,7 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
         n_blocks: 20,
         bulk,
         mass_ratio: 1.0,
+        bulk_drift: Default::default(),
     };
     let mut series = Table::new();
     let ts: Vec<f64> = (0..10).map(|k| k as f64 * 100.0).collect();

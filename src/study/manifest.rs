@@ -174,7 +174,14 @@ pub struct RunSection {
     pub skin: f64,
     pub min_steps_per_collision: f64,
     pub max_overlap: f64,
+    /// Independent realisations of each point (1..=[`MAX_REPLICAS`]); see `Plan::from_manifest`.
+    pub replicas: i64,
 }
+
+/// Largest `run.replicas`: enough for a calibration of the errors (≥ 30 pairs at 8 replicas),
+/// small enough that a typo (1000) cannot launch a thousand-fold study.
+pub const MAX_REPLICAS: i64 = 64;
+
 impl Default for RunSection {
     fn default() -> Self {
         RunSection {
@@ -191,6 +198,7 @@ impl Default for RunSection {
             skin: 0.3,
             min_steps_per_collision: 20.0,
             max_overlap: 0.1,
+            replicas: 1,
         }
     }
 }
@@ -613,6 +621,13 @@ fn range_issues(p: &PointSections) -> Vec<Issue> {
         &format!("must be ≥ 2 blocks (2 × run.block = {})", 2.0 * r.block),
     );
     check(&mut v, "run.skin", r.skin, r.skin > 0.0, "must be > 0 σ");
+    check(
+        &mut v,
+        "run.replicas",
+        r.replicas as f64,
+        (1..=MAX_REPLICAS).contains(&r.replicas),
+        &format!("must be a whole number in 1..={MAX_REPLICAS}"),
+    );
     check(
         &mut v,
         "run.min_steps_per_collision",

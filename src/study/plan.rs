@@ -281,6 +281,8 @@ pub struct Point {
     /// Coordinates: (dotted path, value from the resolved spec), for every axis of the study.
     pub coords: Vec<(String, Coord)>,
     pub spec: RunSpec,
+    /// Replica number (0 = the manifest's own seed; see [`replica_seed`]).
+    pub replica: usize,
 }
 
 impl Point {
@@ -354,9 +356,11 @@ impl Plan {
                     index,
                     coords,
                     spec,
+                    replica: 0,
                 }
             })
             .collect();
+        let points = with_replicas(points, &manifest);
         Plan { manifest, points }
     }
 
@@ -425,6 +429,52 @@ impl Plan {
         }
         Ok(out)
     }
+}
+
+/// Start seed of replica `r` of a point whose manifest seed is `seed`: `seed` itself for r = 0
+/// (so the replica-0 spec, its cache key and its results are exactly those of a study without
+/// replicas), otherwise a SplitMix64 hash of (seed, r) cut to 53 bits (exact in JSON and i64
+/// columns). Replica r of a point is its own cache entry, unchanged when R grows.
+pub fn replica_seed(seed: u64, r: usize) -> u64 {
+    if r == 0 {
+        return seed;
+    }
+    let mut z = seed ^ (r as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)) >> 11
+}
+
+/// Expand the points by their `run.replicas`: the replica-0 points keep their order and indices;
+/// replica r ≥ 1 of every point follows, r-major (so `--point INDEX` of replica 0 is stable when
+/// R grows), with the start seed of [`replica_seed`] (a `scene.seed` coordinate keeps the
+/// manifest's value, so replicas share their point's coordinates) and the coordinate `run.replica`
+/// added only when some point has more than one replica.
+fn with_replicas(points: Vec<Point>, manifest: &Manifest) -> Vec<Point> {
+    let reps: Vec<usize> = manifest
+        .points
+        .iter()
+        .map(|rp| rp.sections.run.replicas.max(1) as usize)
+        .collect();
+    let r_max = reps.iter().copied().max().unwrap_or(1);
+    if r_max <= 1 {
+        return points;
+    }
+    let mut out: Vec<Point> = Vec::with_capacity(points.len() * r_max);
+    for r in 0..r_max {
+        for (i, p) in points.iter().enumerate() {
+            if r >= reps.get(i).copied().unwrap_or(1) {
+                continue;
+            }
+            let mut q = p.clone();
+            q.replica = r;
+            q.spec.scene.seed = replica_seed(p.spec.scene.seed, r);
+            q.coords.push(("run.replica".into(), Coord::I64(r as i64)));
+            q.index = out.len();
+            out.push(q);
+        }
+    }
+    out
 }
 
 /// Dotted path of a short parameter name (`theta_deg` → `scene.theta_deg`).

@@ -808,7 +808,7 @@ pub fn report_study(
         t.metadata.insert("units".into(), tables::units_json(t));
         t.metadata.insert("missing".into(), missing.join("; "));
     };
-    let profiles: Vec<Table> = runs.iter().map(|r| r.profile.clone()).collect();
+    let profiles: Vec<Table> = crate::report::replicas::profile_tables(&runs);
     let mut pt = Table::concat(&profiles)
         .map_err(|e| RunError::Data(format!("profiles of different runs do not match: {e}")))?;
     study_meta(&mut pt);

@@ -204,6 +204,7 @@ mod tests {
             .into_iter()
             .collect(),
             mass_ratio: 1.0,
+            bulk_drift: Default::default(),
         };
         let text = to_toml(&s).unwrap();
         let back: RunSummary = from_toml(&text).unwrap();
