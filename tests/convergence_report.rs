@@ -38,8 +38,9 @@ fn report_states_limit_order_and_front() {
             );
         }
     }
-    // The regime column: the synthetic series is flat, so every run is "flowing".
-    assert!(md.contains("| flowing |"), "{md}");
+    // The regime column: the synthetic runs are steady (flat series, no drift), so every run is
+    // "steady" in both the regime and the steady column.
+    assert!(md.contains("| yes | no | n/a | 160.0 | steady |"), "{md}");
     let html = read(&dir.join("report.html"));
     assert!(html.contains("<h2>Speed against error</h2>"));
     let js: serde_json::Value = serde_json::from_str(&read(&dir.join("summary.json"))).unwrap();
@@ -54,7 +55,7 @@ fn report_states_limit_order_and_front() {
     // kn term: against 2e6, k_n = 6e5 differs by 1 %·(0.577 − 0.316) = 0.26 % plus the dt term
     // 2 %·(1/3 − 1/10) = 0.47 %: 0.73 % ≫ 2·0.05 %·√2, so no cheaper stiffness is inside the noise.
     assert_eq!(kn["recommended_value"].as_f64(), Some(2e6), "{kn}");
-    assert!(js["runs"][0]["regime"]["regime"] == "flowing");
+    assert!(js["runs"][0]["regime"]["regime"] == "steady");
 }
 
 #[test]

@@ -253,7 +253,9 @@ mod tests {
     fn classes_of_known_cases() {
         let flowing = vec![300.0; 100];
         let none = BTreeMap::new();
-        let c = |s: &SteadyVerdictSummary, cr: bool, ke: &[f64]| classify_parts(s, cr, ke, &none).regime;
+        let c = |s: &SteadyVerdictSummary, cr: bool, ke: &[f64]| {
+            classify_parts(s, cr, ke, &none).regime
+        };
         assert_eq!(
             c(&verdict(true, 0.001, 0.002), false, &flowing),
             Regime::Steady
