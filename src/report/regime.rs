@@ -158,7 +158,14 @@ pub fn classify_parts(
         tail.iter().map(|k| (2.0 * k.max(0.0)).sqrt()).sum::<f64>() / tail.len() as f64
     };
     let (d, e) = (steady.drift, steady.drift_err);
-    let significant = d.is_finite() && (!(e > 0.0) && d != 0.0 || d.abs() > DRIFT_SIGMAS * e);
+    // Significant: more than DRIFT_SIGMAS from zero; with no (or no finite) error any drift is.
+    let err_known = e.is_finite() && e > 0.0;
+    let significant = d.is_finite()
+        && if err_known {
+            d.abs() > DRIFT_SIGMAS * e
+        } else {
+            d != 0.0
+        };
     let regime = if v_end < V_STOP {
         Regime::Stopped
     } else if crystallized {
