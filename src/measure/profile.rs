@@ -53,7 +53,7 @@ use super::sample::{
     AREA, COUNT, CXX, CYX, CYX_U, CYY, DISS, FIELDS, INERTIA, IW, IWW, IWWCY, MASS, MASS_AREA,
     MC2CY, MU, MUU, MXU, MXX, MXY, MYY, NCONTACT, NF, PSI6, PX, PY, QC, WDISS,
 };
-use super::steady::steadiness;
+use super::steady::steadiness_calibrated;
 use super::{MeasureError, SampleStore};
 use crate::dem::SeriesSample;
 use crate::table::Table;
@@ -112,10 +112,11 @@ pub struct ProfileContext {
 /// any of its averages while a noisy one with the same drift passes.
 pub const AVERAGE_DRIFT_FLOOR: f64 = 0.02;
 
-/// Steadiness of an averaging window: the transient's rule ([`steadiness`]), plus the drift
-/// floor [`AVERAGE_DRIFT_FLOOR`] set by what the averages are used for.
+/// Steadiness of an averaging window: the transient's rule with calibrated errors
+/// ([`steadiness_calibrated`]: blocks of 5 τ_int, finite-block correction), plus the drift floor
+/// [`AVERAGE_DRIFT_FLOOR`] set by what the averages are used for.
 pub fn averaging_verdict(window: &[crate::dem::SeriesSample]) -> SteadyVerdictSummary {
-    let sv = steadiness(window);
+    let sv = steadiness_calibrated(window);
     let mut steady = SteadyVerdictSummary {
         steady: sv.steady,
         drift: sv.drift,
@@ -140,7 +141,7 @@ pub fn averaging_verdict(window: &[crate::dem::SeriesSample]) -> SteadyVerdictSu
 }
 
 /// Relative drift (second-half mean − first-half mean)/mean of one series quantity, judged by
-/// the same rule as `steadiness` (both fields of the probe set to the quantity).
+/// the same rule as `steadiness_calibrated` (both fields of the probe set to the quantity).
 fn quantity_drift(
     window: &[crate::dem::SeriesSample],
     f: impl Fn(&crate::dem::SeriesSample) -> f64,
@@ -153,7 +154,7 @@ fn quantity_drift(
             ..*s
         })
         .collect();
-    steadiness(&probe).drift
+    steadiness_calibrated(&probe).drift
 }
 
 /// Per-run results beside the profile: regions, steadiness, order, bulk means with errors.

@@ -7,7 +7,15 @@
 //! noise is smaller still: far below the precision of every profile check downstream. A drift
 //! above [`DRIFT_MAX`] is never steady, however noisy the series (a noisy window must not pass a
 //! 10 % change of the kinetic energy as "within the noise").
-use super::blocks::{block_error, integrated_autocorr};
+//!
+//! Two error models: [`steadiness`] (blocks of 2 τ_int, uncorrected) decides when the transient
+//! ends inside the simulation stage and stays as it is, so cached simulations remain valid;
+//! [`steadiness_calibrated`] (blocks of 5 τ_int with the finite-block correction, see
+//! `blocks::BLOCK_TAUS`) judges the averaging window in the profile stage. Blocks of 2 τ_int see
+//! only ≈ ½ of the variance of a mean (tests/error_estimator.rs), so the transient's rule calls
+//! a stationary window unsteady too often: harmless there (it only waits longer), wrong for the
+//! verdict on a finished run.
+use super::blocks::{block_error, block_len, integrated_autocorr, Autocorr};
 use crate::dem::SeriesSample;
 
 /// Verdict on whether a window of the time series is steady.
@@ -48,10 +56,51 @@ fn half_drift(x: &[f64]) -> (f64, f64, usize) {
     ((m2 - m1) / scale, (e1 * e1 + e2 * e2).sqrt() / scale, len)
 }
 
+/// Half-to-half drift with calibrated errors: τ_int measured on the whole window (a drift
+/// only lengthens it: conservative), blocks of ⌈`blocks::BLOCK_TAUS` τ_int⌉ samples (at least 5 per
+/// half), block errors divided by √efficiency ([`Autocorr::block_efficiency`]).
+fn half_drift_calibrated(x: &[f64]) -> (f64, f64, usize) {
+    let n = x.len();
+    let half = n / 2;
+    let ac = Autocorr::measure(x);
+    let len = ac
+        .as_ref()
+        .map_or(1, |a| block_len(a.tau_int))
+        .clamp(1, (half / 5).max(1));
+    let scale = ac
+        .as_ref()
+        .map_or(1.0, |a| 1.0 / a.block_efficiency(len as f64).sqrt());
+    let (m1, e1, _) = block_error(&x[..half], len);
+    let (m2, e2, _) = block_error(&x[half..2 * half], len);
+    let m = 0.5 * (m1 + m2);
+    let s = m.abs().max(1e-300);
+    ((m2 - m1) / s, scale * (e1 * e1 + e2 * e2).sqrt() / s, len)
+}
+
+/// Like [`steadiness`], with the calibrated errors of [`half_drift_calibrated`] (blocks of 5
+/// τ_int, finite-block correction) instead of blocks of 2 τ_int. For the averaging window,
+/// judged in the profile stage; [`steadiness`] itself stays the transient's rule (the
+/// simulation stage uses it, so changing it would change simulations).
+pub fn steadiness_calibrated(series: &[SeriesSample]) -> SteadyVerdict {
+    judge(
+        series,
+        half_drift_calibrated,
+        "calibrated blocks of ≥ 5 τ_int",
+    )
+}
+
 /// Is `series` (a window) steady? Compares the halves' means of ke and vx_mean against their
 /// block-average uncertainties. `drift`/`drift_err` are those of the quantity with the larger
 /// |drift|/σ (ke or vx_mean).
 pub fn steadiness(series: &[SeriesSample]) -> SteadyVerdict {
+    judge(series, half_drift, "blocks")
+}
+
+fn judge(
+    series: &[SeriesSample],
+    half_drift: fn(&[f64]) -> (f64, f64, usize),
+    blocks: &str,
+) -> SteadyVerdict {
     if series.len() < MIN_SAMPLES {
         return SteadyVerdict {
             steady: false,
@@ -89,7 +138,7 @@ pub fn steadiness(series: &[SeriesSample]) -> SteadyVerdict {
         drift_err,
         detail: format!(
             "window {t0:.3}–{t1:.3} τ, {} samples: second-minus-first-half relative drift \
-             ke {dk:+.4} ± {ek:.4} (blocks of {lk} samples), vx_mean {dv:+.4} ± {ev:.4} (blocks of {lv}); \
+             ke {dk:+.4} ± {ek:.4} ({blocks} of {lk} samples), vx_mean {dv:+.4} ± {ev:.4} ({blocks} of {lv}); \
              steady when |drift| ≤ max(3σ, {DRIFT_FLOOR}) and ≤ {DRIFT_MAX}",
             series.len()
         ),

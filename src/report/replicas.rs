@@ -175,10 +175,52 @@ fn usable(r: &RunResult) -> bool {
     super::data::RunView::new(r).usable()
 }
 
-/// Calibration table over every point with ≥ 2 usable replicas.
+/// Pairwise z-scores of the profile v_x(y) over the bins that are bulk in both replicas.
+fn profile_pair_z(a: &RunResult, b: &RunResult) -> Vec<f64> {
+    let (va, vb) = (super::data::RunView::new(a), super::data::RunView::new(b));
+    let (Some(xa), Some(ea), Some(xb), Some(eb)) =
+        (va.col("vx"), va.err("vx"), vb.col("vx"), vb.err("vx"))
+    else {
+        return Vec::new();
+    };
+    let (ra, rb) = (va.regions(), vb.regions());
+    let n = xa.len().min(xb.len()).min(ra.len()).min(rb.len());
+    (0..n)
+        .filter(|&i| ra[i] == "bulk" && rb[i] == "bulk")
+        .flat_map(|i| pair_z(&[(xa[i], ea[i]), (xb[i], eb[i])]))
+        .collect()
+}
+
+fn rms(z: &[f64]) -> f64 {
+    if z.is_empty() {
+        f64::NAN
+    } else {
+        (z.iter().map(|x| x * x).sum::<f64>() / z.len() as f64).sqrt()
+    }
+}
+
+/// Calibration table over every point with ≥ 2 usable replicas: the bulk means of
+/// [`CALIBRATED`], then the profile v_x(y) bin by bin over the common bulk bins (`vx_profile`;
+/// neighbouring bins are correlated, so its pairs are not independent either).
 pub fn calibration(study: &StudyResults) -> Vec<Calibration> {
     let gs = groups(&study.runs);
-    CALIBRATED
+    let mut zp = Vec::new();
+    for g in &gs {
+        let us: Vec<&&RunResult> = g.iter().filter(|r| usable(r)).collect();
+        for a in 0..us.len() {
+            for b in a + 1..us.len() {
+                zp.extend(profile_pair_z(us[a], us[b]));
+            }
+        }
+    }
+    let profile_row = Calibration {
+        key: "vx_profile".into(),
+        label: "v_x(y), bulk bins".into(),
+        n_pairs: zp.len(),
+        z_rms: rms(&zp),
+        median_ratio: f64::NAN,
+    };
+    let mut rows: Vec<Calibration> = CALIBRATED
         .iter()
         .map(|(key, label)| {
             let mut z = Vec::new();
@@ -198,11 +240,7 @@ pub fn calibration(study: &StudyResults) -> Vec<Calibration> {
                     ratios.push(c.ratio());
                 }
             }
-            let z_rms = if z.is_empty() {
-                f64::NAN
-            } else {
-                (z.iter().map(|x| x * x).sum::<f64>() / z.len() as f64).sqrt()
-            };
+            let z_rms = rms(&z);
             ratios.sort_by(|a, b| a.total_cmp(b));
             let median_ratio = if ratios.is_empty() {
                 f64::NAN
@@ -219,7 +257,9 @@ pub fn calibration(study: &StudyResults) -> Vec<Calibration> {
                 median_ratio,
             }
         })
-        .collect()
+        .collect();
+    rows.push(profile_row);
+    rows
 }
 
 /// Per point with ≥ 2 usable replicas: every calibrated quantity combined.
