@@ -304,6 +304,41 @@ fn a_verbatim_move_inside_the_set_keeps_the_key() {
 }
 
 #[test]
+fn splitting_an_inherent_impl_block_keeps_the_key() {
+    let one = "pub struct S(pub u8);\n\
+        impl S {\n    pub fn f(&self) -> u8 { self.0 }\n    pub fn g(&self) -> u8 { 2 * self.0 }\n}\n";
+    let a2 = "pub struct S(pub u8);\nimpl S {\n    pub fn f(&self) -> u8 { self.0 }\n}\n";
+    let b2 = "use super::a::S;\nimpl S {\n    pub fn g(&self) -> u8 { 2 * self.0 }\n}\n";
+    let m = || ("src/dem/mod.rs", "mod a;\nmod b;\n".to_string());
+    let before = [
+        m(),
+        ("src/dem/a.rs", one.to_string()),
+        ("src/dem/b.rs", String::new()),
+    ];
+    let after = [
+        m(),
+        ("src/dem/a.rs", a2.to_string()),
+        ("src/dem/b.rs", b2.to_string()),
+    ];
+    assert_eq!(
+        fp(&before),
+        fp(&after),
+        "an impl block split over two files"
+    );
+    // The block's header is part of each member: a bound on it is a change of every member.
+    let generic = one
+        .replace("pub struct S(pub u8);", "pub struct S<T = u8>(pub u8, T);")
+        .replace("impl S {", "impl<T: Copy> S<T> {");
+    let generic2 = one
+        .replace("pub struct S(pub u8);", "pub struct S<T = u8>(pub u8, T);")
+        .replace("impl S {", "impl<T: Clone> S<T> {");
+    assert_ne!(
+        fp(&[m(), ("src/dem/a.rs", generic)]),
+        fp(&[m(), ("src/dem/a.rs", generic2)])
+    );
+}
+
+#[test]
 fn a_move_that_can_change_a_meaning_is_a_change() {
     // Two modules define `helper` differently: moving its caller changes which one it calls.
     let a = "fn helper() -> f64 { 1.0 }\npub fn user() -> f64 { helper() }\n";
@@ -394,7 +429,7 @@ fn the_reason_names_the_changed_file_and_item() {
         fingerprint::describe_change(Some(&record("SIM", &base)), &record("SIM", &changed), &[]);
     assert_eq!(
         why,
-        "src/dem/contact.rs changed since this entry (`impl ContactLaw`)"
+        "src/dem/contact.rs changed since this entry (`impl ContactLaw: fn collision_time`)"
     );
     // A new file and a removed file of the set.
     let mut grown = sim_files(None);
@@ -502,10 +537,10 @@ fn plan_and_run_name_the_changed_file() {
     assert_eq!(meta.code.as_ref(), Some(&fingerprint::record("SIM")));
     // An entry of the same parameters made by code whose `impl ContactLaw` differed.
     fake_older_entry(&sims[0], &"ab".repeat(32), &|m| {
-        alter_item(m, "src/dem/contact.rs", "impl ContactLaw")
+        alter_item(m, "src/dem/contact.rs", "impl ContactLaw: fn restitution")
     });
     let plan = gs(&["plan", "study.toml"]);
-    let why = "must run: engine fingerprint changed: src/dem/contact.rs changed since this entry (`impl ContactLaw`)";
+    let why = "must run: engine fingerprint changed: src/dem/contact.rs changed since this entry (`impl ContactLaw: fn restitution`)";
     assert!(plan.contains(why), "{plan}");
     let run = gs(&["run", "study.toml", "--no-report", "--plain"]);
     assert!(run.contains(why), "{run}");

@@ -186,7 +186,7 @@ pub fn describe_change(
             note(
                 &mut per_file,
                 p,
-                format!("`{label}` (same tokens; moved, or a name it uses became ambiguous)"),
+                format!("`{label}` (same tokens, but moved or a name it uses became ambiguous)"),
             );
         } else {
             note(&mut per_file, p, format!("`{label}`"));

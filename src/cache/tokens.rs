@@ -6,7 +6,8 @@
 //!
 //! - each file is parsed with `syn`; comments, whitespace, doc comments (`#[doc]`), items under
 //!   `#[cfg(test)]` and attribute-less `mod x;` declarations are dropped; every other top-level
-//!   item is serialised token by token (spacing kept only between two punctuation characters that
+//!   item (each member of an inherent `impl` block, with the block's header) is serialised token
+//!   by token (spacing kept only between two punctuation characters that
 //!   Rust could glue into one operator, `&&` vs `& &`) and hashed;
 //! - a set's fingerprint hashes the sorted multiset of its item hashes, so reordering items or
 //!   moving one between files of the set changes nothing;
@@ -431,6 +432,31 @@ pub fn tokenize(path: &str, text: &str, modules: &BTreeSet<String>) -> FileToken
                 }
             }
             syn::Item::Mod(m) if m.content.is_none() && !non_doc_attrs(&m.attrs) => {}
+            // An inherent impl is the same code split into one block per member (Rust allows any
+            // number of `impl T` blocks): each member is an item, hashed with the block's header
+            // (attributes, generics, type, where clause), so splitting a block is not a change.
+            syn::Item::Impl(i) if i.trait_.is_none() && !i.items.is_empty() => {
+                let (head, _, _) = describe(it);
+                for member in &i.items {
+                    let mut one = i.clone();
+                    one.items = vec![member.clone()];
+                    let (canon, mentions) = canonical(&one);
+                    let name = match member {
+                        syn::ImplItem::Fn(f) => format!("fn {}", f.sig.ident),
+                        syn::ImplItem::Const(c) => format!("const {}", c.ident),
+                        syn::ImplItem::Type(t) => format!("type {}", t.ident),
+                        _ => "item".into(),
+                    };
+                    ft.items.push(Item {
+                        label: format!("{head}: {name}"),
+                        defines: None,
+                        hash: sha_hex(&canon),
+                        mentions,
+                        is_macro: false,
+                        module_attr: false,
+                    });
+                }
+            }
             _ => {
                 let (label, defines, is_macro) = describe(it);
                 let (canon, mentions) = canonical(it);
