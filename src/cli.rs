@@ -54,8 +54,8 @@ each point is computed once, the others wait and reuse it.",
     Run {
         /// Study manifest (TOML).
         manifest: PathBuf,
-        /// Parallel workers (points computed at once); default: the number of CPUs.
-        #[arg(long, short)]
+        /// Parallel workers (points computed at once), 1 to 1024; default: the number of CPUs.
+        #[arg(long, short, value_parser = parse_jobs)]
         jobs: Option<usize>,
         /// Only points matching key=value[,key=value…], e.g. `theta_deg=22,bc=BC1` (keys: a dotted
         /// path such as scene.H, or its last part).
@@ -79,14 +79,24 @@ each point is computed once, the others wait and reuse it.",
         /// it such a point is a result: recorded in the cache, named in the report, not re-run.
         #[arg(long)]
         strict: bool,
+        /// Start even when the missing work exceeds `study.max_cpu_hours` of the manifest
+        /// (default 24 CPU-hours; `granstudy plan` shows the estimate).
+        #[arg(long)]
+        yes: bool,
     },
     /// Show each point: cached, running elsewhere (locked), or why it must run, with its cost.
     Plan {
         /// Study manifest (TOML).
         manifest: PathBuf,
-        /// Workers assumed for the wall-time estimate; default: the number of CPUs.
-        #[arg(long, short)]
+        /// Workers assumed for the wall-time estimate, 1 to 1024; default: the number of CPUs.
+        #[arg(long, short, value_parser = parse_jobs)]
         jobs: Option<usize>,
+        /// List at most this many points (the summary line counts all of them).
+        #[arg(long, default_value_t = 100, value_name = "N")]
+        limit: usize,
+        /// List every point (overrides --limit).
+        #[arg(long)]
+        all: bool,
     },
     /// Write the study's Parquet files and report from cached results only (computes nothing).
     Report {
@@ -105,18 +115,18 @@ each point is computed once, the others wait and reuse it.",
     /// Engine throughput on the steady paper scene (θ = 22°, H = 50, BC1, e = 0.92), one thread:
     /// particle-steps per second after a warm-up into the flowing state.
     Bench {
-        /// Slope lengths L to benchmark (N = 50·L disks each).
-        #[arg(long = "length", default_values_t = vec![20.0])]
+        /// Slope lengths L to benchmark (N = 50·L disks each), in [4, 20000], even.
+        #[arg(long = "length", default_values_t = vec![20.0], allow_negative_numbers = true, value_parser = parse_bench_length)]
         lengths: Vec<f64>,
         /// Particle-steps per timed repeat (steps = this / N), so every size is timed over a
-        /// similar amount of work.
-        #[arg(long, default_value_t = 2e7)]
+        /// similar amount of work; in [1e3, 1e12].
+        #[arg(long, default_value_t = 2e7, allow_negative_numbers = true, value_parser = parse_bench_work)]
         particle_steps: f64,
-        /// Timed repeats (best and median reported).
-        #[arg(long, default_value_t = 3)]
-        repeats: usize,
-        /// Warm-up before timing [τ].
-        #[arg(long, default_value_t = 20.0)]
+        /// Timed repeats (best and median reported), 1 to 100.
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=100))]
+        repeats: u32,
+        /// Warm-up before timing [τ], in [0, 10000].
+        #[arg(long, default_value_t = 20.0, allow_negative_numbers = true, value_parser = parse_bench_warmup)]
         warmup: f64,
         /// JSON output.
         #[arg(long)]
@@ -125,13 +135,13 @@ each point is computed once, the others wait and reuse it.",
     /// Kinetic-theory functions at one area fraction: g0, f1–f4 and √(f2 f3)/f1 (= tan θ in the bulk).
     Theory {
         /// Area fraction ν.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         nu: f64,
         /// Rotational to translational temperature ratio T̃/T [default: 1].
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         t: Option<f64>,
         /// Normal restitution e_p [default: 0.92].
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         e: Option<f64>,
         /// JSON output.
         #[arg(long)]
@@ -159,14 +169,16 @@ granstudy plan studies/paper.toml --cache-dir /shared/gs-cache           # progr
         /// Directory for the scripts and the per-task logs [default: slurm/<study>].
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
-        /// At most this many array tasks at once.
-        #[arg(long, default_value_t = 16)]
+        /// At most this many array tasks at once, 1 to 100000.
+        #[arg(long, default_value_t = 16, value_parser = parse_throttle)]
         throttle: usize,
-        /// Safety factor on the estimated time of the costliest point (time limit per task).
-        #[arg(long, default_value_t = 2.0)]
+        /// Safety factor on the estimated time of the costliest point (time limit per task),
+        /// in [0.1, 100].
+        #[arg(long, default_value_t = 2.0, allow_negative_numbers = true, value_parser = parse_time_factor)]
         time_factor: f64,
-        /// Extra #SBATCH option, repeatable (e.g. --sbatch=--partition=short).
-        #[arg(long = "sbatch", value_name = "OPTION", allow_hyphen_values = true)]
+        /// Extra #SBATCH option, repeatable (e.g. --sbatch=--partition=short): must start with
+        /// `-`, no control characters (newline, NUL…); written shell-quoted.
+        #[arg(long = "sbatch", value_name = "OPTION", allow_hyphen_values = true, value_parser = parse_sbatch)]
         sbatch: Vec<String>,
     },
 }
@@ -201,6 +213,70 @@ fn stop_flag() -> Arc<AtomicBool> {
         eprintln!("granstudy: stopping after the running steps (press Ctrl-C again to abort now)");
     });
     stop
+}
+
+/// `--jobs`: 1 to 1024 workers (each a thread with a simulation in memory).
+fn parse_jobs(s: &str) -> Result<usize, String> {
+    let n: usize = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a whole number (allowed: 1 to 1024)"))?;
+    if (1..=1024).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!("{n} is out of range: allowed 1 to 1024"))
+    }
+}
+
+/// A finite number in `[lo, hi]`.
+fn parse_in(s: &str, lo: f64, hi: f64) -> Result<f64, String> {
+    let x: f64 = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number (allowed: [{lo}, {hi}])"))?;
+    if x.is_finite() && (lo..=hi).contains(&x) {
+        Ok(x)
+    } else {
+        Err(format!("{x} is out of range: allowed [{lo}, {hi}]"))
+    }
+}
+
+fn parse_time_factor(s: &str) -> Result<f64, String> {
+    parse_in(
+        s,
+        crate::study::slurm::TIME_FACTOR.0,
+        crate::study::slurm::TIME_FACTOR.1,
+    )
+}
+
+fn parse_throttle(s: &str) -> Result<usize, String> {
+    let n: usize = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a whole number (allowed: 1 to 100000)"))?;
+    if (1..=100_000).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!("{n} is out of range: allowed 1 to 100000"))
+    }
+}
+
+fn parse_sbatch(s: &str) -> Result<String, String> {
+    crate::study::slurm::check_sbatch_option(s).map(|()| s.to_string())
+}
+
+fn parse_bench_length(s: &str) -> Result<f64, String> {
+    let l = parse_in(s, 4.0, 20000.0)?;
+    if l % 2.0 == 0.0 {
+        Ok(l)
+    } else {
+        Err(format!("{l}: the BC1 bench scene needs an even length"))
+    }
+}
+
+fn parse_bench_work(s: &str) -> Result<f64, String> {
+    parse_in(s, 1e3, 1e12)
+}
+
+fn parse_bench_warmup(s: &str) -> Result<f64, String> {
+    parse_in(s, 0.0, 1e4)
 }
 
 fn jobs_default(j: Option<usize>) -> usize {
@@ -273,6 +349,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             plain,
             quiet,
             strict,
+            yes,
         } => {
             let plan = Plan::load(&manifest)?;
             let opts = RunOptions {
@@ -285,6 +362,23 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                 plain,
                 quiet,
             };
+            let selected = runner::selection(&plan, &opts).map_err(run_err)?;
+            let cost = todo_cost(&plan, &cache, Some(&selected));
+            let limit = plan.manifest.study.max_cpu_hours;
+            if cost.cpu_hours > limit && !yes {
+                return Err(Failure {
+                    code: 2,
+                    msg: format!(
+                        "{}: the missing work is ≤ {:.3e} particle-steps in {} simulation(s), about {:.1} CPU-hours at {:.2e} particle-steps/s ({}), above study.max_cpu_hours = {limit}: pass --yes to start anyway (or raise study.max_cpu_hours)",
+                        manifest.display(),
+                        cost.particle_steps,
+                        cost.n_todo,
+                        cost.cpu_hours,
+                        cost.throughput,
+                        cost.source
+                    ),
+                });
+            }
             let stop = stop_flag();
             let t0 = std::time::Instant::now();
             let out = runner::run_study(&plan, &opts, &stop).map_err(run_err)?;
@@ -322,13 +416,16 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             }
             Ok(())
         }
-        Command::Plan { manifest, jobs } => {
+        Command::Plan {
+            manifest,
+            jobs,
+            limit,
+            all,
+        } => {
             let plan = Plan::load(&manifest)?;
             let st = runner::plan_status(&plan, &cache);
-            let (tp, src) = match measured_throughput(&cache) {
-                Some(t) => (t, "measured from cached runs"),
-                None => (ASSUMED_THROUGHPUT, "assumed; no run cached yet"),
-            };
+            let cost = todo_cost_of(&st, &cache, None);
+            let tp = cost.throughput;
             let jobs = jobs_default(jobs);
             println!(
                 "study {} ({}): {} point(s)",
@@ -336,19 +433,20 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                 manifest.display(),
                 st.len()
             );
-            let mut todo_ps = 0.0;
-            let mut longest: f64 = 0.0;
-            let mut n_todo = 0;
-            let mut n_cached = 0;
+            let shown = if all { st.len() } else { limit.min(st.len()) };
             // Points that differ only in profile settings share one simulation: count it once.
             let mut first_of_key = std::collections::HashMap::<&str, usize>::new();
-            for s in &st {
+            let (mut n_cached, mut n_running, mut n_stopped, mut n_profile) = (0, 0, 0, 0);
+            for (i, s) in st.iter().enumerate() {
+                let show = i < shown;
                 if matches!(s.status, Status::MustRun(_)) {
                     if let Some(&k) = first_of_key.get(s.sim_key.as_str()) {
-                        println!(
-                            "  {:>3}  {:<32} {:.12}  must run: shares the simulation of point {k}",
-                            s.index, s.label, s.sim_key
-                        );
+                        if show {
+                            println!(
+                                "  {:>3}  {:<32} {:.12}  must run: shares the simulation of point {k}",
+                                s.index, s.label, s.sim_key
+                            );
+                        }
                         continue;
                     }
                     first_of_key.insert(s.sim_key.as_str(), s.index);
@@ -358,40 +456,58 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                         n_cached += 1;
                         ("cached".to_string(), String::new())
                     }
-                    Status::Running => ("running elsewhere (locked)".to_string(), String::new()),
-                    Status::Stopped(e) => (
-                        format!("stopped by the engine in an earlier run, not re-run: {e}"),
-                        String::new(),
-                    ),
-                    Status::ProfileOnly(why) => {
-                        (format!("profile stage only: {why}"), " (seconds)".into())
+                    Status::Running => {
+                        n_running += 1;
+                        ("running elsewhere (locked)".to_string(), String::new())
                     }
-                    Status::MustRun(why) => {
-                        n_todo += 1;
-                        todo_ps += s.particle_steps;
-                        longest = longest.max(s.particle_steps);
+                    Status::Stopped(e) => {
+                        n_stopped += 1;
                         (
-                            format!("must run: {why}"),
-                            format!(
-                                " (≤ {:.2e} particle-steps, ≤ {})",
-                                s.particle_steps,
-                                fmt_secs(s.particle_steps / tp)
-                            ),
+                            format!("stopped by the engine in an earlier run, not re-run: {e}"),
+                            String::new(),
                         )
                     }
+                    Status::ProfileOnly(why) => {
+                        n_profile += 1;
+                        (format!("profile stage only: {why}"), " (seconds)".into())
+                    }
+                    Status::MustRun(why) => (
+                        format!("must run: {why}"),
+                        format!(
+                            " (≤ {:.2e} particle-steps, ≤ {})",
+                            s.particle_steps,
+                            fmt_secs(s.particle_steps / tp)
+                        ),
+                    ),
                 };
+                if show {
+                    println!(
+                        "  {:>3}  {:<32} {:.12}  {txt}{cost}",
+                        s.index, s.label, s.sim_key
+                    );
+                }
+            }
+            if shown < st.len() {
                 println!(
-                    "  {:>3}  {:<32} {:.12}  {txt}{cost}",
-                    s.index, s.label, s.sim_key
+                    "  … {} more point(s) not listed (--all lists every point, --limit N the first N)",
+                    st.len() - shown
                 );
             }
-            let par = jobs.min(n_todo.max(1)) as f64;
+            let par = jobs.min(cost.n_todo.max(1)) as f64;
             // Longest first on `jobs` workers: the wall time is at least the longest run.
-            let wall = (todo_ps / par).max(longest) / tp;
+            let wall = (cost.particle_steps / par).max(cost.longest) / tp;
             println!(
-                "{n_cached} cached, {n_todo} simulation(s) to run: ≤ {todo_ps:.2e} particle-steps, ≤ {} wall time with {jobs} job(s) at {tp:.2e} particle-steps/s per job ({src})",
-                fmt_secs(wall)
+                "{n_cached} cached, {n_running} running elsewhere, {n_stopped} stopped earlier, {n_profile} profile-only, {} simulation(s) to run: ≤ {:.2e} particle-steps, ≤ {:.1} CPU-hours, ≤ {} wall time with {jobs} job(s) at {tp:.2e} particle-steps/s per job ({})",
+                cost.n_todo,
+                cost.particle_steps,
+                cost.cpu_hours,
+                fmt_secs(wall),
+                cost.source
             );
+            let limit = plan.manifest.study.max_cpu_hours;
+            if cost.cpu_hours > limit {
+                println!("above study.max_cpu_hours = {limit}: `granstudy run` will ask for --yes");
+            }
             Ok(())
         }
         Command::Report { manifest, strict } => {
@@ -420,7 +536,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             let cfg = crate::bench::BenchConfig {
                 lengths,
                 measure_particle_steps: particle_steps,
-                repeats: repeats.max(1),
+                repeats: repeats as usize,
                 warmup_tau: warmup,
                 ..Default::default()
             };
@@ -496,6 +612,50 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             }
             Ok(())
         }
+    }
+}
+
+/// Missing simulation work of a study (or of the selected points).
+struct TodoCost {
+    n_todo: usize,
+    particle_steps: f64,
+    longest: f64,
+    cpu_hours: f64,
+    throughput: f64,
+    source: &'static str,
+}
+
+fn todo_cost(plan: &Plan, cache: &Cache, selected: Option<&[usize]>) -> TodoCost {
+    todo_cost_of(&runner::plan_status(plan, cache), cache, selected)
+}
+
+/// Sum of the particle-step bounds of the simulations that must run (each distinct simulation
+/// once), at the measured throughput of the cache or [`ASSUMED_THROUGHPUT`].
+fn todo_cost_of(st: &[runner::PointStatus], cache: &Cache, selected: Option<&[usize]>) -> TodoCost {
+    let (throughput, source) = match measured_throughput(cache) {
+        Some(t) => (t, "measured from cached runs"),
+        None => (ASSUMED_THROUGHPUT, "assumed; no run cached yet"),
+    };
+    let sel: Option<HashSet<usize>> = selected.map(|s| s.iter().copied().collect());
+    let mut keys = HashSet::new();
+    let (mut n_todo, mut ps, mut longest) = (0, 0.0, 0.0f64);
+    for s in st {
+        if sel.as_ref().is_some_and(|x| !x.contains(&s.index)) {
+            continue;
+        }
+        if matches!(s.status, Status::MustRun(_)) && keys.insert(s.sim_key.as_str()) {
+            n_todo += 1;
+            ps += s.particle_steps;
+            longest = longest.max(s.particle_steps);
+        }
+    }
+    TodoCost {
+        n_todo,
+        particle_steps: ps,
+        longest,
+        cpu_hours: ps / throughput / 3600.0,
+        throughput,
+        source,
     }
 }
 
@@ -585,19 +745,28 @@ fn cache_cmd(cache: &Cache, action: CacheAction) -> Result<(), Failure> {
                 }
             }
             if dry_run {
-                for e in cache.entries() {
-                    if !keep.contains(&(e.stage, e.key.clone())) {
-                        println!(
-                            "would remove {} {} ({:.2} MB)",
-                            e.stage.dir(),
-                            e.key,
-                            e.bytes as f64 / 1e6
-                        );
-                    }
+                let items = cache.gc_plan(&keep);
+                let mut total = 0;
+                for it in &items {
+                    total += it.bytes;
+                    println!(
+                        "would remove {} ({:.2} MB)",
+                        it.path.display(),
+                        it.bytes as f64 / 1e6
+                    );
                 }
+                println!(
+                    "would remove {} item(s), {:.1} MB; keeping the points of {} manifest(s)",
+                    items.len(),
+                    total as f64 / 1e6,
+                    manifests.len()
+                );
                 return Ok(());
             }
             let (removed, bytes) = cache.gc(&keep)?;
+            for p in &removed {
+                println!("removed {}", p.display());
+            }
             println!(
                 "removed {} entr(y/ies), {:.1} MB; kept the points of {} manifest(s)",
                 removed.len(),

@@ -197,6 +197,9 @@ pub struct EntryLock {
 
 static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
+/// Interval between two attempts at a lock held by another process.
+pub const LOCK_POLL: std::time::Duration = std::time::Duration::from_millis(50);
+
 /// An entry being written. Dropped without [`TempEntry::commit`], it is removed.
 pub struct TempEntry {
     dir: PathBuf,
@@ -357,6 +360,37 @@ impl Cache {
         })
     }
 
+    /// Wait for the entry's lock, polling it (every [`LOCK_POLL`]) so that a set `stop` flag ends
+    /// the wait at once: `Ok(None)` then. A blocking `flock` cannot be interrupted by our signal
+    /// handler, which only sets the flag.
+    pub fn lock_or_stop(
+        &self,
+        stage: Stage,
+        key: &str,
+        stop: &std::sync::atomic::AtomicBool,
+    ) -> Result<Option<EntryLock>, CacheError> {
+        let f = self.open_lock(stage, key)?;
+        loop {
+            match f.try_lock() {
+                Ok(()) => {
+                    return Ok(Some(EntryLock {
+                        _file: f,
+                        stage,
+                        key: key.into(),
+                    }))
+                }
+                Err(std::fs::TryLockError::WouldBlock) => {}
+                Err(std::fs::TryLockError::Error(e)) => {
+                    return Err(io(&self.lock_path(stage, key))(e))
+                }
+            }
+            if stop.load(Ordering::SeqCst) {
+                return Ok(None);
+            }
+            std::thread::sleep(LOCK_POLL);
+        }
+    }
+
     /// Is someone computing this entry now? (Does not create anything when no lock file exists.)
     pub fn is_locked(&self, stage: Stage, key: &str) -> bool {
         let p = self.lock_path(stage, key);
@@ -505,32 +539,35 @@ impl Cache {
             .collect()
     }
 
-    /// Remove every entry whose (stage, key) is not in `keep`, plus stale temporary directories,
-    /// trash, and checkpoints of points not kept (or left half-written by a killed run). Entries locked by a running process are skipped. Returns removed paths and bytes.
-    pub fn gc(&self, keep: &HashSet<(Stage, String)>) -> Result<(Vec<PathBuf>, u64), CacheError> {
-        let mut removed = Vec::new();
-        let mut bytes = 0;
+    /// What [`Cache::gc`] would remove now: every entry whose (stage, key) is not in `keep`, plus
+    /// stale temporary directories, trash, failure records and checkpoints of points not kept (or
+    /// left half-written by a killed run). Entries locked by a running process are left out.
+    /// `cache gc --dry-run` prints exactly this list.
+    pub fn gc_plan(&self, keep: &HashSet<(Stage, String)>) -> Vec<GcItem> {
+        let mut out = Vec::new();
         for e in self.entries() {
-            if keep.contains(&(e.stage, e.key.clone())) {
+            if keep.contains(&(e.stage, e.key.clone())) || self.is_locked(e.stage, &e.key) {
                 continue;
             }
-            if let Some(lock) = self.try_lock(e.stage, &e.key)? {
-                bytes += e.bytes;
-                self.remove(&lock)?;
-                drop(lock);
-                let _ = std::fs::remove_file(self.lock_path(e.stage, &e.key));
-                removed.push(e.path);
-            }
+            out.push(GcItem {
+                path: e.path,
+                bytes: e.bytes,
+                entry: Some((e.stage, e.key)),
+            });
         }
         for stage in Stage::ALL {
             let Ok(shards) = std::fs::read_dir(self.root.join(stage.dir())) else {
                 continue;
             };
-            for sh in shards.flatten() {
-                let Ok(rd) = std::fs::read_dir(sh.path()) else {
+            let mut shards: Vec<_> = shards.flatten().map(|e| e.path()).collect();
+            shards.sort();
+            for sh in shards {
+                let Ok(rd) = std::fs::read_dir(&sh) else {
                     continue;
                 };
-                for f in rd.flatten() {
+                let mut files: Vec<_> = rd.flatten().collect();
+                files.sort_by_key(|f| f.file_name());
+                for f in files {
                     let name = f.file_name().to_string_lossy().to_string();
                     let stale = if let Some(rest) = name.strip_prefix(".tmp-") {
                         // Only when nobody holds that key's lock.
@@ -551,20 +588,61 @@ impl Cache {
                     };
                     if stale {
                         let p = f.path();
-                        if p.is_dir() {
-                            bytes += dir_size(&p);
-                            let _ = std::fs::remove_dir_all(&p);
+                        let bytes = if p.is_dir() {
+                            dir_size(&p)
                         } else {
-                            bytes += f.metadata().map(|m| m.len()).unwrap_or(0);
-                            let _ = std::fs::remove_file(&p);
-                        }
-                        removed.push(p);
+                            f.metadata().map(|m| m.len()).unwrap_or(0)
+                        };
+                        out.push(GcItem {
+                            path: p,
+                            bytes,
+                            entry: None,
+                        });
                     }
                 }
             }
         }
+        out
+    }
+
+    /// Remove what [`Cache::gc_plan`] lists (an entry only under its lock, so one a process
+    /// started meanwhile is kept). Returns removed paths and bytes.
+    pub fn gc(&self, keep: &HashSet<(Stage, String)>) -> Result<(Vec<PathBuf>, u64), CacheError> {
+        let mut removed = Vec::new();
+        let mut bytes = 0;
+        for it in self.gc_plan(keep) {
+            match &it.entry {
+                Some((stage, key)) => {
+                    if let Some(lock) = self.try_lock(*stage, key)? {
+                        self.remove(&lock)?;
+                        drop(lock);
+                        let _ = std::fs::remove_file(self.lock_path(*stage, key));
+                    } else {
+                        continue;
+                    }
+                }
+                None => {
+                    if it.path.is_dir() {
+                        let _ = std::fs::remove_dir_all(&it.path);
+                    } else {
+                        let _ = std::fs::remove_file(&it.path);
+                    }
+                }
+            }
+            bytes += it.bytes;
+            removed.push(it.path);
+        }
         Ok((removed, bytes))
     }
+}
+
+/// One thing `cache gc` removes.
+#[derive(Debug, Clone)]
+pub struct GcItem {
+    pub path: PathBuf,
+    pub bytes: u64,
+    /// The entry's stage and key (`None`: a leftover file or directory).
+    pub entry: Option<(Stage, String)>,
 }
 
 fn dir_size(d: &Path) -> u64 {

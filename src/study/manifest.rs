@@ -46,6 +46,41 @@ pub struct StudySection {
     pub name: String,
     #[serde(default)]
     pub description: String,
+    /// CPU-hours of missing work above which `granstudy run` asks for `--yes` before starting.
+    #[serde(default = "default_max_cpu_hours")]
+    pub max_cpu_hours: f64,
+}
+
+fn default_max_cpu_hours() -> f64 {
+    DEFAULT_MAX_CPU_HOURS
+}
+
+/// Default of `study.max_cpu_hours`: a day of one core (the whole paper study is about 5).
+pub const DEFAULT_MAX_CPU_HOURS: f64 = 24.0;
+
+/// Absolute caps on what one manifest may ask for, checked before anything is computed (the
+/// values of docs/manifest.md). They bound one point's time and memory whatever the other keys.
+pub mod caps {
+    /// Manifest file size [bytes].
+    pub const FILE_BYTES: u64 = 1 << 20;
+    /// Length of `study.name` (it names a directory).
+    pub const NAME_LEN: usize = 64;
+    /// Points of a study (the grid product, checked before it is expanded).
+    pub const POINTS: usize = 2_000_000;
+    /// Flowing disks N = round(H·L) of one point.
+    pub const PARTICLES: f64 = 1e6;
+    /// Engine steps of one point: (transient or transient_max + average)/dt.
+    pub const STEPS: f64 = 1e9;
+    /// Particle-steps N·steps of one point (≈ 3.5 CPU-days at 3.3e7 per second).
+    pub const PARTICLE_STEPS: f64 = 1e13;
+    /// Slabs of the stored profile: (H + 10)/dy_fine (and the same for the profile bins dy).
+    pub const BINS: f64 = 1e5;
+    /// Time-series samples of one point: total time/series_dt.
+    pub const SERIES: f64 = 1e7;
+    /// Stored disk states of one point: N × (total time/snapshot_dt + 2).
+    pub const SNAPSHOT_DISKS: f64 = 1e8;
+    /// Averaging blocks of one point: average/block.
+    pub const BLOCKS: f64 = 1e6;
 }
 
 /// `[model]` (defaults: docs/manifest.md).
@@ -388,6 +423,34 @@ fn serde_err(file: &str, doc: Option<&Doc<'_>>, text: &str, e: &toml::de::Error)
             msg,
         };
     }
+    // A duplicate key (the document does not parse): the span is the repeated key; name it
+    // with the table header above it.
+    if let (Some(s), true) = (&span, msg.contains("duplicate key")) {
+        let k = text
+            .get(s.clone())
+            .unwrap_or("")
+            .trim()
+            .trim_matches('"')
+            .to_string();
+        if !k.is_empty() {
+            let header = text[..s.start.min(text.len())]
+                .lines()
+                .rev()
+                .map(str::trim)
+                .find(|l| l.starts_with('[') && !l.starts_with("[["))
+                .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+            key = match header {
+                Some(h) if !h.is_empty() => format!("{h}.{k}"),
+                _ => k,
+            };
+        }
+        return ManifestError::At {
+            file: file.into(),
+            line,
+            key: key.clone(),
+            msg: format!("duplicate key `{key}`: each key may be given once ({msg})"),
+        };
+    }
     // For an unknown field the span is the key itself; name it exactly.
     if let (Some(s), true) = (&span, msg.starts_with("unknown field")) {
         let k = text
@@ -417,11 +480,22 @@ struct Issue {
     allowed: String,
 }
 
+/// A value as written in messages: plain, or in exponent form when very large or small (1e30,
+/// not thirty-one digits).
+fn num(v: f64) -> String {
+    let a = v.abs();
+    if a.is_finite() && a != 0.0 && !(1e-5..1e16).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 fn check(issues: &mut Vec<Issue>, key: &'static str, v: f64, ok: bool, allowed: &str) {
     if !ok || !v.is_finite() {
         issues.push(Issue {
             key,
-            value: format!("{v}"),
+            value: num(v),
             allowed: allowed.into(),
         });
     }
@@ -519,9 +593,9 @@ fn range_issues(p: &PointSections) -> Vec<Issue> {
         &mut v,
         "scene.L",
         s.l,
-        s.l >= 4.0 && is_multiple(s.l, unit),
+        s.l >= 4.0 && s.l <= 1e5 && is_multiple(s.l, unit),
         &format!(
-            "must be ≥ 4 and a multiple of the base disk diameter {unit} for {:?}",
+            "must be in [4, 100000] (σ) and a multiple of the base disk diameter {unit} for {:?}",
             s.bc
         ),
     );
@@ -676,6 +750,144 @@ fn range_issues(p: &PointSections) -> Vec<Issue> {
     v
 }
 
+/// Caps on one point's cost ([`caps`]), checked once its ranges are valid: the steps, disks,
+/// slabs and stored samples it would take. A run over a cap is refused before anything runs; the
+/// key named is the one that makes it costly (e.g. `run.dt` when the time span alone is normal).
+fn cost_issues(p: &PointSections) -> Vec<Issue> {
+    let mut v = Vec::new();
+    let (r, s, ms) = (&p.run, &p.scene, &p.measure);
+    let (t_key, t_tr) = match r.transient {
+        Transient::Fixed(t) => ("run.transient", t),
+        Transient::Auto => ("run.transient_max", r.transient_max),
+    };
+    let total = t_tr + r.average;
+    let steps = total / r.dt;
+    let time_key = if r.average >= t_tr {
+        "run.average"
+    } else {
+        t_key
+    };
+    let default_dt = RunSection::default().dt;
+    let n = (s.h * s.l).round();
+    let nd = SceneSection::default();
+    let disk_key = if s.l / nd.l >= s.h / nd.h {
+        "scene.L"
+    } else {
+        "scene.H"
+    };
+    let mut push = |key: &'static str, value: f64, allowed: String| {
+        v.push(Issue {
+            key,
+            value: num(value),
+            allowed,
+        })
+    };
+    if n > caps::PARTICLES {
+        push(
+            disk_key,
+            if disk_key == "scene.L" { s.l } else { s.h },
+            format!(
+                "gives N = round(H·L) = {n:.3e} flowing disks (H = {}, L = {}): at most {:.0e} per point",
+                s.h,
+                s.l,
+                caps::PARTICLES
+            ),
+        );
+    }
+    if steps.is_nan() || steps > caps::STEPS {
+        let key = if total / default_dt <= caps::STEPS {
+            "run.dt"
+        } else {
+            time_key
+        };
+        let value = match key {
+            "run.dt" => r.dt,
+            "run.average" => r.average,
+            _ => t_tr,
+        };
+        push(
+            key,
+            value,
+            format!(
+                "gives {steps:.3e} steps ((transient {t_tr} + average {} τ)/dt {}): at most {:.0e} steps per point",
+                r.average,
+                r.dt,
+                caps::STEPS
+            ),
+        );
+    } else if n * steps > caps::PARTICLE_STEPS {
+        let key = if n * total / default_dt <= caps::PARTICLE_STEPS {
+            "run.dt"
+        } else if n <= (nd.h * nd.l) {
+            time_key
+        } else {
+            disk_key
+        };
+        let value = match key {
+            "run.dt" => r.dt,
+            "run.average" => r.average,
+            "scene.L" => s.l,
+            "scene.H" => s.h,
+            _ => t_tr,
+        };
+        push(
+            key,
+            value,
+            format!(
+                "gives N·steps = {:.3e} particle-steps (N = {n}, {steps:.3e} steps): at most {:.0e} per point",
+                n * steps,
+                caps::PARTICLE_STEPS
+            ),
+        );
+    }
+    let bins = (s.h + 10.0) / ms.dy_fine;
+    if bins > caps::BINS {
+        push(
+            "measure.dy_fine",
+            ms.dy_fine,
+            format!(
+                "gives about (H + 10)/dy_fine = {bins:.3e} slabs: at most {:.0e}",
+                caps::BINS
+            ),
+        );
+    }
+    let series = total / r.series_dt;
+    if series > caps::SERIES {
+        push(
+            "run.series_dt",
+            r.series_dt,
+            format!(
+                "gives {series:.3e} time-series samples over {total} τ: at most {:.0e}",
+                caps::SERIES
+            ),
+        );
+    }
+    let snap = n * (total / r.snapshot_dt + 2.0);
+    if snap > caps::SNAPSHOT_DISKS {
+        push(
+            "run.snapshot_dt",
+            r.snapshot_dt,
+            format!(
+                "stores {snap:.3e} disk states (N = {n} × {:.3e} snapshots): at most {:.0e}",
+                total / r.snapshot_dt + 2.0,
+                caps::SNAPSHOT_DISKS
+            ),
+        );
+    }
+    let blocks = r.average / r.block;
+    if blocks > caps::BLOCKS {
+        push(
+            "run.block",
+            r.block,
+            format!(
+                "gives average/block = {blocks:.3e} blocks: at most {:.0e}",
+                caps::BLOCKS
+            ),
+        );
+    }
+    v
+}
+
 /// Numeric-aware equality of TOML values (50 == 50.0).
 pub fn values_eq(a: &toml::Value, b: &toml::Value) -> bool {
     match (a, b) {
@@ -704,19 +916,117 @@ fn set_path(root: &mut toml::Table, path: &str, value: toml::Value) {
     }
 }
 
+fn too_big(path: &Path, len: u64) -> ManifestError {
+    ManifestError::At {
+        file: file_name(path),
+        line: 1,
+        key: "(document)".into(),
+        msg: format!(
+            "the file has {len} bytes: a manifest may have at most {} (1 MiB)",
+            caps::FILE_BYTES
+        ),
+    }
+}
+
+/// 128-bit digest of a point's resolved sections (their Debug form prints every field, floats
+/// in shortest round-trip form), for the duplicate check.
+fn digest(p: &PointSections) -> [u8; 16] {
+    use sha2::Digest;
+    let h = sha2::Sha256::digest(format!("{p:?}").as_bytes());
+    let mut out = [0u8; 16];
+    out.copy_from_slice(&h[..16]);
+    out
+}
+
+/// Copy the field a dotted manifest path names from `src` to `dst`; `false` for a path not
+/// listed here (the caller then takes the general TOML path, so a new key only loses speed).
+fn copy_field(dst: &mut PointSections, src: &PointSections, path: &str) -> bool {
+    macro_rules! copy {
+        ($($name:literal => $sec:ident . $f:ident),* $(,)?) => {
+            match path {
+                $($name => dst.$sec.$f = src.$sec.$f.clone(),)*
+                _ => return false,
+            }
+        };
+    }
+    copy!(
+        "model.kn" => model.kn,
+        "model.kt_over_kn" => model.kt_over_kn,
+        "model.restitution" => model.restitution,
+        "model.gamma_n" => model.gamma_n,
+        "model.gamma_t" => model.gamma_t,
+        "model.mu" => model.mu,
+        "model.inertia_factor" => model.inertia_factor,
+        "model.polydispersity" => model.polydispersity,
+        "scene.theta_deg" => scene.theta_deg,
+        "scene.H" => scene.h,
+        "scene.L" => scene.l,
+        "scene.bc" => scene.bc,
+        "scene.seed" => scene.seed,
+        "scene.start" => scene.start,
+        "scene.bagnold_amplitude" => scene.bagnold_amplitude,
+        "run.dt" => run.dt,
+        "run.transient" => run.transient,
+        "run.transient_max" => run.transient_max,
+        "run.steady_window" => run.steady_window,
+        "run.steady_check" => run.steady_check,
+        "run.average" => run.average,
+        "run.sample_dt" => run.sample_dt,
+        "run.series_dt" => run.series_dt,
+        "run.snapshot_dt" => run.snapshot_dt,
+        "run.block" => run.block,
+        "run.skin" => run.skin,
+        "run.min_steps_per_collision" => run.min_steps_per_collision,
+        "run.max_overlap" => run.max_overlap,
+        "measure.dy_fine" => measure.dy_fine,
+        "measure.dy" => measure.dy,
+        "measure.bottom" => measure.bottom,
+        "measure.bulk_from_base" => measure.bulk_from_base,
+        "measure.bulk_from_surface" => measure.bulk_from_surface,
+        "measure.psi6_crystal" => measure.psi6_crystal,
+    );
+    true
+}
+
 impl Manifest {
-    /// Read and validate a manifest file.
+    /// Read and validate a manifest file (at most [`caps::FILE_BYTES`]: a study manifest is a few
+    /// kB, a larger file is a mistake, and its parse would hold it all in memory several times).
     pub fn load(path: &Path) -> Result<Manifest, ManifestError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Io {
+        let io = |source| ManifestError::Io {
             file: file_name(path),
             source,
-        })?;
+        };
+        let f = std::fs::File::open(path).map_err(io)?;
+        let len = f.metadata().map_err(io)?.len();
+        if len > caps::FILE_BYTES {
+            return Err(too_big(path, len));
+        }
+        let mut text = String::new();
+        use std::io::Read;
+        // `take`: the file may grow between the size check and the read.
+        f.take(caps::FILE_BYTES + 1)
+            .read_to_string(&mut text)
+            .map_err(io)?;
+        if text.len() as u64 > caps::FILE_BYTES {
+            return Err(too_big(path, text.len() as u64));
+        }
         Manifest::parse(path, text)
     }
 
     /// Validate manifest text; `path` is used in messages.
     pub fn parse(path: &Path, text: String) -> Result<Manifest, ManifestError> {
         let file = file_name(path);
+        if text.len() as u64 > caps::FILE_BYTES {
+            return Err(too_big(path, text.len() as u64));
+        }
+        if let Some(off) = text.find('\0') {
+            return Err(ManifestError::At {
+                file,
+                line: line_of(&text, off),
+                key: "(document)".into(),
+                msg: "the file contains a NUL byte: not a text manifest".into(),
+            });
+        }
         let doc = match DeTable::parse(&text) {
             Ok(root) => Doc { text: &text, root },
             Err(e) => return Err(serde_err(&file, None, &text, &e)),
@@ -724,6 +1034,7 @@ impl Manifest {
         let mf: ManifestFile =
             toml::from_str(&text).map_err(|e| serde_err(&file, Some(&doc), &text, &e))?;
         let name_ok = !mf.study.name.is_empty()
+            && mf.study.name.len() <= caps::NAME_LEN
             && mf
                 .study
                 .name
@@ -734,7 +1045,20 @@ impl Manifest {
                 file,
                 line: doc.line(&["study", "name"]),
                 key: "study.name".into(),
-                msg: format!("{:?} is not a valid name: use letters, digits, `_` and `-` (it names reports/<name>/)", mf.study.name),
+                msg: format!(
+                    "{:?} is not a valid name: 1 to {} letters, digits, `_` and `-` (it names reports/<name>/)",
+                    mf.study.name,
+                    caps::NAME_LEN
+                ),
+            });
+        }
+        let mch = mf.study.max_cpu_hours;
+        if !(mch > 0.0 && mch.is_finite()) {
+            return Err(ManifestError::At {
+                file,
+                line: doc.line(&["study", "max_cpu_hours"]),
+                key: "study.max_cpu_hours".into(),
+                msg: format!("{mch}: must be > 0 and finite (CPU-hours)"),
             });
         }
         for (key, x) in [
@@ -762,11 +1086,90 @@ impl Manifest {
         let base_sections = Self::sections(&file, &doc, &raw, &[])?;
 
         let (axes, excludes, includes) = Self::grid_spec(&file, &doc, &text, grid.as_ref())?;
-        // Validate each axis value on its own against the base, so a bad value names its own line.
+        // Validate each axis value on its own against the base, so a bad value names its own line;
+        // keep the sections each value gives (a point copies its coordinates' fields from them).
+        let mut single: Vec<Vec<PointSections>> = Vec::with_capacity(axes.len());
         for ax in &axes {
+            let mut per = Vec::with_capacity(ax.values.len());
             for (v, line) in ax.values.iter().zip(&ax.lines) {
-                Self::sections(&file, &doc, &raw, &[(ax.path.clone(), v.clone(), *line)])?;
+                per.push(Self::sections(
+                    &file,
+                    &doc,
+                    &raw,
+                    &[(ax.path.clone(), v.clone(), *line)],
+                )?);
             }
+            single.push(per);
+        }
+        // Exclude values are coordinates: the type must fit (checked like a grid value) and the
+        // value must be one of the axis's (else the entry can match nothing: a typo).
+        for ex in &excludes {
+            for (p, v, line) in ex {
+                let Some(ax) = axes.iter().find(|a| &a.path == p) else {
+                    continue;
+                };
+                // The axis values, and those include entries give this key.
+                let mut known: Vec<&toml::Value> = ax.values.iter().collect();
+                for inc in &includes {
+                    known.extend(inc.iter().filter(|(q, _, _)| q == p).map(|(_, x, _)| x));
+                }
+                if !known.iter().any(|x| values_eq(x, v)) {
+                    let is_num = |x: &toml::Value| {
+                        matches!(x, toml::Value::Integer(_) | toml::Value::Float(_))
+                    };
+                    let typed = known
+                        .iter()
+                        .any(|x| x.type_str() == v.type_str() || (is_num(x) && is_num(v)));
+                    let what = if typed {
+                        "is not a value of the grid axis".to_string()
+                    } else {
+                        format!(
+                            "is a {}, the grid axis has {} values",
+                            v.type_str(),
+                            ax.values[0].type_str()
+                        )
+                    };
+                    return Err(ManifestError::At {
+                        file,
+                        line: *line,
+                        key: p.clone(),
+                        msg: format!(
+                            "exclude value {} {what} ({}): the entry would match no point",
+                            value_text(v),
+                            known
+                                .iter()
+                                .map(|x| value_text(x))
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    });
+                }
+            }
+        }
+        let n_product = axes
+            .iter()
+            .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
+            .unwrap_or(usize::MAX);
+        if n_product.saturating_add(includes.len()) > caps::POINTS {
+            let line = axes.first().map_or(1, |a| a.lines[0]);
+            return Err(ManifestError::At {
+                file,
+                line,
+                key: "grid".into(),
+                msg: format!(
+                    "the grid has {} points ({}): at most {} per study",
+                    if n_product == usize::MAX {
+                        "more than 2^64".to_string()
+                    } else {
+                        n_product.to_string()
+                    },
+                    axes.iter()
+                        .map(|a| format!("{} × {}", a.values.len(), a.path))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    caps::POINTS
+                ),
+            });
         }
         let mut coord_paths: Vec<String> = axes.iter().map(|a| a.path.clone()).collect();
         for inc in &includes {
@@ -776,35 +1179,76 @@ impl Manifest {
                 }
             }
         }
-        // Cartesian product, first axis slowest.
-        let mut combos: Vec<Vec<(String, toml::Value, usize)>> = vec![Vec::new()];
-        for ax in &axes {
-            let mut next = Vec::with_capacity(combos.len() * ax.values.len());
-            for c in &combos {
-                for (v, line) in ax.values.iter().zip(&ax.lines) {
-                    let mut c2 = c.clone();
-                    c2.push((ax.path.clone(), v.clone(), *line));
-                    next.push(c2);
+        // Base values of the axes, for include points that do not set every excluded axis.
+        let base_value = toml::Value::try_from(&base_sections).ok();
+        let base_at = |path: &str| -> Option<toml::Value> {
+            let (sec, key) = path.split_once('.')?;
+            base_value.as_ref()?.get(sec)?.get(key).cloned()
+        };
+        let excluded = |value_of: &dyn Fn(&str) -> Option<toml::Value>| {
+            excludes.iter().any(|ex| {
+                ex.iter()
+                    .all(|(p, v, _)| value_of(p).is_some_and(|cv| values_eq(&cv, v)))
+            })
+        };
+        let mut points = Vec::new();
+        // Duplicates by a 128-bit digest of the resolved sections: O(1) per point, 16 bytes each.
+        let mut seen: std::collections::HashSet<[u8; 16]> = std::collections::HashSet::new();
+        let mut push = |sections: PointSections, set: Vec<(String, toml::Value, usize)>| {
+            if seen.insert(digest(&sections)) {
+                points.push(RawPoint { sections, set });
+            }
+        };
+        // Cartesian product, first axis slowest (an odometer over the value indices).
+        if n_product > 0 {
+            let mut idx = vec![0usize; axes.len()];
+            'product: loop {
+                let set: Vec<(String, toml::Value, usize)> = axes
+                    .iter()
+                    .zip(&idx)
+                    .map(|(a, &j)| (a.path.clone(), a.values[j].clone(), a.lines[j]))
+                    .collect();
+                let value_of = |p: &str| {
+                    axes.iter()
+                        .position(|a| a.path == p)
+                        .map(|i| axes[i].values[idx[i]].clone())
+                };
+                if !excluded(&value_of) {
+                    let fast = Self::combine(&base_sections, &axes, &single, &idx);
+                    let sections = match fast {
+                        Some(s) => s,
+                        None => Self::sections(&file, &doc, &raw, &set)?,
+                    };
+                    push(sections, set);
+                }
+                // Next index, last axis fastest.
+                let mut k = axes.len();
+                loop {
+                    if k == 0 {
+                        break 'product;
+                    }
+                    k -= 1;
+                    idx[k] += 1;
+                    if idx[k] < axes[k].values.len() {
+                        break;
+                    }
+                    idx[k] = 0;
                 }
             }
-            combos = next;
         }
-        combos.retain(|c| {
-            !excludes.iter().any(|ex| {
-                ex.iter()
-                    .all(|(p, v, _)| c.iter().any(|(cp, cv, _)| cp == p && values_eq(cv, v)))
-            })
-        });
-        combos.extend(includes);
-        let mut points = Vec::new();
-        let mut seen: Vec<PointSections> = Vec::new();
-        for set in combos {
-            let sections = Self::sections(&file, &doc, &raw, &set)?;
-            if seen.contains(&sections) {
+        // Include points, then excluded points removed (an exclude wins over an include).
+        for set in includes {
+            let value_of = |p: &str| {
+                set.iter()
+                    .find(|(q, _, _)| q == p)
+                    .map(|(_, v, _)| v.clone())
+                    .or_else(|| base_at(p))
+            };
+            if excluded(&value_of) {
                 continue;
             }
-            seen.push(sections.clone());
-            points.push(RawPoint { sections, set });
+            let sections = Self::sections(&file, &doc, &raw, &set)?;
+            push(sections, set);
         }
         Ok(Manifest {
             path: path.to_path_buf(),
@@ -815,6 +1259,25 @@ impl Manifest {
             axes: coord_paths,
             points,
         })
+    }
+
+    /// The sections of a grid point without a TOML round trip: the base with each coordinate's
+    /// field copied from the sections its value gave alone. `None` when a coordinate is not a
+    /// field [`copy_field`] knows, or the combination breaks a cross-key rule (the slow path then
+    /// gives the located error).
+    fn combine(
+        base: &PointSections,
+        axes: &[Axis],
+        single: &[Vec<PointSections>],
+        idx: &[usize],
+    ) -> Option<PointSections> {
+        let mut p = base.clone();
+        for ((a, per), &j) in axes.iter().zip(single).zip(idx) {
+            if !copy_field(&mut p, &per[j], &a.path) {
+                return None;
+            }
+        }
+        (range_issues(&p).is_empty() && cost_issues(&p).is_empty()).then_some(p)
     }
 
     /// Deserialize and range-check the base with `set` applied.
@@ -855,7 +1318,11 @@ impl Manifest {
                         }
                     }
                 })?;
-        if let Some(issue) = range_issues(&sections).into_iter().next() {
+        let first = range_issues(&sections)
+            .into_iter()
+            .next()
+            .or_else(|| cost_issues(&sections).into_iter().next());
+        if let Some(issue) = first {
             let (line, ctx) = grid_ctx(issue.key).unwrap_or_else(|| {
                 let parts: Vec<&str> = issue.key.split('.').collect();
                 let written = doc.get(&parts).is_some();
@@ -992,6 +1459,17 @@ impl Manifest {
         keys.sort();
         for (_, k) in keys {
             let line = doc.line(&["grid", &k]);
+            if let toml::Value::Table(t) = &grid[&k] {
+                if let Some(inner) = t.keys().next() {
+                    return Err(err(
+                        line,
+                        &format!("{k}.{inner}"),
+                        format!(
+                            "a dotted grid key must be quoted: write \"{k}.{inner}\" = [...] (unquoted, TOML reads `{k}.{inner}` as a table `{k}` holding `{inner}`)"
+                        ),
+                    ));
+                }
+            }
             check_path(&k, line)?;
             let toml::Value::Array(vals) = &grid[&k] else {
                 return Err(err(

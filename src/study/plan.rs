@@ -94,7 +94,17 @@ pub fn canonical_json<T: Serialize>(v: &T) -> String {
         }
     }
     let v = serde_json::to_value(v).expect("specs serialize");
-    serde_json::to_string(&sort(v)).expect("json")
+    // serde_json's map is ordered by key unless its `preserve_order` feature is on: then only
+    // is the re-sort (a full copy) needed.
+    static SORTED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let sorted = *SORTED.get_or_init(|| {
+        let mut m = serde_json::Map::new();
+        m.insert("b".into(), serde_json::Value::Null);
+        m.insert("a".into(), serde_json::Value::Null);
+        m.keys().next().map(String::as_str) == Some("a")
+    });
+    let v = if sorted { v } else { sort(v) };
+    serde_json::to_string(&v).expect("json")
 }
 
 impl RunSpec {
@@ -307,7 +317,30 @@ pub struct Plan {
 
 /// The spec value at a dotted manifest path, typed.
 pub fn coord_of(spec: &RunSpec, path: &str) -> Option<Coord> {
-    let v = serde_json::to_value(spec).ok()?;
+    coord_in(&serde_json::to_value(spec).ok()?, path)
+}
+
+/// [`coord_of`] without a JSON round trip for the common axes (the same values: the JSON of
+/// these fields is the field itself); `None` for the others.
+fn quick_coord(spec: &RunSpec, path: &str) -> Option<Coord> {
+    let (m, s, r) = (&spec.model, &spec.scene, &spec.run);
+    Some(match path {
+        "scene.theta_deg" => Coord::F64(s.theta_deg),
+        "scene.H" => Coord::F64(s.h),
+        "scene.L" => Coord::F64(s.l),
+        "scene.bc" => Coord::Str(format!("{:?}", s.bc)),
+        "scene.seed" => Coord::I64(i64::try_from(s.seed).ok()?),
+        "model.mu" => Coord::F64(m.mu),
+        "model.kn" => Coord::F64(m.kn),
+        "model.restitution" => Coord::F64(m.restitution),
+        "run.dt" => Coord::F64(r.dt),
+        "run.average" => Coord::F64(r.average),
+        _ => return None,
+    })
+}
+
+/// [`coord_of`] on a spec already turned into JSON (one conversion for all of a point's axes).
+fn coord_in(v: &serde_json::Value, path: &str) -> Option<Coord> {
     let (sec, key) = path.split_once('.')?;
     match v.get(sec)?.get(key)? {
         serde_json::Value::String(s) => Some(Coord::Str(s.clone())),
@@ -341,12 +374,20 @@ impl Plan {
             .enumerate()
             .map(|(index, rp)| {
                 let spec = RunSpec::resolve(&rp.sections);
+                let mut json = None;
                 let coords = paths
                     .iter()
                     .map(|p| {
                         // A path the spec stores differently (model.gamma_n given but resolved) still
                         // exists in the spec; transient "auto" is a string.
-                        let c = coord_of(&spec, p).unwrap_or(Coord::Str(String::new()));
+                        let c = quick_coord(&spec, p)
+                            .or_else(|| {
+                                let j = json.get_or_insert_with(|| {
+                                    serde_json::to_value(&spec).unwrap_or_default()
+                                });
+                                coord_in(j, p)
+                            })
+                            .unwrap_or(Coord::Str(String::new()));
                         (p.clone(), c)
                     })
                     .collect();

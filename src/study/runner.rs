@@ -3,7 +3,7 @@
 use super::checkpoint;
 use super::plan::{Coord, Plan, Point, RunSpec};
 use super::progress::Reporter;
-use super::simulate::{run_sim, SimError};
+use super::simulate::{run_sim_until, SimError};
 use super::tables;
 use crate::cache::{self, Cache, Lookup, Meta, Stage};
 use crate::measure::{self, ProfileContext, ProfileSettings, RunSummary, SampleStore};
@@ -32,6 +32,10 @@ pub enum RunError {
     /// (`Cache::failure_path`) and reported, not retried.
     #[error("{point}: the engine stopped the simulation: {message}")]
     EngineStopped { point: String, message: String },
+    /// A stage failed on its own (valid) input: deterministic for this spec and code, so
+    /// recorded in the cache like an engine stop and reported, not retried.
+    #[error("{point}: {message}")]
+    Recorded { point: String, message: String },
     #[error("{point}: measurement failed: {source}")]
     Measure {
         point: String,
@@ -160,7 +164,10 @@ impl Ctx<'_> {
                         stage.dir(),
                         &key[..12]
                     ));
-                    self.cache.lock(stage, key)?
+                    match self.cache.lock_or_stop(stage, key, self.stop)? {
+                        Some(l) => l,
+                        None => return Err(RunError::Interrupted { done: 0, total: 0 }),
+                    }
                 }
             }
         } else {
@@ -193,6 +200,39 @@ impl Ctx<'_> {
             checkpoint::remove(&checkpoint::path(self.cache, key));
         }
         Ok(Got::Computed)
+    }
+}
+
+/// Record a stage that failed on its own input (`<key>.failed.json`) and return the error.
+fn record(
+    cache: &Cache,
+    stage: Stage,
+    key: &str,
+    point: &Point,
+    message: String,
+    wall_s: f64,
+) -> RunError {
+    let label = point.label();
+    let rec = serde_json::json!({
+        "key": key,
+        "point": label,
+        "error": message,
+        "granstudy_version": VERSION,
+        "host": cache::host_name(),
+        "wall_s": wall_s,
+        "created_unix": cache::now_unix(),
+        "spec": spec_value(&point.spec),
+    });
+    let note = match cache.record_failure(stage, key, &rec) {
+        Ok(()) => format!(
+            " (recorded in {}; delete it to retry)",
+            cache.failure_path(stage, key).display()
+        ),
+        Err(w) => format!(" (could not record the failure: {w})"),
+    };
+    RunError::Recorded {
+        point: label,
+        message: format!("{message}{note}"),
     }
 }
 
@@ -230,36 +270,41 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<Co
     let mut last_ck = Instant::now();
     let mut n_ck = 0u64;
     let rep = ctx.rep;
-    let res = run_sim(spec, resume, &mut |p, st| {
-        pp.update(p);
-        let stopping = stop.load(Ordering::SeqCst);
-        if stopping || every.is_some_and(|d| last_ck.elapsed() >= d) {
-            let h = checkpoint::Header {
-                key: key.into(),
-                granstudy_version: VERSION.into(),
-                codec: checkpoint::codec(),
-                wall_s: wall_before + t0.elapsed().as_secs_f64(),
-                resumes,
-                t: p.t,
-                steps: p.steps,
-                created_unix: cache::now_unix(),
-            };
-            match checkpoint::save(&ck_path, &h, st) {
-                Ok(bytes) => {
-                    n_ck += 1;
-                    if stopping {
-                        rep.log(&format!(
-                            "{label}: checkpoint written at t = {} τ (step {}, {bytes} bytes)",
-                            p.t, p.steps
-                        ));
+    let res = run_sim_until(
+        spec,
+        resume,
+        &mut |p, st| {
+            pp.update(p);
+            let stopping = stop.load(Ordering::SeqCst);
+            if stopping || every.is_some_and(|d| last_ck.elapsed() >= d) {
+                let h = checkpoint::Header {
+                    key: key.into(),
+                    granstudy_version: VERSION.into(),
+                    codec: checkpoint::codec(),
+                    wall_s: wall_before + t0.elapsed().as_secs_f64(),
+                    resumes,
+                    t: p.t,
+                    steps: p.steps,
+                    created_unix: cache::now_unix(),
+                };
+                match checkpoint::save(&ck_path, &h, st) {
+                    Ok(bytes) => {
+                        n_ck += 1;
+                        if stopping {
+                            rep.log(&format!(
+                                "{label}: checkpoint written at t = {} τ (step {}, {bytes} bytes)",
+                                p.t, p.steps
+                            ));
+                        }
                     }
+                    Err(e) => rep.log(&format!("{label}: could not write a checkpoint: {e}")),
                 }
-                Err(e) => rep.log(&format!("{label}: could not write a checkpoint: {e}")),
+                last_ck = Instant::now();
             }
-            last_ck = Instant::now();
-        }
-        !stopping
-    });
+            !stopping
+        },
+        Some(stop),
+    );
     let out = match res {
         Ok(o) => o,
         Err(SimError::Interrupted) => {
@@ -303,18 +348,51 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<Co
         }
     };
     let wall = wall_before + t0.elapsed().as_secs_f64();
+    // Stop requests are honoured between files too (the temporary entry is then removed; the
+    // last checkpoint stays for the next run).
+    let stopped = || -> Result<(), RunError> {
+        if stop.load(Ordering::SeqCst) {
+            Err(RunError::Interrupted { done: 0, total: 0 })
+        } else {
+            Ok(())
+        }
+    };
     let mut samples = out.samples.to_table();
     file_meta(&mut samples, spec, key, "sim");
     samples
         .metadata
         .insert("sample_dt".into(), format!("{}", out.samples.sample_dt));
     store::write_table(&samples, &dir.join("samples.parquet"))?;
+    stopped()?;
     let mut series = tables::series_table(&out.series, out.transient.length);
     file_meta(&mut series, spec, key, "sim");
     store::write_table(&series, &dir.join("series.parquet"))?;
+    stopped()?;
+    // Complete only if the next stage can read it: a simulation whose output the profile stage
+    // cannot read would otherwise be a "valid" entry that fails every later run.
+    let readable = store::read_table(&dir.join("samples.parquet"))
+        .map_err(|e| e.to_string())
+        .and_then(|t| SampleStore::from_table(&t).map_err(|e| e.to_string()))
+        .and_then(|_| {
+            store::read_table(&dir.join("series.parquet"))
+                .map_err(|e| e.to_string())
+                .and_then(|t| tables::series_from_table(&t))
+        });
+    if let Err(msg) = readable {
+        checkpoint::remove(&ck_path);
+        return Err(record(
+            ctx.cache,
+            Stage::Sim,
+            key,
+            point,
+            format!("the simulation output cannot be measured: {msg}"),
+            wall,
+        ));
+    }
     let mut snaps = tables::snapshots_table(&out.snapshots);
     file_meta(&mut snaps, spec, key, "sim");
     store::write_table(&snaps, &dir.join("snapshots.parquet"))?;
+    stopped()?;
     let mut info = tables::sim_info(&out);
     info["throughput"] = serde_json::json!(out.particle_steps / wall.max(1e-9));
     // Run control only (meta.json is not result data): how this entry was computed.
@@ -380,12 +458,21 @@ fn compute_profile(
         inertia_factor: spec.model.inertia_factor,
     };
     let (mut prof, summary) =
-        measure::compute_profiles(&samples, &avg, &ctx, &profile_settings(spec)).map_err(|e| {
-            RunError::Measure {
-                point: label,
-                source: e,
+        match measure::compute_profiles(&samples, &avg, &ctx, &profile_settings(spec)) {
+            Ok(x) => x,
+            // Valid input (the simulation entry verified), so this fails the same way each time.
+            Err(e) => {
+                return Err(record(
+                    cache,
+                    Stage::Profile,
+                    key,
+                    point,
+                    format!("measurement failed: {e}"),
+                    t0.elapsed().as_secs_f64(),
+                ))
             }
-        })?;
+        };
+    let _ = label;
     file_meta(&mut prof, spec, sim_key, "profile");
     prof.metadata.insert("profile_key".into(), key.into());
     store::write_table(&prof, &dir.join("profile.parquet"))?;
@@ -438,6 +525,18 @@ fn do_point(
         Got::Computed => true,
     };
     let pk = cache::profile_key(&sk, &point.spec);
+    if let Some(rec) = ctx.cache.failure(Stage::Profile, &pk) {
+        if !matches!(ctx.cache.lookup(Stage::Profile, &pk), Lookup::Complete(_)) {
+            let msg = rec.get("error").and_then(|v| v.as_str()).unwrap_or("?");
+            return Err(RunError::Recorded {
+                point: label,
+                message: format!(
+                    "{msg} (recorded earlier in {}; not re-run — delete the record to retry)",
+                    ctx.cache.failure_path(Stage::Profile, &pk).display()
+                ),
+            });
+        }
+    }
     let prof = ctx.get(
         Stage::Profile,
         &pk,
@@ -482,6 +581,35 @@ fn write_status(plan: &Plan, cache_dir: &Path, index: usize, state: &str, detail
     }
 }
 
+/// The point indices `--point` and `--only` select (all points without them), checked: an index
+/// out of range or a filter matching nothing is a usage error.
+pub fn selection(plan: &Plan, opts: &RunOptions) -> Result<Vec<usize>, RunError> {
+    let selected: Vec<usize> = match (&opts.point, &opts.only) {
+        (Some(i), _) if *i >= plan.points.len() => {
+            return Err(RunError::Usage(format!(
+                "--point {i}: the study has {} points (0..{})",
+                plan.points.len(),
+                plan.points.len().saturating_sub(1)
+            )))
+        }
+        (Some(i), Some(only)) => plan
+            .filter(only)
+            .map_err(RunError::Usage)?
+            .into_iter()
+            .filter(|j| j == i)
+            .collect(),
+        (Some(i), None) => vec![*i],
+        (None, Some(only)) => plan.filter(only).map_err(RunError::Usage)?,
+        (None, None) => (0..plan.points.len()).collect(),
+    };
+    if selected.is_empty() {
+        return Err(RunError::Usage(
+            "no point of the study matches the selection".into(),
+        ));
+    }
+    Ok(selected)
+}
+
 /// `granstudy run`: compute what is missing, then (unless disabled or `--point`) the report.
 /// With `--point`, a status record tracks the task (see [`write_status`]).
 pub fn run_study(
@@ -519,29 +647,7 @@ fn run_study_inner(
     stop: &AtomicBool,
 ) -> Result<RunOutcome, RunError> {
     let cache = Cache::new(&opts.cache_dir);
-    let selected: Vec<usize> = match (&opts.point, &opts.only) {
-        (Some(i), _) if *i >= plan.points.len() => {
-            return Err(RunError::Usage(format!(
-                "--point {i}: the study has {} points (0..{})",
-                plan.points.len(),
-                plan.points.len().saturating_sub(1)
-            )))
-        }
-        (Some(i), Some(only)) => plan
-            .filter(only)
-            .map_err(RunError::Usage)?
-            .into_iter()
-            .filter(|j| j == i)
-            .collect(),
-        (Some(i), None) => vec![*i],
-        (None, Some(only)) => plan.filter(only).map_err(RunError::Usage)?,
-        (None, None) => (0..plan.points.len()).collect(),
-    };
-    if selected.is_empty() {
-        return Err(RunError::Usage(
-            "no point of the study matches the selection".into(),
-        ));
-    }
+    let selected = selection(plan, opts)?;
     let rep = Reporter::new(selected.len(), opts.plain, opts.quiet);
     let ctx = Ctx {
         cache: &cache,
@@ -589,7 +695,7 @@ fn run_study_inner(
                 done.fetch_add(1, Ordering::SeqCst);
             }
             Err(RunError::Interrupted { .. }) => interrupted.store(true, Ordering::SeqCst),
-            Err(e @ RunError::EngineStopped { .. }) => {
+            Err(e @ (RunError::EngineStopped { .. } | RunError::Recorded { .. })) => {
                 rep.log(&format!("point {} ({}): FAILED: {e}", i, p.label()));
                 stopped
                     .lock()
@@ -670,7 +776,22 @@ fn run_study_inner(
     if opts.point.is_some() {
         return Ok(outcome);
     }
-    let (dir, missing) = report_study(plan, &cache, &opts.reports_dir, false, opts.report)?;
+    if stop.load(Ordering::SeqCst) {
+        return Err(RunError::Interrupted {
+            done: done.load(Ordering::SeqCst),
+            total: selected.len(),
+        });
+    }
+    let (dir, missing) =
+        report_study_until(plan, &cache, &opts.reports_dir, false, opts.report, stop).map_err(
+            |e| match e {
+                RunError::Interrupted { .. } => RunError::Interrupted {
+                    done: done.load(Ordering::SeqCst),
+                    total: selected.len(),
+                },
+                e => e,
+            },
+        )?;
     Ok(RunOutcome {
         report_dir: Some(dir),
         missing,
@@ -754,6 +875,26 @@ pub fn report_study(
     strict: bool,
     report: bool,
 ) -> Result<(PathBuf, Vec<String>), RunError> {
+    report_study_until(
+        plan,
+        cache,
+        reports_dir,
+        strict,
+        report,
+        &AtomicBool::new(false),
+    )
+}
+
+/// [`report_study`] that gives up (→ [`RunError::Interrupted`], the previous outputs untouched)
+/// when `stop` is set before the new set is in place.
+pub fn report_study_until(
+    plan: &Plan,
+    cache: &Cache,
+    reports_dir: &Path,
+    strict: bool,
+    report: bool,
+    stop: &AtomicBool,
+) -> Result<(PathBuf, Vec<String>), RunError> {
     let mut runs = Vec::new();
     let mut missing = Vec::new();
     for p in &plan.points {
@@ -781,72 +922,154 @@ pub fn report_study(
         });
     }
     let name = &plan.manifest.study.name;
-    let dir = reports_dir.join(name);
-    std::fs::create_dir_all(&dir).map_err(|e| RunError::Data(format!("{}: {e}", dir.display())))?;
-    let runs_meta: Vec<serde_json::Value> = runs
+    let final_dir = reports_dir.join(name);
+    replace_dir(&final_dir, stop, |dir| {
+        let runs_meta: Vec<serde_json::Value> = runs
         .iter()
         .map(|r| serde_json::json!({ "key": r.key, "coords": r.coords.iter().cloned().collect::<BTreeMap<_, _>>(), "spec": serde_json::from_str::<serde_json::Value>(&r.spec_json).unwrap_or_default() }))
         .collect();
-    let study_meta = |t: &mut Table| {
-        t.metadata.clear();
-        t.metadata
-            .insert("granstudy_version".into(), VERSION.into());
-        t.metadata.insert("study".into(), name.clone());
-        t.metadata
-            .insert("manifest".into(), plan.manifest.text.clone());
-        t.metadata.insert(
-            "runs".into(),
-            serde_json::Value::Array(runs_meta.clone()).to_string(),
-        );
-        t.metadata.insert(
-            "keys".into(),
-            runs.iter()
-                .map(|r| r.key.as_str())
-                .collect::<Vec<_>>()
-                .join(","),
-        );
-        t.metadata.insert("units".into(), tables::units_json(t));
-        t.metadata.insert("missing".into(), missing.join("; "));
-    };
-    let profiles: Vec<Table> = runs.iter().map(|r| r.profile.clone()).collect();
-    let mut pt = Table::concat(&profiles)
-        .map_err(|e| RunError::Data(format!("profiles of different runs do not match: {e}")))?;
-    study_meta(&mut pt);
-    store::write_table(&pt, &dir.join("profiles.parquet"))?;
-    let series: Vec<Table> = runs.iter().map(|r| r.series.clone()).collect();
-    let mut st = Table::concat(&series)
-        .map_err(|e| RunError::Data(format!("series of different runs do not match: {e}")))?;
-    study_meta(&mut st);
-    store::write_table(&st, &dir.join("series.parquet"))?;
-    if report {
-        let study = StudyResults {
-            name: name.clone(),
-            description: plan.manifest.study.description.clone(),
-            manifest_text: plan.manifest.text.clone(),
-            settings: plan.manifest.report.clone(),
-            runs,
-            missing: missing.clone(),
+        let study_meta = |t: &mut Table| {
+            t.metadata.clear();
+            t.metadata
+                .insert("granstudy_version".into(), VERSION.into());
+            t.metadata.insert("study".into(), name.clone());
+            t.metadata
+                .insert("manifest".into(), plan.manifest.text.clone());
+            t.metadata.insert(
+                "runs".into(),
+                serde_json::Value::Array(runs_meta.clone()).to_string(),
+            );
+            t.metadata.insert(
+                "keys".into(),
+                runs.iter()
+                    .map(|r| r.key.as_str())
+                    .collect::<Vec<_>>()
+                    .join(","),
+            );
+            t.metadata.insert("units".into(), tables::units_json(t));
+            t.metadata.insert("missing".into(), missing.join("; "));
         };
-        // A bug in the report must not lose the study's data (written above): report it as an error.
-        let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            crate::report::write_report(&study, &dir)
-        }));
-        match res {
-            Ok(Ok(_)) => {}
-            Ok(Err(e)) => return Err(RunError::Report(e.to_string())),
-            Err(p) => {
-                let msg = p
-                    .downcast_ref::<&str>()
-                    .map(|s| s.to_string())
-                    .or_else(|| p.downcast_ref::<String>().cloned())
-                    .unwrap_or_default();
-                return Err(RunError::Report(format!(
-                    "the report stage panicked: {msg}"
-                )));
+        let profiles: Vec<Table> = runs.iter().map(|r| r.profile.clone()).collect();
+        let mut pt = Table::concat(&profiles)
+            .map_err(|e| RunError::Data(format!("profiles of different runs do not match: {e}")))?;
+        study_meta(&mut pt);
+        store::write_table(&pt, &dir.join("profiles.parquet"))?;
+        let series: Vec<Table> = runs.iter().map(|r| r.series.clone()).collect();
+        let mut st = Table::concat(&series)
+            .map_err(|e| RunError::Data(format!("series of different runs do not match: {e}")))?;
+        study_meta(&mut st);
+        store::write_table(&st, &dir.join("series.parquet"))?;
+        if report {
+            let study = StudyResults {
+                name: name.clone(),
+                description: plan.manifest.study.description.clone(),
+                manifest_text: plan.manifest.text.clone(),
+                settings: plan.manifest.report.clone(),
+                runs,
+                missing: missing.clone(),
+            };
+            // A bug in the report must not lose the study's data (written above): report it as an error.
+            let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                crate::report::write_report(&study, dir)
+            }));
+            match res {
+                Ok(Ok(_)) => {}
+                Ok(Err(e)) => return Err(RunError::Report(e.to_string())),
+                Err(p) => {
+                    let msg = p
+                        .downcast_ref::<&str>()
+                        .map(|s| s.to_string())
+                        .or_else(|| p.downcast_ref::<String>().cloned())
+                        .unwrap_or_default();
+                    return Err(RunError::Report(format!(
+                        "the report stage panicked: {msg}"
+                    )));
+                }
+            }
+        }
+        Ok(())
+    })?;
+    Ok((final_dir, missing))
+}
+
+static STAGING_COUNTER: AtomicUsize = AtomicUsize::new(0);
+
+/// Write a directory all-or-nothing: `write` fills a fresh staging directory beside `dir`
+/// (`.<name>.staging-<pid>-<n>`), which then replaces `dir` by two renames (the old set moves
+/// aside to `.<name>.old-<pid>-<n>` and is removed). If `write` fails, or `stop` is set before
+/// the swap, `dir` keeps its previous complete contents. Leftovers of killed processes (their
+/// pid is gone) are removed first. The directory is granstudy's: files put there by hand do not
+/// survive the next write.
+pub fn replace_dir<T>(
+    dir: &Path,
+    stop: &AtomicBool,
+    write: impl FnOnce(&Path) -> Result<T, RunError>,
+) -> Result<T, RunError> {
+    let err = |p: &Path, e: std::io::Error| RunError::Data(format!("{}: {e}", p.display()));
+    let parent = dir
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "out".into());
+    std::fs::create_dir_all(parent).map_err(|e| err(parent, e))?;
+    if let Ok(rd) = std::fs::read_dir(parent) {
+        for e in rd.flatten() {
+            let n = e.file_name().to_string_lossy().to_string();
+            let Some(rest) = n
+                .strip_prefix(&format!(".{name}.staging-"))
+                .or_else(|| n.strip_prefix(&format!(".{name}.old-")))
+            else {
+                continue;
+            };
+            let pid = rest.split('-').next().unwrap_or("");
+            let alive = Path::new("/proc").join(pid).exists() || !Path::new("/proc/self").exists();
+            if !alive {
+                let _ = std::fs::remove_dir_all(e.path());
             }
         }
     }
-    Ok((dir, missing))
+    let n = STAGING_COUNTER.fetch_add(1, Ordering::SeqCst);
+    let tag = format!("{}-{n}", std::process::id());
+    let staging = parent.join(format!(".{name}.staging-{tag}"));
+    let _ = std::fs::remove_dir_all(&staging);
+    std::fs::create_dir(&staging).map_err(|e| err(&staging, e))?;
+    let out = match write(&staging) {
+        Ok(x) if !stop.load(Ordering::SeqCst) => x,
+        Ok(_) => {
+            let _ = std::fs::remove_dir_all(&staging);
+            return Err(RunError::Interrupted { done: 0, total: 0 });
+        }
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&staging);
+            return Err(e);
+        }
+    };
+    let old = parent.join(format!(".{name}.old-{tag}"));
+    let had_old = std::fs::symlink_metadata(dir).is_ok();
+    if had_old {
+        if let Err(e) = std::fs::rename(dir, &old) {
+            let _ = std::fs::remove_dir_all(&staging);
+            return Err(err(dir, e));
+        }
+    }
+    if let Err(e) = std::fs::rename(&staging, dir) {
+        if had_old {
+            let _ = std::fs::rename(&old, dir);
+        }
+        let _ = std::fs::remove_dir_all(&staging);
+        return Err(err(dir, e));
+    }
+    if had_old {
+        if std::fs::symlink_metadata(&old).is_ok_and(|m| m.is_dir()) {
+            let _ = std::fs::remove_dir_all(&old);
+        } else {
+            let _ = std::fs::remove_file(&old);
+        }
+    }
+    Ok(out)
 }
 
 /// Status of a point for `granstudy plan`.
@@ -886,8 +1109,11 @@ pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
                 .map(|s| (s, m.fingerprint))
         })
         .collect();
+    // In parallel (order kept): a large grid is a million key hashes and file look-ups.
+    use rayon::prelude::*;
     plan.points
-        .iter()
+        .par_iter()
+        .with_min_len(256)
         .map(|p| {
             let sk = cache::sim_key(&p.spec);
             let pk = cache::profile_key(&sk, &p.spec);
@@ -917,6 +1143,7 @@ pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
                                 .unwrap_or("?")
                                 .to_string(),
                         ),
+                        None if cached_specs.is_empty() => Status::MustRun("new point".into()),
                         None => Status::MustRun(why_missing(&p.spec, &cached_specs)),
                     },
                 }

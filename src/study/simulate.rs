@@ -16,6 +16,7 @@ use super::manifest::{Start, Transient};
 use super::plan::RunSpec;
 use crate::dem::{self, ChuteSpec, Controls, DemError, SeriesSample, Simulation, StartState};
 use crate::measure::{self, SampleStore, Sampler, SamplerConfig, SteadyVerdict};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Stage of a running simulation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -145,7 +146,9 @@ pub struct SimState {
 }
 
 /// Step counts of a spec's schedule.
-struct Schedule {
+struct Schedule<'a> {
+    /// Checked between bounded chunks of steps (see [`STOP_CHUNK`]); set: stop now.
+    stop: Option<&'a AtomicBool>,
     dt: f64,
     n_series: u64,
     n_snap: u64,
@@ -154,12 +157,13 @@ struct Schedule {
     samples_per_block: usize,
 }
 
-impl Schedule {
+impl Schedule<'_> {
     fn of(spec: &RunSpec) -> Self {
         let r = &spec.run;
         let dt = r.dt;
         let n_sample = steps_of(r.sample_dt, dt).max(1);
         Schedule {
+            stop: None,
             dt,
             n_series: steps_of(r.series_dt, dt).max(1),
             n_snap: steps_of(r.snapshot_dt, dt).max(1),
@@ -236,7 +240,28 @@ impl SimState {
                 let k = (now.saturating_sub(*start)) / sc.n_sample + 1;
                 next = next.min(start + k * sc.n_sample);
             }
-            self.sim.step(next - now)?;
+            // In chunks of about STOP_CHUNK particle-steps, so a stop request is seen within
+            // ~0.1 s whatever dt and N. Grouping does not change the trajectory (the engine's
+            // observer sync is never fed back); a stop between series samples hands the state
+            // to `hook` (to checkpoint it: every event is a function of the absolute step).
+            let chunk = (STOP_CHUNK / self.n_flow.max(1) as u64).max(1);
+            let mut at = now;
+            while at < next {
+                let k = chunk.min(next - at);
+                self.sim.step(k)?;
+                at += k;
+                if at < next && sc.stop.is_some_and(|f| f.load(Ordering::SeqCst)) {
+                    let p = SimProgress {
+                        t: self.sim.time(),
+                        t_end,
+                        phase,
+                        steps: at,
+                        n_flow: self.n_flow,
+                    };
+                    hook(&p, self);
+                    return Err(SimError::Interrupted);
+                }
+            }
             let s = self.sim.steps();
             if let StageState::Average { start, sampler, .. } = &mut self.stage {
                 if s > *start && (s - *start).is_multiple_of(sc.n_sample) {
@@ -274,12 +299,30 @@ pub fn run_sim(
     resume: Option<SimState>,
     hook: &mut Hook<'_>,
 ) -> Result<SimOutput, SimError> {
+    run_sim_until(spec, resume, hook, None)
+}
+
+/// Engine steps between two looks at the stop flag, as particle-steps (≈ 0.1 s of one core).
+const STOP_CHUNK: u64 = 4_000_000;
+
+/// [`run_sim`] that also stops, within a bounded chunk of steps, once `stop` is set: `hook` is
+/// then called with the state reached (a checkpoint there resumes bit-identically) and the run
+/// ends with [`SimError::Interrupted`].
+pub fn run_sim_until(
+    spec: &RunSpec,
+    resume: Option<SimState>,
+    hook: &mut Hook<'_>,
+    stop: Option<&AtomicBool>,
+) -> Result<SimOutput, SimError> {
     let mut st = match resume {
         Some(s) => s,
         None => SimState::start(spec)?,
     };
     let r = &spec.run;
-    let sc = Schedule::of(spec);
+    let sc = Schedule {
+        stop,
+        ..Schedule::of(spec)
+    };
     let dt = sc.dt;
 
     // Transient.

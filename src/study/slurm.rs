@@ -1,4 +1,4 @@
-//! Slurm backend (issue 7): hand the study's missing points to a Slurm job array instead of
+//! Slurm backend: hand the study's missing points to a Slurm job array instead of
 //! scheduling them ourselves.
 //!
 //! `granstudy slurm <manifest>` writes `<dir>/array.sh` (one array task per point that is not
@@ -53,6 +53,50 @@ fn q(s: &str) -> String {
     format!("'{}'", s.replace('\'', "'\\''"))
 }
 
+/// Allowed range of `--time-factor` (the safety factor on a task's estimated time).
+pub const TIME_FACTOR: (f64, f64) = (0.1, 100.0);
+/// Allowed range of `--throttle`.
+pub const THROTTLE: (usize, usize) = (1, 100_000);
+
+/// A value with a control character (newline, NUL, …) would end the line it is written on and
+/// start a command of its own in the job script: refused, whatever the quoting.
+fn check_text(what: &str, s: &str) -> Result<(), String> {
+    match s.chars().find(|c| c.is_control()) {
+        Some(c) => Err(format!(
+            "{what} {s:?} contains the control character {c:?}: not allowed in a job script"
+        )),
+        None => Ok(()),
+    }
+}
+
+/// An extra `#SBATCH` option: starts with `-`, no control characters.
+pub fn check_sbatch_option(s: &str) -> Result<(), String> {
+    check_text("--sbatch", s)?;
+    if !s.starts_with('-') {
+        return Err(format!(
+            "--sbatch {s:?}: an sbatch option starts with `-` (e.g. --partition=short)"
+        ));
+    }
+    Ok(())
+}
+
+/// An `#SBATCH` value: as is when made of plain characters, shell-quoted otherwise (sbatch
+/// reads quotes in `#SBATCH` lines as the shell does).
+fn sbatch_word(s: &str) -> String {
+    let plain = s
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || "_%/.,:=+@-".contains(c));
+    if plain && !s.is_empty() {
+        s.to_string()
+    } else {
+        q(s)
+    }
+}
+
+fn invalid(msg: String) -> std::io::Error {
+    std::io::Error::new(std::io::ErrorKind::InvalidInput, msg)
+}
+
 /// `HH:MM:SS` (Slurm accepts hours > 24 as well: `D-HH:MM:SS` is not needed).
 fn hms(secs: f64) -> String {
     let s = secs.ceil().max(60.0) as u64;
@@ -65,6 +109,40 @@ pub fn write_scripts(
     manifest: &Path,
     opts: &SlurmOptions,
 ) -> std::io::Result<SlurmScripts> {
+    let (lo, hi) = TIME_FACTOR;
+    if !(opts.time_factor.is_finite() && (lo..=hi).contains(&opts.time_factor)) {
+        return Err(invalid(format!(
+            "--time-factor {}: allowed [{lo}, {hi}]",
+            opts.time_factor
+        )));
+    }
+    if !(THROTTLE.0..=THROTTLE.1).contains(&opts.throttle) {
+        return Err(invalid(format!(
+            "--throttle {}: allowed {} to {}",
+            opts.throttle, THROTTLE.0, THROTTLE.1
+        )));
+    }
+    if !(opts.throughput.is_finite() && opts.throughput > 0.0) {
+        return Err(invalid(format!(
+            "throughput {} particle-steps/s: must be finite and > 0",
+            opts.throughput
+        )));
+    }
+    for e in &opts.extra {
+        check_sbatch_option(e).map_err(invalid)?;
+    }
+    let exe = std::env::current_exe()?;
+    let cwd = std::env::current_dir()?;
+    for (what, p) in [
+        ("--cache-dir", abs(&opts.cache_dir)),
+        ("--reports-dir", abs(&opts.reports_dir)),
+        ("--out", abs(&opts.out_dir)),
+        ("manifest path", abs(manifest)),
+        ("working directory", cwd.clone()),
+        ("granstudy executable", exe.clone()),
+    ] {
+        check_text(what, &p.to_string_lossy()).map_err(invalid)?;
+    }
     let cache = Cache::new(&opts.cache_dir);
     let st = plan_status(plan, &cache);
     let points: Vec<usize> = st
@@ -81,8 +159,6 @@ pub fn write_scripts(
     let time_limit = hms(max_ps / opts.throughput * opts.time_factor + 600.0);
     let dir = abs(&opts.out_dir);
     std::fs::create_dir_all(dir.join("logs"))?;
-    let exe = std::env::current_exe()?;
-    let cwd = std::env::current_dir()?;
     let common = format!(
         "--cache-dir {} --reports-dir {}",
         q(&abs(&opts.cache_dir).to_string_lossy()),
@@ -92,7 +168,7 @@ pub fn write_scripts(
     let extra: String = opts
         .extra
         .iter()
-        .map(|e| format!("#SBATCH {e}\n"))
+        .map(|e| format!("#SBATCH {}\n", sbatch_word(e)))
         .collect();
     let man = q(&abs(manifest).to_string_lossy());
     let array = if points.is_empty() {
@@ -109,16 +185,17 @@ pub fn write_scripts(
              #SBATCH --ntasks=1\n\
              #SBATCH --cpus-per-task=1\n\
              #SBATCH --time={time_limit}\n\
-             #SBATCH --output={out}/logs/point-%a.out\n\
-             #SBATCH --error={out}/logs/point-%a.err\n\
+             #SBATCH --output={out_log}\n\
+             #SBATCH --error={err_log}\n\
              {extra}\
              set -euo pipefail\n\
              cd {cwd}\n\
              exec {exe} {common} run {man} --point \"$SLURM_ARRAY_TASK_ID\" --jobs 1 --plain\n",
             n = points.len(),
             arr = list.join(","),
-            thr = opts.throttle.max(1),
-            out = dir.display(),
+            thr = opts.throttle,
+            out_log = sbatch_word(&dir.join("logs/point-%a.out").to_string_lossy()),
+            err_log = sbatch_word(&dir.join("logs/point-%a.err").to_string_lossy()),
             cwd = q(&cwd.to_string_lossy()),
             exe = q(&exe.to_string_lossy()),
         );
@@ -133,13 +210,14 @@ pub fn write_scripts(
          #SBATCH --ntasks=1\n\
          #SBATCH --cpus-per-task=1\n\
          #SBATCH --time=00:30:00\n\
-         #SBATCH --output={out}/logs/report.out\n\
-         #SBATCH --error={out}/logs/report.err\n\
+         #SBATCH --output={out_log}\n\
+         #SBATCH --error={err_log}\n\
          {extra}\
          set -euo pipefail\n\
          cd {cwd}\n\
          exec {exe} {common} report {man} --strict\n",
-        out = dir.display(),
+        out_log = sbatch_word(&dir.join("logs/report.out").to_string_lossy()),
+        err_log = sbatch_word(&dir.join("logs/report.err").to_string_lossy()),
         cwd = q(&cwd.to_string_lossy()),
         exe = q(&exe.to_string_lossy()),
     );

@@ -1,0 +1,782 @@
+//! What a careless or hostile user tries, as tables: each case must end in a clear refusal (file,
+//! line, key, value, allowed range) before anything is computed, a prompt stop, or a correct
+//! result — never a panic, a hang, a bad cache entry or a half-written output.
+//! Groups: manifest validation, plan scale, stopping, cache integrity, slurm injection, CLI
+//! messages, outputs all-or-nothing.
+mod resume_common;
+use granstudy::cache::{self, Cache, Stage};
+use granstudy::study::manifest::caps;
+use granstudy::study::simulate::{run_sim, run_sim_until, SimState};
+use granstudy::study::{checkpoint, runner, Manifest, ManifestError, Plan, RunSpec};
+use resume_common::*;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+const HEAD: &str = "[study]\nname = \"t\"\n";
+
+fn parse(body: &str) -> Result<Manifest, ManifestError> {
+    Manifest::parse(Path::new("studies/bad.toml"), format!("{HEAD}{body}"))
+}
+
+fn gs(dir: &Path, args: &[&str]) -> Output {
+    Command::new(BIN)
+        .current_dir(dir)
+        .args(args)
+        .env_remove("GRANSTUDY_FINGERPRINT_SALT")
+        .output()
+        .unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
+/// A temporary directory holding `study.toml` with `text`.
+fn study(text: &str) -> (tempfile::TempDir, PathBuf) {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("study.toml");
+    std::fs::write(&p, text).unwrap();
+    (d, p)
+}
+
+/// Complete entries (with meta.json) of a cache.
+fn complete_entries(cache_dir: &Path) -> usize {
+    Cache::new(cache_dir)
+        .entries()
+        .iter()
+        .filter(|e| e.meta.is_some())
+        .count()
+}
+
+// ---------------------------------------------------------------------------------------------
+// Manifest validation
+
+#[test]
+fn manifest_values_out_of_range_or_too_costly_are_refused_with_file_line_key_and_range() {
+    let long_name = "x".repeat(caps::NAME_LEN + 1);
+    let name_body = format!("[study]\nname = \"{long_name}\"\n");
+    // (case, manifest after the [study] header, line, key, words the message must contain)
+    let cases: &[(&str, &str, usize, &str, &[&str])] = &[
+        (
+            "L = 1e9 (N = 1e10)",
+            "[scene]\nL = 1e9\n",
+            4,
+            "scene.L",
+            &["1000000000", "[4, 100000]"],
+        ),
+        (
+            "average = 1e30: step cap",
+            "[run]\naverage = 1e30\n",
+            4,
+            "run.average",
+            &["1e30", "steps", "1e9"],
+        ),
+        (
+            "dt = 1e-30: step cap names dt",
+            "[run]\ndt = 1e-30\n",
+            4,
+            "run.dt",
+            &["1e-30", "steps", "at most 1e9"],
+        ),
+        (
+            "dt = 1: the documented range (0, 1)",
+            "[run]\ndt = 1.0\n",
+            4,
+            "run.dt",
+            &["(0, 1)"],
+        ),
+        (
+            "transient_max = 1e12 with auto transient",
+            "[run]\ntransient_max = 1e12\n",
+            4,
+            "run.transient_max",
+            &["steps"],
+        ),
+        (
+            "transient = inf",
+            "[run]\ntransient = inf\n",
+            4,
+            "run.transient",
+            &["inf"],
+        ),
+        (
+            "H = 1e5 with L = 20: N = 2e6 disks",
+            "[scene]\nH = 100000\n",
+            4,
+            "scene.H",
+            &["N = round(H·L)", "1e6"],
+        ),
+        (
+            "particle-step cap",
+            "[scene]\nH = 50\nL = 2000\n[run]\ndt = 1e-5\n",
+            7,
+            "run.dt",
+            &["particle-steps", "1e13"],
+        ),
+        (
+            "dy_fine = 1e-9: slab cap",
+            "[measure]\ndy_fine = 1e-9\ndy = 1e-9\n",
+            4,
+            "measure.dy_fine",
+            &["slabs", "1e5"],
+        ),
+        (
+            "series_dt = dt over 13000 τ",
+            "[run]\nseries_dt = 1e-4\naverage = 10000.0\n",
+            4,
+            "run.series_dt",
+            &["time-series samples", "1e7"],
+        ),
+        (
+            "snapshot_dt = dt",
+            "[run]\nsnapshot_dt = 1e-4\n",
+            4,
+            "run.snapshot_dt",
+            &["disk states", "1e8"],
+        ),
+        (
+            "2e6 blocks",
+            "[run]\ndt = 1e-3\nblock = 0.05\naverage = 100000.0\n",
+            5,
+            "run.block",
+            &["blocks", "1e6"],
+        ),
+        (
+            "max_cpu_hours = -1",
+            "max_cpu_hours = -1.0\n",
+            3,
+            "study.max_cpu_hours",
+            &["-1", "> 0"],
+        ),
+        (
+            "duplicate key",
+            "[scene]\nH = 10\nH = 20\n",
+            5,
+            "scene.H",
+            &["duplicate key"],
+        ),
+        (
+            "unquoted dotted grid key",
+            "[grid]\nscene.theta_deg = [20.0, 22.0]\n",
+            4,
+            "scene.theta_deg",
+            &["quoted", "\"scene.theta_deg\""],
+        ),
+        (
+            "exclude of the wrong type",
+            "[grid]\n\"scene.theta_deg\" = [20.0, 22.0]\nexclude = [{ \"scene.theta_deg\" = \"x\" }]\n",
+            5,
+            "scene.theta_deg",
+            &["string", "float", "match no point"],
+        ),
+        (
+            "exclude matching nothing",
+            "[grid]\n\"scene.theta_deg\" = [20.0, 22.0]\nexclude = [{ \"scene.theta_deg\" = 21.0 }]\n",
+            5,
+            "scene.theta_deg",
+            &["21", "20, 22", "match no point"],
+        ),
+        (
+            "grid of 8e6 points",
+            &format!(
+                "[grid]\n\"scene.seed\" = [{}]\n\"model.mu\" = [{}]\n\"scene.theta_deg\" = [{}]\n",
+                (0..200).map(|i| i.to_string()).collect::<Vec<_>>().join(","),
+                (0..200).map(|i| format!("0.{i:03}")).collect::<Vec<_>>().join(","),
+                (0..200).map(|i| format!("20.{i:03}")).collect::<Vec<_>>().join(","),
+            ),
+            4,
+            "grid",
+            &["8000000", "at most 2000000"],
+        ),
+        (
+            "NUL byte",
+            "[scene]\nH = 1\0\n",
+            4,
+            "(document)",
+            &["NUL"],
+        ),
+    ];
+    for (name, body, line, key, words) in cases {
+        let e = match parse(body) {
+            Ok(_) => panic!("case `{name}`: accepted"),
+            Err(e) => e,
+        };
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with("studies/bad.toml:"),
+            "case `{name}`: no file: {msg}"
+        );
+        assert_eq!(e.line(), Some(*line), "case `{name}`: {msg}");
+        assert!(msg.contains(&format!("`{key}`")), "case `{name}`: {msg}");
+        for w in *words {
+            assert!(msg.contains(w), "case `{name}`: `{w}` missing from `{msg}`");
+        }
+    }
+    let e = Manifest::parse(Path::new("m.toml"), name_body).unwrap_err();
+    assert!(
+        e.to_string().contains("`study.name`") && e.to_string().contains("64"),
+        "{e}"
+    );
+}
+
+#[test]
+fn include_then_exclude_removes_the_point_and_values_compare_numerically() {
+    let m = parse(
+        "[grid]\n\"scene.H\" = [10, 20]\n\"scene.theta_deg\" = [20.0, 22.0]\n\
+         include = [{ \"scene.H\" = 30, \"scene.theta_deg\" = 22.0 }, { \"scene.H\" = 40 }]\n\
+         exclude = [{ \"scene.theta_deg\" = 22.0, \"scene.H\" = 30 }, { \"scene.H\" = 20.0 }]\n",
+    )
+    .unwrap();
+    let got: Vec<(f64, f64)> = m
+        .points
+        .iter()
+        .map(|p| (p.sections.scene.h, p.sections.scene.theta_deg))
+        .collect();
+    // The first include is excluded (after include, as documented); H = 20.0 excludes the H = 20
+    // points; the second include (θ from the base, 22) stays.
+    assert_eq!(got, [(10.0, 20.0), (10.0, 22.0), (40.0, 22.0)]);
+}
+
+#[test]
+fn oversized_deep_and_binary_manifest_files_are_refused_without_a_crash() {
+    let d = tempfile::tempdir().unwrap();
+    // 2 MB of comments: refused by size before parsing.
+    let big = d.path().join("big.toml");
+    let mut text = String::from(HEAD);
+    while text.len() < 2 << 20 {
+        text.push_str("# padding padding padding padding padding padding padding padding\n");
+    }
+    std::fs::write(&big, &text).unwrap();
+    let e = Manifest::load(&big).unwrap_err().to_string();
+    assert!(e.contains("big.toml") && e.contains("1 MiB"), "{e}");
+    // Deeply nested arrays inside the size cap: an error, not a stack overflow.
+    let deep = format!(
+        "{HEAD}[grid]\n\"scene.H\" = {}10{}\n",
+        "[".repeat(200_000),
+        "]".repeat(200_000)
+    );
+    assert!(Manifest::parse(Path::new("deep.toml"), deep).is_err());
+    // Not text at all.
+    let bin = d.path().join("bin.toml");
+    std::fs::write(&bin, [0xff, 0xfe, 0x00, 0x41]).unwrap();
+    assert!(Manifest::load(&bin).is_err());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Plan scale
+
+#[test]
+fn plan_of_a_large_grid_prints_a_summary_not_every_line() {
+    let vals = |n: usize, f: &dyn Fn(usize) -> String| (0..n).map(f).collect::<Vec<_>>().join(", ");
+    let text = format!(
+        "[study]\nname = \"big\"\n[scene]\nL = 10.0\n[run]\ntransient = 5.0\naverage = 10.0\nblock = 1.0\n\
+         [grid]\n\"scene.theta_deg\" = [{}]\n\"scene.H\" = [{}]\n\"scene.seed\" = [{}]\n",
+        vals(40, &|i| format!("{:.2}", 20.0 + i as f64 * 0.01)),
+        vals(25, &|i| (10 + i).to_string()),
+        vals(20, &|i| i.to_string()),
+    );
+    let (d, p) = study(&text);
+    let plan = Plan::load(&p).unwrap();
+    assert_eq!(plan.points.len(), 20_000);
+    let o = gs(d.path(), &["plan", p.to_str().unwrap(), "--limit", "5"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.lines().count() <= 10, "{out}");
+    assert!(out.contains("20000 point(s)"), "{out}");
+    assert!(out.contains("19995 more point(s) not listed"), "{out}");
+    assert!(out.contains("20000 simulation(s) to run"), "{out}");
+    assert!(out.contains("CPU-hours"), "{out}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Stopping
+
+/// The smoke point with events far apart: a stop between two series samples must still be seen
+/// within a bounded chunk of steps.
+fn sparse_events_text(dt: &str, transient: &str, every: &str) -> String {
+    smoke_text()
+        .replace("dt = 1e-4", &format!("dt = {dt}"))
+        .replace("transient = 5.0", &format!("transient = {transient}"))
+        .replace("series_dt = 0.1", &format!("series_dt = {every}"))
+        .replace("snapshot_dt = 2.0", &format!("snapshot_dt = {every}"))
+        .replace("[22.0, 24.0]", "[22.0]")
+}
+
+#[test]
+fn a_stop_between_series_samples_checkpoints_there_and_resumes_bit_identically() {
+    let (_d, p) = study(&sparse_events_text("1e-4", "5.0", "5.0"));
+    let spec: RunSpec = Plan::load(&p).unwrap().points[0].spec.clone();
+    let clean = run_sim(&spec, None, &mut |_, _| true).unwrap();
+    // Flag set from the start: the run stops after its first chunk, before the first series
+    // sample (5 τ = 50000 steps), and hands that state to the hook.
+    let stop = AtomicBool::new(true);
+    let mut saved: Option<(u64, Vec<u8>)> = None;
+    let r = run_sim_until(
+        &spec,
+        None,
+        &mut |p, st: &SimState| {
+            saved = Some((p.steps, checkpoint::encode_state(st)));
+            false
+        },
+        Some(&stop),
+    );
+    assert!(r.is_err());
+    let (steps, bytes) = saved.expect("the hook saw the stop");
+    assert!(steps > 0 && steps < 50_000, "stopped at step {steps}");
+    let state = checkpoint::decode_state(&bytes, &spec).unwrap();
+    stop.store(false, Ordering::SeqCst);
+    let resumed = run_sim_until(&spec, Some(state), &mut |_, _| true, Some(&stop)).unwrap();
+    assert_tables_bitwise(
+        &clean.samples.to_table(),
+        &resumed.samples.to_table(),
+        "samples",
+    );
+    assert_eq!(clean.series.len(), resumed.series.len());
+    for (a, b) in clean.series.iter().zip(&resumed.series) {
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+    assert_eq!(clean.steps, resumed.steps);
+    assert_eq!(
+        format!("{:?}", clean.snapshots.last().unwrap().particles),
+        format!("{:?}", resumed.snapshots.last().unwrap().particles)
+    );
+}
+
+fn signal(pid: u32, sig: &str) {
+    let ok = Command::new("kill")
+        .args([&format!("-{sig}"), &pid.to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -{sig} {pid}");
+}
+
+/// Wait for a child at most `limit`; kill it (and fail) past that.
+fn wait_at_most(child: &mut std::process::Child, limit: Duration, what: &str) -> (i32, Duration) {
+    let t0 = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return (s.code().unwrap_or(-1), t0.elapsed());
+        }
+        if t0.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{what}: still running {limit:?} after the signal");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn sigterm_stops_a_run_between_distant_series_samples_promptly_with_exit_130() {
+    // dt = 2e-5, samples every 50 τ: 2.5e6 steps of 100 disks (2.5e8 particle-steps, several
+    // seconds) before the first one; the signal comes before it.
+    let (d, p) = study(&sparse_events_text("2e-5", "100.0", "50.0"));
+    let cache_dir = d.path().join("cache");
+    let mut child = Command::new(BIN)
+        .current_dir(d.path())
+        .args(["--cache-dir", cache_dir.to_str().unwrap()])
+        .args(["run", p.to_str().unwrap(), "--plain", "--jobs", "1"])
+        .env_remove("GRANSTUDY_FINGERPRINT_SALT")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    signal(child.id(), "TERM");
+    // Within a bounded chunk (≈ 0.1 s of work) plus the checkpoint; before, it ran on to the
+    // next series sample, several seconds away.
+    let (code, took) = wait_at_most(&mut child, Duration::from_secs(20), "run");
+    assert_eq!(code, 130);
+    assert!(took < Duration::from_secs(3), "took {took:?} to stop");
+    assert_eq!(
+        complete_entries(&cache_dir),
+        0,
+        "no entry may look complete"
+    );
+    let key = cache::sim_key(&Plan::load(&p).unwrap().points[0].spec);
+    assert!(
+        checkpoint::path(&Cache::new(&cache_dir), &key).exists(),
+        "the stop writes a checkpoint where it stopped"
+    );
+}
+
+#[test]
+fn sigint_ends_the_wait_for_another_process_lock_with_exit_130() {
+    let text = smoke_text().replace("[22.0, 24.0]", "[22.0]");
+    let (d, p) = study(&text);
+    let cache_dir = d.path().join("cache");
+    let c = Cache::new(&cache_dir);
+    let key = cache::sim_key(&Plan::load(&p).unwrap().points[0].spec);
+    // This test process plays the other runner: it holds the entry's lock throughout.
+    let _held = c.try_lock(Stage::Sim, &key).unwrap().expect("free");
+    let mut child = Command::new(BIN)
+        .current_dir(d.path())
+        .args(["--cache-dir", cache_dir.to_str().unwrap()])
+        .args(["run", p.to_str().unwrap(), "--plain"])
+        .env_remove("GRANSTUDY_FINGERPRINT_SALT")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    signal(child.id(), "INT");
+    let (code, took) = wait_at_most(&mut child, Duration::from_secs(10), "waiting run");
+    assert_eq!(code, 130);
+    assert!(took < Duration::from_secs(3), "took {took:?}");
+    assert_eq!(complete_entries(&cache_dir), 0);
+    assert!(!d.path().join("reports").join("smoke").exists());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Cache integrity
+
+#[test]
+fn unmeasurable_studies_are_refused_before_any_entry_is_written() {
+    for (what, from, to) in [
+        ("average 1e30", "average = 10.0", "average = 1e30"),
+        ("dt 1e-30", "dt = 1e-4", "dt = 1e-30"),
+        ("L 1e9", "L = 10.0", "L = 1e9"),
+    ] {
+        let (d, p) = study(&smoke_text().replace(from, to));
+        for cmd in ["plan", "run"] {
+            let o = gs(d.path(), &["--cache-dir", "c", cmd, p.to_str().unwrap()]);
+            assert!(!o.status.success(), "{what}: {cmd} accepted it");
+            let e = stderr(&o);
+            assert!(
+                e.contains("study.toml:") && e.contains("at most") || e.contains("100000"),
+                "{what}: {e}"
+            );
+        }
+        assert!(
+            !d.path().join("c").join("sim").exists(),
+            "{what}: a cache entry was started"
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Slurm injection
+
+#[test]
+fn slurm_options_out_of_range_or_with_control_characters_are_refused() {
+    let (d, p) = study(&smoke_text());
+    let m = p.to_str().unwrap();
+    let cases: &[(&str, &[&str], &str)] = &[
+        ("throttle 0", &["--throttle", "0"], "throttle"),
+        ("time-factor 0", &["--time-factor", "0"], "time-factor"),
+        ("time-factor -3", &["--time-factor", "-3"], "time-factor"),
+        ("time-factor nan", &["--time-factor", "nan"], "time-factor"),
+        ("time-factor inf", &["--time-factor", "inf"], "time-factor"),
+        (
+            "time-factor 1e300",
+            &["--time-factor", "1e300"],
+            "time-factor",
+        ),
+        (
+            "sbatch with a newline",
+            &["--sbatch=--comment=x\ntouch pwned"],
+            "control character",
+        ),
+        (
+            "sbatch with NUL-like control",
+            &["--sbatch=--comment=\u{1b}[2J"],
+            "control character",
+        ),
+        ("sbatch not an option", &["--sbatch=touch pwned"], "start"),
+    ];
+    for (name, args, word) in cases {
+        let out = d.path().join("slurm-out");
+        let mut a = vec!["slurm", m, "--out", out.to_str().unwrap()];
+        a.extend_from_slice(args);
+        let o = gs(d.path(), &a);
+        assert_eq!(o.status.code(), Some(2), "case `{name}`: {}", stderr(&o));
+        assert!(stderr(&o).contains(word), "case `{name}`: {}", stderr(&o));
+        assert!(
+            !out.join("array.sh").exists(),
+            "case `{name}`: a script was written"
+        );
+    }
+    // An output directory whose name holds a newline would break the #SBATCH --output line.
+    let bad = d.path().join("a\nb");
+    let o = gs(d.path(), &["slurm", m, "--out", bad.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("control character"), "{}", stderr(&o));
+    assert!(!d.path().join("pwned").exists());
+}
+
+#[test]
+fn slurm_scripts_quote_what_they_are_given() {
+    let (d, p) = study(&smoke_text());
+    let out = d.path().join("dir with 'quote' and $HOME");
+    let o = gs(
+        d.path(),
+        &[
+            "slurm",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--sbatch=--comment=a b';touch pwned;'",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    for script in ["array.sh", "report.sh"] {
+        let text = std::fs::read_to_string(out.join(script)).unwrap();
+        // Only comments/#SBATCH lines, `set`, `cd` and `exec`: nothing else can run.
+        for line in text.lines() {
+            assert!(
+                line.starts_with('#')
+                    || line.starts_with("set -euo pipefail")
+                    || line.starts_with("cd '")
+                    || line.starts_with("exec '"),
+                "{script}: unexpected line {line:?}"
+            );
+        }
+        assert!(
+            text.contains("#SBATCH '--comment=a b'\\'';touch pwned;'\\'''\n"),
+            "{script}: {text}"
+        );
+        // The shell parses it.
+        let ok = Command::new("bash")
+            .arg("-n")
+            .arg(out.join(script))
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "{script} is not valid shell");
+    }
+    // Library callers are checked too.
+    let plan = Plan::load(&p).unwrap();
+    for tf in [0.0, -3.0, f64::NAN, f64::INFINITY, 1e300] {
+        let opts = granstudy::study::slurm::SlurmOptions {
+            cache_dir: d.path().join("c"),
+            reports_dir: d.path().join("r"),
+            out_dir: d.path().join("lib-out"),
+            throttle: 4,
+            throughput: 3e7,
+            time_factor: tf,
+            extra: vec![],
+        };
+        assert!(
+            granstudy::study::slurm::write_scripts(&plan, &p, &opts).is_err(),
+            "{tf}"
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// CLI messages
+
+#[test]
+fn cli_options_give_range_errors_not_parser_confusion() {
+    let (d, p) = study(&smoke_text());
+    let m = p.to_str().unwrap();
+    // (case, args, exit code, words in stderr, words that must not appear)
+    type Case<'a> = (&'a str, &'a [&'a str], i32, &'a [&'a str], &'a [&'a str]);
+    let cases: &[Case] = &[
+        (
+            "theory --nu -0.1",
+            &["theory", "--nu", "-0.1"],
+            1,
+            &["-0.1"],
+            &["unexpected argument"],
+        ),
+        (
+            "theory --e -2",
+            &["theory", "--nu", "0.7", "--e", "-2"],
+            1,
+            &["-2"],
+            &["unexpected argument"],
+        ),
+        (
+            "run --jobs 0",
+            &["run", m, "--jobs", "0"],
+            2,
+            &["1 to 1024"],
+            &[],
+        ),
+        (
+            "run --jobs 1e9",
+            &["run", m, "--jobs", "1000000000"],
+            2,
+            &["1 to 1024"],
+            &[],
+        ),
+        (
+            "plan --jobs 0",
+            &["plan", m, "--jobs", "0"],
+            2,
+            &["1 to 1024"],
+            &[],
+        ),
+        (
+            "run --point 7 of 2",
+            &["run", m, "--point", "7"],
+            2,
+            &["--point 7", "2 points"],
+            &[],
+        ),
+        (
+            "bench --length -5",
+            &["bench", "--length", "-5"],
+            2,
+            &["[4, 20000]"],
+            &["unexpected argument"],
+        ),
+        (
+            "bench --particle-steps 0",
+            &["bench", "--particle-steps", "0"],
+            2,
+            &["[1000, 1000000000000]"],
+            &[],
+        ),
+        (
+            "bench --repeats 0",
+            &["bench", "--repeats", "0"],
+            2,
+            &["repeats"],
+            &[],
+        ),
+    ];
+    for (name, args, code, words, not) in cases {
+        let o = gs(d.path(), args);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(*code), "case `{name}`: {e}");
+        for w in *words {
+            assert!(e.contains(w), "case `{name}`: `{w}` missing from {e}");
+        }
+        for w in *not {
+            assert!(!e.contains(w), "case `{name}`: {e}");
+        }
+    }
+    assert!(!d.path().join("cache").join("sim").exists());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Outputs all-or-nothing (and the cost prompt, the symlinked cache, gc --dry-run)
+
+#[test]
+fn costly_studies_need_yes_and_outputs_are_replaced_as_a_whole() {
+    let text = smoke_text().replace(
+        "description = \"CI smoke test of the pipeline: tiny scene, short run\"",
+        "description = \"x\"\nmax_cpu_hours = 1e-9",
+    );
+    let (d, p) = study(&text);
+    let m = p.to_str().unwrap();
+    // A symlinked cache directory is just a directory.
+    std::fs::create_dir(d.path().join("real-cache")).unwrap();
+    std::os::unix::fs::symlink(d.path().join("real-cache"), d.path().join("cache")).unwrap();
+    let o = gs(d.path(), &["plan", m]);
+    assert!(stdout(&o).contains("will ask for --yes"), "{}", stdout(&o));
+    let o = gs(d.path(), &["run", m, "--plain"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--yes") && stderr(&o).contains("study.max_cpu_hours"));
+    assert_eq!(complete_entries(&d.path().join("cache")), 0);
+    let o = gs(d.path(), &["run", m, "--plain", "--yes"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rep = d.path().join("reports").join("smoke");
+    for f in [
+        "report.md",
+        "report.html",
+        "summary.json",
+        "profiles.parquet",
+        "series.parquet",
+    ] {
+        assert!(rep.join(f).is_file(), "{f}");
+    }
+    // `figures` occupied by a file: the new set is written aside and replaces the old one.
+    std::fs::remove_dir_all(rep.join("figures")).unwrap();
+    std::fs::write(rep.join("figures"), "in the way").unwrap();
+    let o = gs(d.path(), &["run", m, "--plain"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(rep.join("figures").is_dir() && rep.join("report.md").is_file());
+    let leftovers: Vec<_> = std::fs::read_dir(d.path().join("reports"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .collect();
+    assert_eq!(leftovers, ["smoke"], "staging directories left behind");
+
+    // gc --dry-run lists exactly what gc removes: stale temporaries, checkpoint temps, records.
+    let c = Cache::new(d.path().join("cache"));
+    let other = cache::sha256_parts(&["not in any manifest"]);
+    let shard = c
+        .entry_dir(Stage::Sim, &other)
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    std::fs::create_dir_all(shard.join(format!(".tmp-{other}-999999-0"))).unwrap();
+    std::fs::write(shard.join(format!("{other}.ckpt.tmp-999999")), "x").unwrap();
+    std::fs::write(shard.join(format!("{other}.failed.json")), "{}").unwrap();
+    let lines = |o: &Output, prefix: &str| -> Vec<String> {
+        let mut v: Vec<String> = stdout(o)
+            .lines()
+            .filter_map(|l| l.strip_prefix(prefix))
+            .filter(|l| l.starts_with('/') || l.starts_with('c'))
+            .map(|l| l.split(" (").next().unwrap().to_string())
+            .collect();
+        v.sort();
+        v
+    };
+    let dry = gs(d.path(), &["cache", "gc", "--dry-run", m]);
+    assert!(dry.status.success(), "{}", stderr(&dry));
+    let would = lines(&dry, "would remove ");
+    assert_eq!(would.len(), 3, "{}", stdout(&dry));
+    let real = gs(d.path(), &["cache", "gc", m]);
+    assert!(real.status.success(), "{}", stderr(&real));
+    assert_eq!(lines(&real, "removed "), would);
+    assert_eq!(
+        complete_entries(&d.path().join("cache")),
+        4,
+        "kept the study's entries"
+    );
+}
+
+#[test]
+fn a_failed_or_stopped_output_write_leaves_the_previous_complete_set() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path().join("reports").join("s");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("report.md"), "old").unwrap();
+    std::fs::write(dir.join("profiles.parquet"), "old").unwrap();
+    let no = AtomicBool::new(false);
+    let r = runner::replace_dir(&dir, &no, |tmp| {
+        std::fs::write(tmp.join("profiles.parquet"), "new").unwrap();
+        Err::<(), _>(runner::RunError::Report("figure failed".into()))
+    });
+    assert!(r.is_err());
+    let yes = AtomicBool::new(true);
+    let r = runner::replace_dir(&dir, &yes, |tmp| {
+        std::fs::write(tmp.join("profiles.parquet"), "new").unwrap();
+        Ok(())
+    });
+    assert!(matches!(r, Err(runner::RunError::Interrupted { .. })));
+    for f in ["report.md", "profiles.parquet"] {
+        assert_eq!(std::fs::read_to_string(dir.join(f)).unwrap(), "old", "{f}");
+    }
+    let names: Vec<_> = std::fs::read_dir(d.path().join("reports"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .collect();
+    assert_eq!(names, ["s"]);
+    runner::replace_dir(&dir, &no, |tmp| {
+        std::fs::write(tmp.join("profiles.parquet"), "new").unwrap();
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(
+        std::fs::read_to_string(dir.join("profiles.parquet")).unwrap(),
+        "new"
+    );
+    assert!(
+        !dir.join("report.md").exists(),
+        "no stale file from the old set"
+    );
+}
