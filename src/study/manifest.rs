@@ -1194,47 +1194,73 @@ impl Manifest {
         let mut points = Vec::new();
         // Duplicates by a 128-bit digest of the resolved sections: O(1) per point, 16 bytes each.
         let mut seen: std::collections::HashSet<[u8; 16]> = std::collections::HashSet::new();
-        let mut push = |sections: PointSections, set: Vec<(String, toml::Value, usize)>| {
-            if seen.insert(digest(&sections)) {
-                points.push(RawPoint { sections, set });
+        let mut push =
+            |sections: PointSections, d: [u8; 16], set: Vec<(String, toml::Value, usize)>| {
+                if seen.insert(d) {
+                    points.push(RawPoint { sections, set });
+                }
+            };
+        // Cartesian product, first axis slowest: point k's value indices are the digits of k in
+        // the mixed radix of the axis lengths. The per-point work runs in parallel, a block at a
+        // time (bounded extra memory); order, duplicate check and located errors stay sequential.
+        let decode = |mut k: usize| -> Vec<usize> {
+            let mut idx = vec![0; axes.len()];
+            for i in (0..axes.len()).rev() {
+                let n = axes[i].values.len();
+                idx[i] = k % n;
+                k /= n;
             }
+            idx
         };
-        // Cartesian product, first axis slowest (an odometer over the value indices).
-        if n_product > 0 {
-            let mut idx = vec![0usize; axes.len()];
-            'product: loop {
+        let axis_excluded = |idx: &[usize]| {
+            excludes.iter().any(|ex| {
+                ex.iter().all(|(p, v, _)| {
+                    axes.iter()
+                        .position(|a| &a.path == p)
+                        .is_some_and(|i| values_eq(&axes[i].values[idx[i]], v))
+                })
+            })
+        };
+        const BLOCK: usize = 1 << 16;
+        let mut start = 0;
+        while start < n_product {
+            let end = n_product.min(start + BLOCK);
+            use rayon::prelude::*;
+            let fast: Vec<Option<Option<(PointSections, [u8; 16])>>> = (start..end)
+                .into_par_iter()
+                .with_min_len(512)
+                .map(|k| {
+                    let idx = decode(k);
+                    if axis_excluded(&idx) {
+                        return None;
+                    }
+                    Some(
+                        Self::combine(&base_sections, &axes, &single, &idx).map(|s| {
+                            let d = digest(&s);
+                            (s, d)
+                        }),
+                    )
+                })
+                .collect();
+            for (k, f) in (start..end).zip(fast) {
+                let Some(f) = f else { continue };
+                let idx = decode(k);
                 let set: Vec<(String, toml::Value, usize)> = axes
                     .iter()
                     .zip(&idx)
                     .map(|(a, &j)| (a.path.clone(), a.values[j].clone(), a.lines[j]))
                     .collect();
-                let value_of = |p: &str| {
-                    axes.iter()
-                        .position(|a| a.path == p)
-                        .map(|i| axes[i].values[idx[i]].clone())
+                let (sections, d) = match f {
+                    Some(x) => x,
+                    None => {
+                        let s = Self::sections(&file, &doc, &raw, &set)?;
+                        let d = digest(&s);
+                        (s, d)
+                    }
                 };
-                if !excluded(&value_of) {
-                    let fast = Self::combine(&base_sections, &axes, &single, &idx);
-                    let sections = match fast {
-                        Some(s) => s,
-                        None => Self::sections(&file, &doc, &raw, &set)?,
-                    };
-                    push(sections, set);
-                }
-                // Next index, last axis fastest.
-                let mut k = axes.len();
-                loop {
-                    if k == 0 {
-                        break 'product;
-                    }
-                    k -= 1;
-                    idx[k] += 1;
-                    if idx[k] < axes[k].values.len() {
-                        break;
-                    }
-                    idx[k] = 0;
-                }
+                push(sections, d, set);
             }
+            start = end;
         }
         // Include points, then excluded points removed (an exclude wins over an include).
         for set in includes {
@@ -1248,7 +1274,8 @@ impl Manifest {
                 continue;
             }
             let sections = Self::sections(&file, &doc, &raw, &set)?;
-            push(sections, set);
+            let d = digest(&sections);
+            push(sections, d, set);
         }
         Ok(Manifest {
             path: path.to_path_buf(),
