@@ -519,7 +519,7 @@ fn sigkill_at_any_moment_never_leaves_a_complete_looking_partial_entry() {
 fn engine_stopped_point_is_recorded_reported_and_not_rerun() {
     let text = smoke_text().replace(
         "\"scene.theta_deg\" = [22.0, 24.0]",
-        "\"scene.theta_deg\" = [22.0, 24.0]\nexclude = [{ \"scene.theta_deg\" = 24.0 }]\ninclude = [{ \"scene.theta_deg\" = 24.0, \"run.max_overlap\" = 1e-4 }]",
+        "\"scene.theta_deg\" = [22.0]\ninclude = [{ \"scene.theta_deg\" = 24.0, \"run.max_overlap\" = 1e-4 }]",
     );
     let env = Env::new(&text);
     let out = env.ok(&["run", "study.toml", "--plain", "--jobs", "2"]);

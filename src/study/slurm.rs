@@ -104,6 +104,7 @@ fn hms(secs: f64) -> String {
 }
 
 /// Write the scripts for the points that are not cached (running-elsewhere points are skipped).
+/// Array tasks pass `--yes`: writing and submitting the array is the confirmation of its cost.
 pub fn write_scripts(
     plan: &Plan,
     manifest: &Path,
@@ -190,7 +191,7 @@ pub fn write_scripts(
              {extra}\
              set -euo pipefail\n\
              cd {cwd}\n\
-             exec {exe} {common} run {man} --point \"$SLURM_ARRAY_TASK_ID\" --jobs 1 --plain\n",
+             exec {exe} {common} run {man} --point \"$SLURM_ARRAY_TASK_ID\" --jobs 1 --plain --yes\n",
             n = points.len(),
             arr = list.join(","),
             thr = opts.throttle,
