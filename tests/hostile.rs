@@ -551,6 +551,9 @@ fn slurm_scripts_quote_what_they_are_given() {
             .success();
         assert!(ok, "{script} is not valid shell");
     }
+    // Submitting the array is the confirmation of its cost: tasks do not stop at the prompt.
+    let array = std::fs::read_to_string(out.join("array.sh")).unwrap();
+    assert!(array.contains("--plain --yes\n"), "{array}");
     // Library callers are checked too.
     let plan = Plan::load(&p).unwrap();
     for tf in [0.0, -3.0, f64::NAN, f64::INFINITY, 1e300] {

@@ -1226,7 +1226,9 @@ impl Manifest {
         while start < n_product {
             let end = n_product.min(start + BLOCK);
             use rayon::prelude::*;
-            let fast: Vec<Option<Option<(PointSections, [u8; 16])>>> = (start..end)
+            // Per point: None = excluded; Some(None) = needs the located (slow) path.
+            type Fast = Option<Option<(PointSections, [u8; 16])>>;
+            let fast: Vec<Fast> = (start..end)
                 .into_par_iter()
                 .with_min_len(512)
                 .map(|k| {
