@@ -580,9 +580,31 @@ fn slurm_scripts_quote_what_they_are_given() {
 fn cli_options_give_range_errors_not_parser_confusion() {
     let (d, p) = study(&smoke_text());
     let m = p.to_str().unwrap();
+    std::fs::write(d.path().join("a-file"), "").unwrap();
     // (case, args, exit code, words in stderr, words that must not appear)
     type Case<'a> = (&'a str, &'a [&'a str], i32, &'a [&'a str], &'a [&'a str]);
     let cases: &[Case] = &[
+        (
+            "run --cache-dir <a file>",
+            &["--cache-dir", "a-file", "run", m],
+            2,
+            &["--cache-dir a-file", "not a directory"],
+            &[],
+        ),
+        (
+            "run --reports-dir <a file>",
+            &["--reports-dir", "a-file", "run", m],
+            2,
+            &["--reports-dir a-file", "not a directory"],
+            &[],
+        ),
+        (
+            "run --only matching nothing",
+            &["run", m, "--only", "theta_deg=99"],
+            2,
+            &["no point"],
+            &[],
+        ),
         (
             "theory --nu -0.1",
             &["theory", "--nu", "-0.1"],

@@ -646,6 +646,18 @@ fn run_study_inner(
     opts: &RunOptions,
     stop: &AtomicBool,
 ) -> Result<RunOutcome, RunError> {
+    // Directories that cannot be used are found before anything is computed.
+    for (what, d) in [
+        ("--cache-dir", &opts.cache_dir),
+        ("--reports-dir", &opts.reports_dir),
+    ] {
+        if std::fs::metadata(d).is_ok_and(|m| !m.is_dir()) {
+            return Err(RunError::Usage(format!(
+                "{what} {}: exists and is not a directory",
+                d.display()
+            )));
+        }
+    }
     let cache = Cache::new(&opts.cache_dir);
     let selected = selection(plan, opts)?;
     let rep = Reporter::new(selected.len(), opts.plain, opts.quiet);
