@@ -182,7 +182,7 @@ fn shipped_studies_plan_as_documented() {
     for pt in &p.points {
         let s = &pt.spec;
         assert!(keys.insert(cache::sim_key(s)), "duplicate sim key");
-        assert_eq!(format!("{:?}", s.scene.start), "Bagnold");
+        assert_eq!(format!("{:?}", s.scene.start), "Auto");
         let th = (s.scene.theta_deg * 10.0).round() as i64;
         let bc = format!("{:?}", s.scene.bc);
         let a = s.scene.bagnold_amplitude;
@@ -196,7 +196,7 @@ fn shipped_studies_plan_as_documented() {
         thetas.into_iter().collect::<Vec<_>>(),
         vec![200, 210, 220, 230]
     );
-    // Every (θ, BC) at both depths; on BC1 one A for both (Bagnold scaling, studies/paper.toml).
+    // Every (θ, BC) at both depths; one predicted Bagnold coefficient for both (Bagnold scaling).
     for ((th, bc, h), a) in &seen {
         assert!([50, 100].contains(h));
         let other = seen[&(*th, bc.clone(), if *h == 50 { 100 } else { 50 })];

@@ -11,6 +11,7 @@ pub mod engine;
 pub mod error;
 pub mod neighbor;
 pub mod scene;
+pub mod start;
 
 pub use contact::ContactLaw;
 pub use engine::{Checkpoint, ContactView, Frame, SeriesSample, Simulation};

@@ -15,7 +15,10 @@
 //! This file is not part of the simulation fingerprint (it changes no result); instead
 //! `CODEC` is a hash of this file's source, so a checkpoint written by other code is never read.
 use super::plan::RunSpec;
-use super::simulate::{SimState, Snapshot, StageState, TransientRecord};
+use super::simulate::{
+    FlowState, SimState, Snapshot, StageState, TransientRecord, WatchEvent, WatchdogRecord,
+};
+use crate::dem::start::OrderCheck;
 use crate::cache::{self, Cache, Stage};
 use crate::dem::{self, SeriesSample, Simulation};
 use crate::measure::{Sampler, SteadyVerdict};
@@ -106,6 +109,33 @@ impl W {
         self.u(b.len() as u64);
         self.0.extend_from_slice(b);
     }
+    fn check(&mut self, c: &OrderCheck) {
+        for v in [c.t, c.psi6, c.vx_low, c.vx_up, c.shear_index] {
+            self.f(v);
+        }
+    }
+    fn watch(&mut self, w: &WatchdogRecord) {
+        self.u(w.recovers as u64);
+        for v in [w.checks, w.strikes, w.attempt, w.checked_step] {
+            self.u(v);
+        }
+        self.f(w.discarded);
+        self.u(w.events.len() as u64);
+        for e in &w.events {
+            self.u(e.attempt);
+            self.u(e.state.to_code());
+            self.check(&e.check);
+            self.u(e.recovered as u64);
+        }
+        match (&w.last, w.last_state) {
+            (Some(c), Some(s)) => {
+                self.u(1);
+                self.check(c);
+                self.u(s.to_code());
+            }
+            _ => self.u(0),
+        }
+    }
     fn verdict(&mut self, v: &Option<SteadyVerdict>) {
         match v {
             None => self.u(0),
@@ -167,6 +197,50 @@ impl<'a> R<'a> {
             1 => Ok(true),
             v => Err(format!("flag {v} is not 0 or 1")),
         }
+    }
+    fn check(&mut self) -> Res<OrderCheck> {
+        Ok(OrderCheck {
+            t: self.f()?,
+            psi6: self.f()?,
+            vx_low: self.f()?,
+            vx_up: self.f()?,
+            shear_index: self.f()?,
+        })
+    }
+    fn state(&mut self) -> Res<FlowState> {
+        let c = self.u()?;
+        FlowState::from_code(c).ok_or_else(|| format!("flow state code {c}"))
+    }
+    fn watch(&mut self) -> Res<WatchdogRecord> {
+        let recovers = self.flag()?;
+        let (checks, strikes, attempt, checked_step) = (self.u()?, self.u()?, self.u()?, self.u()?);
+        let discarded = self.f()?;
+        let ne = self.count(8 * 8)?;
+        let mut events = Vec::with_capacity(ne);
+        for _ in 0..ne {
+            events.push(WatchEvent {
+                attempt: self.u()?,
+                state: self.state()?,
+                check: self.check()?,
+                recovered: self.flag()?,
+            });
+        }
+        let (last, last_state) = if self.flag()? {
+            (Some(self.check()?), Some(self.state()?))
+        } else {
+            (None, None)
+        };
+        Ok(WatchdogRecord {
+            recovers,
+            checks,
+            strikes,
+            attempt,
+            discarded,
+            events,
+            last,
+            last_state,
+            checked_step,
+        })
     }
     fn verdict(&mut self) -> Res<Option<SteadyVerdict>> {
         if !self.flag()? {
@@ -233,6 +307,7 @@ pub fn encode_state(st: &SimState) -> Vec<u8> {
             w.bytes(&sampler.to_bytes());
         }
     }
+    w.watch(&st.watch);
     w.0
 }
 
@@ -298,7 +373,7 @@ pub fn decode_state(data: &[u8], spec: &RunSpec) -> Result<SimState, String> {
         }
         snapshots.push(Snapshot { t, particles });
     }
-    let stage = match r.u()? {
+    let mut stage = match r.u()? {
         0 => {
             let checks = r.u()? as usize;
             let verdict = r.verdict()?;
@@ -336,6 +411,7 @@ pub fn decode_state(data: &[u8], spec: &RunSpec) -> Result<SimState, String> {
                     steady_reached,
                     verdict,
                     checks,
+                    watchdog: WatchdogRecord::default(),
                 },
                 start,
                 sampler,
@@ -343,6 +419,10 @@ pub fn decode_state(data: &[u8], spec: &RunSpec) -> Result<SimState, String> {
         }
         v => return Err(format!("stage code {v}")),
     };
+    let watch = r.watch()?;
+    if let StageState::Average { transient, .. } = &mut stage {
+        transient.watchdog = watch.clone();
+    }
     if r.pos != data.len() {
         return Err("trailing data".into());
     }
@@ -355,6 +435,7 @@ pub fn decode_state(data: &[u8], spec: &RunSpec) -> Result<SimState, String> {
         snapshots,
         n_flow,
         stage,
+        watch,
     })
 }
 

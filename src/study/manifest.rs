@@ -80,8 +80,13 @@ impl Default for ModelSection {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Start {
+    /// Disordered loose packing with small random velocities.
     Random,
+    /// Disordered packing with the Bagnold profile of `bagnold_amplitude`.
     Bagnold,
+    /// Disordered packing with the flow the measured rheology predicts for θ, H, e, μ and the
+    /// base, and the crystallisation watchdog (docs/starts.md).
+    Auto,
 }
 
 /// `[scene]`.
@@ -106,7 +111,7 @@ impl Default for SceneSection {
             l: 20.0,
             bc: crate::dem::BaseKind::BC1,
             seed: 1,
-            start: Start::Random,
+            start: Start::Auto,
             bagnold_amplitude: 0.07,
         }
     }

@@ -35,9 +35,13 @@ pub struct SceneSpec {
     pub bc: BaseKind,
     pub seed: u64,
     pub start: Start,
-    /// Bagnold coefficient A (0 for a random start) and the surface speed A·H^{3/2} it gives.
+    /// Bagnold coefficient A (0 for a random start) and the surface speed A·H^{3/2} it gives;
+    /// for `auto`, the predicted coefficient and surface speed c·H_s^{3/2} (docs/starts.md).
     pub bagnold_amplitude: f64,
     pub bagnold_surface_speed: f64,
+    /// `auto`: the predicted base slip u_b [σ/τ] (0 otherwise).
+    #[serde(default)]
+    pub bagnold_base_slip: f64,
 }
 
 /// Resolved run controls (see docs/manifest.md).
@@ -119,10 +123,19 @@ impl RunSpec {
             }
         };
         let s = &p.scene;
-        let amp = if s.start == Start::Bagnold {
-            s.bagnold_amplitude
-        } else {
-            0.0
+        let (amp, surface_speed, slip) = match s.start {
+            Start::Bagnold => (s.bagnold_amplitude, s.bagnold_amplitude * s.h.powf(1.5), 0.0),
+            Start::Random => (0.0, 0.0, 0.0),
+            Start::Auto => {
+                let f = crate::dem::start::MEASURED_RHEOLOGY.predict(
+                    s.theta_deg,
+                    s.h,
+                    restitution,
+                    m.mu,
+                    s.bc,
+                );
+                (f.coefficient, f.surface_speed, f.base_slip)
+            }
         };
         let r = &p.run;
         let ms = &p.measure;
@@ -146,7 +159,8 @@ impl RunSpec {
                 seed: s.seed,
                 start: s.start,
                 bagnold_amplitude: amp,
-                bagnold_surface_speed: amp * s.h.powf(1.5),
+                bagnold_surface_speed: surface_speed,
+                bagnold_base_slip: slip,
             },
             run: RunControls {
                 dt: r.dt,

@@ -266,6 +266,36 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<Co
             pp.finish(&format!("{label}: interrupted"));
             return Err(RunError::Interrupted { done: 0, total: 0 });
         }
+        Err(SimError::Stopped {
+            outcome,
+            detail,
+            source: e,
+        }) => {
+            // A stop the simulation stage named (physics, e.g. an accelerating flow, or a
+            // numerical failure): recorded like any engine stop, with the outcome first.
+            let message = format!("{outcome}: {detail}; {e}");
+            pp.finish(&format!("{label}: stopped: {message}"));
+            checkpoint::remove(&ck_path);
+            let rec = serde_json::json!({
+                "key": key,
+                "point": label,
+                "error": message,
+                "outcome": outcome,
+                "granstudy_version": VERSION,
+                "fingerprint": cache::sim_fingerprint(spec),
+                "host": cache::host_name(),
+                "wall_s": wall_before + t0.elapsed().as_secs_f64(),
+                "created_unix": cache::now_unix(),
+                "spec": spec_value(spec),
+            });
+            if let Err(w) = ctx.cache.record_failure(Stage::Sim, key, &rec) {
+                rep.log(&format!("{label}: could not record the failure: {w}"));
+            }
+            return Err(RunError::EngineStopped {
+                point: label,
+                message,
+            });
+        }
         Err(SimError::Dem(e)) => {
             pp.finish(&format!("{label}: failed: {e}"));
             // The checkpoint would only fail the same way again.

@@ -14,6 +14,7 @@
 //!   the first steady verdict, or at `transient_max` (recorded as not steady).
 use super::manifest::{Start, Transient};
 use super::plan::RunSpec;
+use crate::dem::start::{OrderCheck, MEASURED_RHEOLOGY};
 use crate::dem::{self, ChuteSpec, Controls, DemError, SeriesSample, Simulation, StartState};
 use crate::measure::{self, SampleStore, Sampler, SamplerConfig, SteadyVerdict};
 
@@ -46,6 +47,117 @@ pub struct TransientRecord {
     /// The last steadiness verdict (auto only).
     pub verdict: Option<SteadyVerdict>,
     pub checks: usize,
+    /// What the crystallisation watchdog saw and did.
+    #[serde(default)]
+    pub watchdog: WatchdogRecord,
+}
+
+/// The state of the bulk at a watchdog check.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlowState {
+    /// Sheared and disordered.
+    Fluid,
+    /// Bulk |ψ6| above the crystal threshold (sliding or jammed).
+    Ordered,
+    /// Moving without shear between the lower and upper bulk (a sliding solid).
+    Plug,
+    /// Disordered and not moving (the flow stopped: θ below θ_stop for this depth).
+    AtRest,
+}
+
+impl FlowState {
+    fn code(self) -> u64 {
+        match self {
+            FlowState::Fluid => 0,
+            FlowState::Ordered => 1,
+            FlowState::Plug => 2,
+            FlowState::AtRest => 3,
+        }
+    }
+    /// Inverse of `code` (checkpoints).
+    pub fn from_code(c: u64) -> Option<Self> {
+        [
+            FlowState::Fluid,
+            FlowState::Ordered,
+            FlowState::Plug,
+            FlowState::AtRest,
+        ]
+        .into_iter()
+        .find(|s| s.code() == c)
+    }
+    /// Code for checkpoints.
+    pub fn to_code(self) -> u64 {
+        self.code()
+    }
+}
+
+/// Watchdog settings (docs/starts.md gives the reasons).
+pub mod watchdog {
+    /// First check [τ]: the loose deposition has collapsed onto the base by then (free fall of
+    /// 0.8 H takes √(1.6 H/cos θ) ≈ 13 τ at H = 100).
+    pub const FROM: f64 = 20.0;
+    /// Time between checks [τ].
+    pub const EVERY: f64 = 10.0;
+    /// Consecutive non-fluid checks before acting (one snapshot can fluctuate).
+    pub const STRIKES: u64 = 2;
+    /// Restarts allowed before the watchdog only records.
+    pub const MAX_RECOVERIES: u64 = 3;
+    /// Shear index (v_up − v_low)/|v_up| below which the bulk moves as a plug (a Bagnold profile
+    /// gives ≈ 0.37–0.46, the two slab means of a plug differ only by noise).
+    pub const PLUG_SHEAR: f64 = 0.1;
+    /// Upper-bulk speed below which the pile is at rest [σ/τ].
+    pub const REST_SPEED: f64 = 0.5;
+    /// Per restart: factor on the imposed surface speed and on the velocity fluctuations.
+    pub const SPEED_STEP: f64 = 0.25;
+    pub const KICK_STEP: f64 = 1.0;
+}
+
+/// One detection by the watchdog.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct WatchEvent {
+    /// Start attempt (0 = the spec's own start) in which it was seen.
+    pub attempt: u64,
+    pub state: FlowState,
+    /// The check that confirmed it (its `t` counts from that attempt's start).
+    pub check: OrderCheck,
+    /// Whether the attempt was discarded and the run started over.
+    pub recovered: bool,
+}
+
+/// What the crystallisation watchdog saw and did during the transient. It acts (restarts) only
+/// for `start = "auto"`; for the other starts it only records.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct WatchdogRecord {
+    pub recovers: bool,
+    pub checks: u64,
+    /// Consecutive non-fluid checks so far.
+    pub strikes: u64,
+    /// Current start attempt (number of restarts so far).
+    pub attempt: u64,
+    /// Simulated time discarded with restarted attempts [τ].
+    pub discarded: f64,
+    pub events: Vec<WatchEvent>,
+    /// The last check and its state.
+    pub last: Option<OrderCheck>,
+    pub last_state: Option<FlowState>,
+    /// Step of the last check in the current attempt (0: none yet).
+    #[serde(skip)]
+    pub checked_step: u64,
+}
+
+/// Classify one check against the crystal threshold `psi6_crystal`.
+/// Order first: a crystal that has jammed is the solid branch, not a flow below θ_stop.
+pub fn flow_state(c: &OrderCheck, psi6_crystal: f64) -> FlowState {
+    if c.psi6 > psi6_crystal {
+        FlowState::Ordered
+    } else if c.vx_up.abs() < watchdog::REST_SPEED && c.vx_low.abs() < watchdog::REST_SPEED {
+        FlowState::AtRest
+    } else if c.shear_index < watchdog::PLUG_SHEAR {
+        FlowState::Plug
+    } else {
+        FlowState::Fluid
+    }
 }
 
 /// One stored snapshot.
@@ -73,8 +185,103 @@ pub struct SimOutput {
 pub enum SimError {
     #[error(transparent)]
     Dem(#[from] DemError),
+    /// The engine stopped a running simulation; `outcome` says what it was physically.
+    #[error("{outcome}: {detail}; {source}")]
+    Stopped {
+        outcome: StopOutcome,
+        detail: String,
+        source: DemError,
+    },
     #[error("interrupted")]
     Interrupted,
+}
+
+/// What a run the engine stopped was, physically.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopOutcome {
+    /// The flow kept accelerating until a contact overlap passed the limit: at the impact speed v
+    /// a Hookean contact overlaps by δ ≈ v·√(m_eff/k_n), so a flow without a steady state leaves
+    /// the hard-disk regime. A result about the physics (θ above the steady range for this H and
+    /// base), not a failure of the integration.
+    Accelerating,
+    /// Anything else: a non-finite value, a disk through the base, or an overlap without an
+    /// accelerating flow (a collision the time step does not resolve).
+    NumericalFailure,
+}
+
+impl std::fmt::Display for StopOutcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            StopOutcome::Accelerating => "accelerating, no steady state",
+            StopOutcome::NumericalFailure => "numerical failure",
+        })
+    }
+}
+
+/// Relative rise of the mean velocity over the last [`ACCEL_WINDOW`] τ above which a run stopped
+/// by the overlap limit counts as accelerating (2 %: above the ±1 % swings of a steady flow's
+/// v_x over 100 τ in the paper runs, well below the 5–25 % per 100 τ of the runaway flows).
+const ACCEL_RISE: f64 = 0.02;
+const ACCEL_WINDOW: f64 = 100.0;
+
+/// Name the physics of an engine stop from the recorded series (see [`StopOutcome`]).
+pub fn classify_stop(e: DemError, series: &[SeriesSample], spec: &RunSpec) -> SimError {
+    let runtime = matches!(
+        e,
+        DemError::Overlap { .. } | DemError::NonFinite { .. } | DemError::ThroughBase { .. }
+    );
+    if !runtime {
+        return SimError::Dem(e);
+    }
+    let last = series.last();
+    let earlier = last.and_then(|l| {
+        let t0 = (l.t - ACCEL_WINDOW).max(0.0);
+        series.iter().find(|s| s.t >= t0 - 1e-9).filter(|s| s.t < l.t)
+    });
+    let overlap = matches!(e, DemError::Overlap { .. });
+    if let (true, Some(l), Some(a)) = (overlap, last, earlier) {
+        let rise = (l.vx_mean - a.vx_mean) / a.vx_mean.abs().max(1e-12);
+        let speed = (2.0 * l.ke).sqrt();
+        let v_contact = spec.run.max_overlap * (spec.model.kn / 0.5).sqrt();
+        let detail = format!(
+            "mean v_x {:.4} → {:.4} σ/τ ({:+.1} %) over t = {:.1}–{:.1} τ, rms speed {speed:.4} σ/τ, \
+             KE per disk {:.4} → {:.4}; the overlap limit {} σ corresponds to an impact speed \
+             δ·√(k_n/m_eff) = {v_contact:.1} σ/τ",
+            a.vx_mean,
+            l.vx_mean,
+            100.0 * rise,
+            a.t,
+            l.t,
+            a.ke,
+            l.ke,
+            spec.run.max_overlap,
+        );
+        if rise > ACCEL_RISE && l.ke > a.ke {
+            return SimError::Stopped {
+                outcome: StopOutcome::Accelerating,
+                detail,
+                source: e,
+            };
+        }
+        return SimError::Stopped {
+            outcome: StopOutcome::NumericalFailure,
+            detail: format!("the flow was not accelerating ({detail})"),
+            source: e,
+        };
+    }
+    SimError::Stopped {
+        outcome: StopOutcome::NumericalFailure,
+        detail: "the integration broke down".into(),
+        source: e,
+    }
+}
+
+fn physics(e: SimError, st: &SimState, spec: &RunSpec) -> SimError {
+    match e {
+        SimError::Dem(d) => classify_stop(d, &st.series, spec),
+        other => other,
+    }
 }
 
 fn steps_of(t: f64, dt: f64) -> u64 {
@@ -90,7 +297,8 @@ pub fn engine_inputs(spec: &RunSpec) -> (ChuteSpec, Controls) {
         base: spec.scene.bc,
         seed: spec.scene.seed,
         start: match spec.scene.start {
-            Start::Random => StartState::Random,
+            // `auto`: positions of the random start; the predicted flow is imposed afterwards.
+            Start::Random | Start::Auto => StartState::Random,
             Start::Bagnold => StartState::Bagnold {
                 amplitude: spec.scene.bagnold_surface_speed,
             },
@@ -142,6 +350,8 @@ pub struct SimState {
     pub snapshots: Vec<Snapshot>,
     pub n_flow: usize,
     pub stage: StageState,
+    /// The watchdog's record (kept across restarts).
+    pub watch: WatchdogRecord,
 }
 
 /// Step counts of a spec's schedule.
@@ -177,8 +387,46 @@ pub type Hook<'a> = dyn FnMut(&SimProgress, &SimState) -> bool + 'a;
 impl SimState {
     /// The state at t = 0: chute built, first series sample and snapshot recorded.
     pub fn start(spec: &RunSpec) -> Result<Self, SimError> {
-        let (chute, controls) = engine_inputs(spec);
+        let watch = WatchdogRecord {
+            recovers: spec.scene.start == Start::Auto,
+            ..Default::default()
+        };
+        Self::start_attempt(spec, watch)
+    }
+
+    /// The state at t = 0 of start attempt `watch.attempt`: attempt 0 is the spec's start; a
+    /// restart k ≥ 1 (auto only) deposits the disks anew from a seed derived from the spec's seed
+    /// and k, with the imposed surface speed × (1 + 0.25 k) and the velocity fluctuations
+    /// × (1 + k).
+    fn start_attempt(spec: &RunSpec, watch: WatchdogRecord) -> Result<Self, SimError> {
+        let (mut chute, controls) = engine_inputs(spec);
+        let k = watch.attempt;
+        if k > 0 {
+            let mut g = dem::SplitMix64::new(spec.scene.seed ^ 0x7265_6d65_6c74_0000);
+            for _ in 0..k {
+                chute.seed = g.next_u64();
+            }
+        }
         let (scene, mut particles) = dem::scene::build_chute(&chute)?;
+        if spec.scene.start == Start::Auto {
+            let s = &spec.scene;
+            let pred = MEASURED_RHEOLOGY.predict(
+                s.theta_deg,
+                s.h,
+                spec.model.restitution,
+                spec.model.mu,
+                s.bc,
+            );
+            let kf = k as f64;
+            dem::start::impose_flow(
+                &mut particles,
+                &pred,
+                &MEASURED_RHEOLOGY,
+                1.0 + watchdog::SPEED_STEP * kf,
+                (1.0 + watchdog::KICK_STEP * kf).powi(2),
+                chute.seed,
+            );
+        }
         // I = f m σ², σ the disk's diameter (f = 0.1: κ = 4I/(mσ²) = 0.4, PHYSICS.md).
         let f = spec.model.inertia_factor;
         for i in 0..particles.len() {
@@ -202,7 +450,74 @@ impl SimState {
                 verdict: None,
                 target: None,
             },
+            watch,
         })
+    }
+
+    /// Advance the transient to `target` with watchdog checks every [`watchdog::EVERY`] from
+    /// [`watchdog::FROM`]. Returns `true` when the watchdog restarted the run (the state is then a
+    /// fresh attempt at t = 0 and the caller starts its transient over).
+    fn advance_watched(
+        &mut self,
+        spec: &RunSpec,
+        target: u64,
+        t_end: f64,
+        sc: &Schedule,
+        hook: &mut Hook<'_>,
+    ) -> Result<bool, SimError> {
+        let n_every = steps_of(watchdog::EVERY, sc.dt).max(1);
+        let n_from = steps_of(watchdog::FROM, sc.dt).max(1);
+        loop {
+            let now = self.sim.steps();
+            // A check is due at every multiple of n_every from n_from, made once (`checked_step`
+            // is part of the checkpoint, so a run resumed at a check's step makes it exactly once).
+            if now >= n_from && now.is_multiple_of(n_every) && self.watch.checked_step != now {
+                self.watch.checked_step = now;
+                if self.watch_check(spec) {
+                    let w = std::mem::take(&mut self.watch);
+                    *self = SimState::start_attempt(spec, w)?;
+                    return Ok(true);
+                }
+            }
+            if now >= target {
+                return Ok(false);
+            }
+            let next = target.min((now / n_every + 1) * n_every);
+            self.advance(next, t_end, sc, hook)?;
+        }
+    }
+
+    /// One watchdog check; `true` when the run must restart.
+    fn watch_check(&mut self, spec: &RunSpec) -> bool {
+        let c = dem::start::order_check(
+            self.sim.time(),
+            self.sim.particles(),
+            self.sim.scene().length,
+        );
+        let state = flow_state(&c, spec.measure.psi6_crystal);
+        let w = &mut self.watch;
+        w.checks += 1;
+        w.last = Some(c);
+        w.last_state = Some(state);
+        let bad = matches!(state, FlowState::Ordered | FlowState::Plug);
+        w.strikes = if bad { w.strikes + 1 } else { 0 };
+        if w.strikes != watchdog::STRIKES {
+            return false;
+        }
+        let recover = w.recovers && w.attempt < watchdog::MAX_RECOVERIES;
+        w.events.push(WatchEvent {
+            attempt: w.attempt,
+            state,
+            check: c,
+            recovered: recover,
+        });
+        if recover {
+            w.discarded += c.t;
+            w.attempt += 1;
+            w.strikes = 0;
+            w.checked_step = 0;
+        }
+        recover
     }
 
     /// Current phase.
@@ -287,13 +602,17 @@ pub fn run_sim(
         let transient = match r.transient {
             Transient::Fixed(t) => {
                 let n = steps_of(t, dt);
-                st.advance(n, t + r.average, &sc, hook)?;
+                while st
+                    .advance_watched(spec, n, t + r.average, &sc, hook)
+                    .map_err(|e| physics(e, &st, spec))?
+                {}
                 TransientRecord {
                     auto: false,
                     length: st.sim.time(),
                     steady_reached: None,
                     verdict: None,
                     checks: 0,
+                    watchdog: st.watch.clone(),
                 }
             }
             Transient::Auto => {
@@ -317,7 +636,12 @@ pub fn run_sim(
                         }
                     };
                     let t_end = (tg as f64 * dt + r.steady_check).min(r.transient_max) + r.average;
-                    st.advance(tg, t_end, &sc, hook)?;
+                    if st
+                        .advance_watched(spec, tg, t_end, &sc, hook)
+                        .map_err(|e| physics(e, &st, spec))?
+                    {
+                        continue;
+                    }
                     let s = st.sim.steps();
                     let StageState::Transient {
                         target,
@@ -352,6 +676,7 @@ pub fn run_sim(
                     steady_reached: Some(verdict.as_ref().is_some_and(|v| v.steady)),
                     verdict: verdict.clone(),
                     checks: *checks,
+                    watchdog: st.watch.clone(),
                 }
             }
         };
@@ -373,7 +698,8 @@ pub fn run_sim(
         unreachable!("averaging follows the transient")
     };
     let end = start + sc.n_avg_samples * sc.n_sample;
-    st.advance(end, end as f64 * dt, &sc, hook)?;
+    st.advance(end, end as f64 * dt, &sc, hook)
+        .map_err(|e| physics(e, &st, spec))?;
     let last_snap = st.snapshots.last().map(|s| s.t);
     if last_snap != Some(st.sim.time()) {
         let s = Snapshot {

@@ -1,0 +1,70 @@
+//! Start states: a scene that crystallises from the `random` start reaches the sheared fluid from
+//! the default (`auto`) start, and the watchdog records what it saw.
+//!
+//! CI-sized: N = 200 disks (H = 20, L = 10), 80 τ of transient, no averaging beyond 10 τ.
+use granstudy::study::manifest::Manifest;
+use granstudy::study::plan::Plan;
+use granstudy::study::simulate::{self, FlowState, SimOutput};
+use std::path::Path;
+
+fn run(start: &str, seed: u64) -> SimOutput {
+    let text = format!(
+        r#"
+[study]
+name = "starts"
+description = "CI: random against auto start"
+[model]
+kn = 2e5
+restitution = 0.92
+[scene]
+theta_deg = 22.0
+H = 20
+L = 10.0
+bc = "BC1"
+seed = {seed}
+{start}
+[run]
+dt = 1e-4
+transient = 80.0
+average = 10.0
+block = 5.0
+snapshot_dt = 10.0
+"#
+    );
+    let m = Manifest::parse(Path::new("starts.toml"), text).expect("manifest");
+    let plan = Plan::from_manifest(m);
+    simulate::simulate(&plan.points[0].spec, &mut |_| true).expect("simulation")
+}
+
+/// Bulk |ψ6| and shear of the end state, with the watchdog's own measurement.
+fn end_state(out: &SimOutput) -> granstudy::dem::start::OrderCheck {
+    let last = out.snapshots.last().expect("end snapshot");
+    granstudy::dem::start::order_check(last.t, &last.particles, 10.0)
+}
+
+#[test]
+fn auto_start_reaches_the_fluid_branch_where_random_crystallises() {
+    // Threshold 0.75: the measurement's crystal threshold (midway between the bulk ⟨|ψ6|⟩ of
+    // sheared dense flows and of the plugs seen from random starts, ≈ 0.95–1.0).
+    let psi6_crystal = 0.75;
+    let random = run(r#"start = "random""#, 11);
+    let r_end = end_state(&random);
+    let r_state = simulate::flow_state(&r_end, psi6_crystal);
+    eprintln!("random: {r_end:?} → {r_state:?}; watchdog {:?}", random.transient.watchdog);
+    assert!(
+        matches!(r_state, FlowState::Ordered | FlowState::Plug),
+        "the scene must crystallise from the random start for this test to mean anything: {r_end:?}"
+    );
+    // The watchdog only records for a random start, and it saw the crystal.
+    let w = &random.transient.watchdog;
+    assert!(!w.recovers && w.attempt == 0, "{w:?}");
+    assert!(w.events.iter().any(|e| !e.recovered), "{w:?}");
+
+    let auto = run("", 11);
+    let a_end = end_state(&auto);
+    let a_state = simulate::flow_state(&a_end, psi6_crystal);
+    eprintln!("auto: {a_end:?} → {a_state:?}; watchdog {:?}", auto.transient.watchdog);
+    assert_eq!(a_state, FlowState::Fluid, "{a_end:?}");
+    assert!(a_end.psi6 < psi6_crystal, "{a_end:?}");
+    assert!(auto.transient.watchdog.recovers);
+}
