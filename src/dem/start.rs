@@ -92,7 +92,8 @@ impl Rheology {
         base: BaseKind,
     ) -> FlowPrediction {
         let t = theta_deg.to_radians();
-        let nu = (self.nu_22 + self.dnu_dtheta * (theta_deg - 22.0)).clamp(self.nu_min, self.nu_max);
+        let nu =
+            (self.nu_22 + self.dnu_dtheta * (theta_deg - 22.0)).clamp(self.nu_min, self.nu_max);
         let i_raw = (t.tan() - self.mu1_at(mu, restitution)) / self.b;
         let beyond = i_raw > self.i_max;
         let i = i_raw.clamp(0.0, self.i_max);
@@ -307,9 +308,17 @@ mod tests {
         // H = 50/100 and BC1/BC2 values about their mean (0.0753–0.0773 at 20°) plus the linear
         // μ(I) fit's curvature at the ends of its I range.
         let r = MEASURED_RHEOLOGY;
-        for (th, c) in [(20.0, 0.0773), (21.0, 0.0936), (22.0, 0.1106), (23.0, 0.1386)] {
+        for (th, c) in [
+            (20.0, 0.0773),
+            (21.0, 0.0936),
+            (22.0, 0.1106),
+            (23.0, 0.1386),
+        ] {
             let p = r.predict(th, 50.0, 0.92, 0.5, BaseKind::BC1);
-            assert!((p.coefficient / c - 1.0).abs() < 0.10, "θ = {th}: {p:?} vs {c}");
+            assert!(
+                (p.coefficient / c - 1.0).abs() < 0.10,
+                "θ = {th}: {p:?} vs {c}"
+            );
         }
     }
 }

@@ -18,8 +18,8 @@ use super::plan::RunSpec;
 use super::simulate::{
     FlowState, SimState, Snapshot, StageState, TransientRecord, WatchEvent, WatchdogRecord,
 };
-use crate::dem::start::OrderCheck;
 use crate::cache::{self, Cache, Stage};
+use crate::dem::start::OrderCheck;
 use crate::dem::{self, SeriesSample, Simulation};
 use crate::measure::{Sampler, SteadyVerdict};
 use sha2::{Digest, Sha256};

@@ -124,7 +124,11 @@ impl RunSpec {
         };
         let s = &p.scene;
         let (amp, surface_speed, slip) = match s.start {
-            Start::Bagnold => (s.bagnold_amplitude, s.bagnold_amplitude * s.h.powf(1.5), 0.0),
+            Start::Bagnold => (
+                s.bagnold_amplitude,
+                s.bagnold_amplitude * s.h.powf(1.5),
+                0.0,
+            ),
             Start::Random => (0.0, 0.0, 0.0),
             Start::Auto => {
                 let f = crate::dem::start::MEASURED_RHEOLOGY.predict(

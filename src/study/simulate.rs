@@ -237,7 +237,10 @@ pub fn classify_stop(e: DemError, series: &[SeriesSample], spec: &RunSpec) -> Si
     let last = series.last();
     let earlier = last.and_then(|l| {
         let t0 = (l.t - ACCEL_WINDOW).max(0.0);
-        series.iter().find(|s| s.t >= t0 - 1e-9).filter(|s| s.t < l.t)
+        series
+            .iter()
+            .find(|s| s.t >= t0 - 1e-9)
+            .filter(|s| s.t < l.t)
     });
     let overlap = matches!(e, DemError::Overlap { .. });
     if let (true, Some(l), Some(a)) = (overlap, last, earlier) {
