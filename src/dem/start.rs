@@ -105,16 +105,24 @@ impl Rheology {
             BaseKind::BC1 => self.slip_length_bc1,
             BaseKind::BC2 => self.slip_length_bc2,
         };
+        let (coefficient, surface) = (sig6(coefficient), sig6(surface));
         FlowPrediction {
-            inertial_number: i,
-            nu,
+            inertial_number: sig6(i),
+            nu: sig6(nu),
             coefficient,
             surface,
-            surface_speed: coefficient * surface.powf(1.5),
-            base_slip: slip * gdot_base,
+            surface_speed: sig6(coefficient * surface.powf(1.5)),
+            base_slip: sig6(slip * gdot_base),
             beyond_rheology: beyond,
         }
     }
+}
+
+/// `x` to 6 significant digits. The predicted numbers are stored in run specs, whose JSON must
+/// read back bit-identically; a short decimal does with any correct parser, and 6 digits are far
+/// below the rheology's own accuracy (≈ 10 %).
+fn sig6(x: f64) -> f64 {
+    format!("{x:.5e}").parse().unwrap_or(x)
 }
 
 /// Impose a predicted flow on freshly deposited disks (positions untouched): a disk with a fraction

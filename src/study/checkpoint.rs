@@ -411,7 +411,7 @@ pub fn decode_state(data: &[u8], spec: &RunSpec) -> Result<SimState, String> {
                     steady_reached,
                     verdict,
                     checks,
-                    watchdog: WatchdogRecord::default(),
+                    watchdog: Box::default(),
                 },
                 start,
                 sampler,
@@ -421,7 +421,7 @@ pub fn decode_state(data: &[u8], spec: &RunSpec) -> Result<SimState, String> {
     };
     let watch = r.watch()?;
     if let StageState::Average { transient, .. } = &mut stage {
-        transient.watchdog = watch.clone();
+        *transient.watchdog = watch.clone();
     }
     if r.pos != data.len() {
         return Err("trailing data".into());

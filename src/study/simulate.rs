@@ -48,8 +48,9 @@ pub struct TransientRecord {
     pub verdict: Option<SteadyVerdict>,
     pub checks: usize,
     /// What the crystallisation watchdog saw and did.
+    /// (Boxed: keeps the stage enum small.)
     #[serde(default)]
-    pub watchdog: WatchdogRecord,
+    pub watchdog: Box<WatchdogRecord>,
 }
 
 /// The state of the bulk at a watchdog check.
@@ -615,7 +616,7 @@ pub fn run_sim(
                     steady_reached: None,
                     verdict: None,
                     checks: 0,
-                    watchdog: st.watch.clone(),
+                    watchdog: Box::new(st.watch.clone()),
                 }
             }
             Transient::Auto => {
@@ -679,7 +680,7 @@ pub fn run_sim(
                     steady_reached: Some(verdict.as_ref().is_some_and(|v| v.steady)),
                     verdict: verdict.clone(),
                     checks: *checks,
-                    watchdog: st.watch.clone(),
+                    watchdog: Box::new(st.watch.clone()),
                 }
             }
         };
