@@ -16,7 +16,8 @@
 //! - [`neighbor`]: the cell and Verlet lists; `rebuild`: when to rebuild them, and the cell re-sort;
 //! - `observe`: read-only views ([`Frame`], [`ContactView`], [`SeriesSample`]);
 //! - `restart`: the [`Checkpoint`] format (save and bit-identical restore);
-//! - [`scene`]: geometry, start states and the rough bases; [`error`]: what can stop a run.
+//! - [`scene`]: geometry, start states and the rough bases; [`start`]: the predicted flowing
+//!   start and the crystallisation watchdog's re-melt; [`error`]: what can stop a run.
 
 pub mod contact;
 mod drift;
@@ -29,6 +30,7 @@ mod rebuild;
 mod restart;
 pub mod scene;
 mod simulation;
+pub mod start;
 
 pub use contact::ContactLaw;
 pub use error::DemError;
