@@ -1178,17 +1178,7 @@ impl CacheIndex {
 
 /// Classify every point of the plan against the cache.
 pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
-    let cached_specs: Vec<(RunSpec, String)> = cache
-        .entries()
-        .into_iter()
-        .filter(|e| e.stage == Stage::Sim)
-        .filter_map(|e| e.meta)
-        .filter_map(|m| {
-            serde_json::from_value::<RunSpec>(m.spec.clone())
-                .ok()
-                .map(|s| (s, m.fingerprint))
-        })
-        .collect();
+    let idx = CacheIndex::read(cache);
     // In parallel (order kept): a large grid is a million key hashes and file look-ups.
     use rayon::prelude::*;
     plan.points
@@ -1222,8 +1212,8 @@ pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
                                 .unwrap_or("?")
                                 .to_string(),
                         ),
-                        None if cached_specs.is_empty() => Status::MustRun("new point".into()),
-                        None => Status::MustRun(why_missing(&p.spec, &cached_specs)),
+                        None if idx.sims.is_empty() => Status::MustRun("new point".into()),
+                        None => Status::MustRun(why_missing(&p.spec, &idx)),
                     },
                 }
             };
