@@ -19,10 +19,16 @@ use std::path::{Path, PathBuf};
 
 /// Files (or directories, recursively) whose tokens define each stage.
 const STAGES: &[(&str, &[&str])] = &[
-    // Simulation stage: the engine and the in-run sampler that writes the stored sums.
+    // Simulation stage: the engine, the in-run sampler that writes the stored sums, and the
+    // measure module's root (its re-exports and error type are what simulate.rs reaches).
     (
         "SIM",
-        &["src/dem", "src/measure/sample.rs", "src/study/simulate.rs"],
+        &[
+            "src/dem",
+            "src/measure/mod.rs",
+            "src/measure/sample.rs",
+            "src/study/simulate.rs",
+        ],
     ),
     // Simulation stage of a run with an "auto" transient: the steadiness test decides where the
     // transient ends, so its files count too (and only for such runs).
@@ -30,6 +36,7 @@ const STAGES: &[(&str, &[&str])] = &[
         "SIM_AUTO",
         &[
             "src/dem",
+            "src/measure/mod.rs",
             "src/measure/sample.rs",
             "src/study/simulate.rs",
             "src/measure/steady.rs",

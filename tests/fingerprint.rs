@@ -441,10 +441,10 @@ fn the_reason_names_the_changed_file_and_item() {
         &[],
     );
     assert!(why.contains("src/dem/extra.rs added (`const K`)"), "{why}");
-    assert!(
-        why.contains("src/dem/error.rs removed (`enum DemError` removed)"),
-        "{why}"
-    );
+    // Every item of the removed file is named (error.rs holds `enum DemError` and `fn invalid`).
+    assert!(why.contains("src/dem/error.rs removed ("), "{why}");
+    assert!(why.contains("`enum DemError` removed"), "{why}");
+    assert!(why.contains("`fn invalid` removed"), "{why}");
     // Entries from before per-file records.
     assert!(
         fingerprint::describe_change(None, &record("SIM", &base), &[])
