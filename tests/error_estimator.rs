@@ -1,7 +1,10 @@
 //! The within-run error estimator against an analytic case: the AR(1) process
 //! x_k = φ x_{k−1} + ε_k has ρ_k = φ^k, τ_int = (1+φ)/(2(1−φ)) and, for n samples of the stationary
 //! process with variance σ_x², Var(x̄) = (σ_x²/n)[(1+φ)/(1−φ) − 2φ(1−φ^n)/(n(1−φ)²)] exactly.
-use granstudy::measure::blocks::{block_error, integrated_autocorr, mean_error, Autocorr};
+use granstudy::measure::blocks::{
+    block_error, group_ranges, integrated_autocorr, jackknife_err, mean, mean_error, plan_groups,
+    Autocorr, MIN_RUN_TAUS,
+};
 
 /// Deterministic uniform innovations on (−½, ½) (variance 1/12); the AR(1) formulas hold for any
 /// i.i.d. innovations.
@@ -145,4 +148,74 @@ fn fixed_blocks_underestimate_a_slow_series_calibrated_blocks_do_not() {
     // z RMS over 100 replicas: statistical error ≈ 1/√200 = 0.07, plus the t-distribution excess of
     // ≈ 100 blocks (≈ 1 %); allow 4σ.
     assert!((z_new - 1.0).abs() < 0.3, "calibrated: z RMS {z_new}");
+}
+
+/// The profile stage's error of a per-block series: `plan_groups` over all series, then the
+/// leave-one-group-out jackknife of the mean of series `q`, times its own finite-group factor.
+fn planned_error(series: &[Vec<f64>], q: usize) -> (f64, f64, bool) {
+    let n = series[0].len();
+    let taus: Vec<(String, Autocorr, f64)> = series
+        .iter()
+        .enumerate()
+        .map(|(i, x)| (format!("q{i}"), Autocorr::measure(x).unwrap(), 1.0))
+        .collect();
+    let plan = plan_groups(&taus, n, 1.0);
+    let x = &series[q];
+    let total: f64 = x.iter().sum();
+    let reps: Vec<f64> = group_ranges(n, plan.n_groups)
+        .into_iter()
+        .map(|r| (total - x[r.clone()].iter().sum::<f64>()) / (n - r.len()) as f64)
+        .collect();
+    (
+        mean(x),
+        jackknife_err(&reps) * plan.scales[q],
+        plan.lower_bound,
+    )
+}
+
+#[test]
+fn per_quantity_errors_from_the_slowest_grouping_are_calibrated_on_ar1() {
+    // Two per-block series per run, as the profile stage sees them: a fast one (φ = 0.5, τ_int =
+    // 1.5 blocks) and a slow one (φ = 0.95, τ_int = 19.5 blocks), 4000 blocks = 205 slowest τ_int.
+    // The slow one sets groups of ≈ 98 blocks for both; each is corrected with its own ρ_k.
+    let (n, reps) = (4000, 200);
+    let mut rng = Lcg(31);
+    let (mut ef, mut es, mut mf, mut ms) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..reps {
+        let s = vec![ar1(&mut rng, 0.5, n), ar1(&mut rng, 0.95, n)];
+        let (m0, e0, lb0) = planned_error(&s, 0);
+        let (m1, e1, _) = planned_error(&s, 1);
+        assert!(!lb0, "a run of 205 τ_int is long enough to calibrate itself");
+        mf.push(m0);
+        ef.push(e0);
+        ms.push(m1);
+        es.push(e1);
+    }
+    for (name, phi, e, m) in [("fast", 0.5, &ef, &mf), ("slow", 0.95, &es, &ms)] {
+        let (r, se, z) = calibration(e, m, var_of_mean(phi, n));
+        println!("{name} (φ = {phi}): ⟨err²⟩/Var = {r:.4} ± {se:.4}, z RMS {z:.3}");
+        // ≈ 40 groups: the ratio's replica scatter sets the tolerance (4 standard errors ≈ 4 %),
+        // plus the O(1/n_groups) mean-subtraction bias (2.5 %) and the truncated-window bias of
+        // the slow series' ρ_k (e^{−5} ≈ 0.7 %).
+        assert!(
+            (r - 1.0).abs() < 4.0 * se + 0.035,
+            "{name}: ⟨err²⟩/Var = {r} ± {se}"
+        );
+        // z RMS over 200 replicas: statistical error ≈ 0.05, t-excess of 40 groups ≈ 1.3 %; 4σ.
+        assert!((z - 1.0).abs() < 0.21, "{name}: z RMS {z}");
+    }
+}
+
+#[test]
+fn a_run_too_short_for_its_slowest_series_is_flagged_a_lower_bound() {
+    // φ = 0.99 (τ_int = 99.5 blocks) over 400 blocks: 4 τ_int, far below MIN_RUN_TAUS = 20.
+    let mut rng = Lcg(37);
+    let fast = ar1(&mut rng, 0.5, 400);
+    let slow = ar1(&mut rng, 0.99, 400);
+    let (_, _, lb) = planned_error(&[fast.clone(), slow], 0);
+    assert!(lb, "the fast series' error must be flagged too: the slow one sets the groups");
+    // The same fast series alone is 267 τ_int long: not a lower bound.
+    let (_, _, lb) = planned_error(&[fast], 0);
+    assert!(!lb);
+    assert_eq!(MIN_RUN_TAUS, 20.0);
 }

@@ -58,6 +58,7 @@ fn committed_study(dir: &Path) -> StudyResults {
             bulk,
             mass_ratio: f(&r["mass_ratio"]),
             bulk_drift: BTreeMap::new(),
+            error_basis: Default::default(),
         };
         runs.push(RunResult {
             key: key.clone(),

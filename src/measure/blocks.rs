@@ -18,6 +18,12 @@ pub fn mean(x: &[f64]) -> f64 {
 /// then removes using the measured ρ_k. Longer blocks would leave too few of them in a run.
 pub const BLOCK_TAUS: f64 = 5.0;
 
+/// A run shorter than this many integrated autocorrelation times cannot calibrate its own error:
+/// it holds fewer than 4 groups of [`BLOCK_TAUS`] τ_int, and the relative statistical error of
+/// τ_int itself, ≈ √(2(2M+1)/n) with M ≈ 5 τ_int (Sokal, §3), exceeds √(20 τ_int/n) ≈ 1. Its
+/// errors are then reported as lower bounds.
+pub const MIN_RUN_TAUS: f64 = 20.0;
+
 /// Normalised autocorrelation of an evenly sampled series up to Sokal's automatic window.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Autocorr {
@@ -27,6 +33,9 @@ pub struct Autocorr {
     pub rho: Vec<f64>,
     /// Sample variance c_0 of the series.
     pub var: f64,
+    /// Whether the window closed (M ≥ 5 τ_int reached before n/2 lags). When it did not, the
+    /// series is too short for its own correlation and τ_int is a lower bound.
+    pub window_closed: bool,
 }
 
 impl Autocorr {
@@ -47,6 +56,7 @@ impl Autocorr {
         }
         let mut tau = 0.5;
         let mut rho = Vec::new();
+        let mut window_closed = false;
         for k in 1..n / 2 {
             let ck: f64 = d[..n - k]
                 .iter()
@@ -57,6 +67,7 @@ impl Autocorr {
             rho.push(ck / c0);
             tau += ck / c0;
             if (k as f64) >= 5.0 * tau {
+                window_closed = true;
                 break;
             }
         }
@@ -64,6 +75,7 @@ impl Autocorr {
             tau_int: tau.max(0.5),
             rho,
             var: c0,
+            window_closed,
         })
     }
 
@@ -159,6 +171,78 @@ pub fn block_error(x: &[f64], len: usize) -> (f64, f64, usize) {
     }
     let var = means.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (nb - 1) as f64;
     (m, (var / nb as f64).sqrt(), nb)
+}
+
+/// How a run's stored blocks are grouped for its errors, from the correlation of every series that
+/// matters ([`plan_groups`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GroupPlan {
+    pub n_groups: usize,
+    /// Group length [τ].
+    pub group_tau: f64,
+    /// τ_int of the slowest series [τ] (NaN when none could be measured) and its index.
+    pub corr_tau: f64,
+    pub slowest: Option<usize>,
+    /// Finite-group factor 1/√efficiency per input series (its own ρ_k at the common group length).
+    pub scales: Vec<f64>,
+    /// The largest of `scales` (1 when there are none): for quantities without their own series.
+    pub max_scale: f64,
+    /// True when fewer groups than [`BLOCK_TAUS`] τ_int each fit and the minimum of 4 was imposed.
+    pub groups_short: bool,
+    /// The errors are lower bounds: run shorter than [`MIN_RUN_TAUS`] τ_int of the slowest series,
+    /// a Sokal window that did not close, or no series measured.
+    pub lower_bound: bool,
+    /// Names of series whose window did not close.
+    pub open: Vec<String>,
+}
+
+/// Group `n_blocks` stored blocks of `block_tau` for errors, from the measured autocorrelation of
+/// each series `(name, autocorrelation, sampling interval [τ])`: groups of at least
+/// [`BLOCK_TAUS`] τ_int of the slowest series (at least 4 groups), each series' error divided by
+/// √[`Autocorr::block_efficiency`] of its own ρ_k at that group length. Why the slowest sets the
+/// length for all: a profile's ratios and differences mix quantities, and one set of jackknife
+/// groups keeps their covariances.
+pub fn plan_groups(series: &[(String, Autocorr, f64)], n_blocks: usize, block_tau: f64) -> GroupPlan {
+    let slowest = series
+        .iter()
+        .enumerate()
+        .max_by(|a, b| (a.1 .1.tau_int * a.1 .2).total_cmp(&(b.1 .1.tau_int * b.1 .2)))
+        .map(|(i, _)| i);
+    let corr_tau = slowest.map_or(f64::NAN, |i| series[i].1.tau_int * series[i].2);
+    let want = if corr_tau.is_finite() {
+        (BLOCK_TAUS * corr_tau / block_tau).ceil().max(1.0)
+    } else {
+        1.0
+    };
+    let mut n_groups = ((n_blocks as f64 / want).floor() as usize).max(1);
+    let min_groups = n_blocks.min(4);
+    let groups_short = n_groups < min_groups;
+    n_groups = n_groups.max(min_groups);
+    let group_tau = n_blocks as f64 / n_groups as f64 * block_tau;
+    let scales: Vec<f64> = series
+        .iter()
+        .map(|(_, ac, dt)| 1.0 / ac.block_efficiency(group_tau / dt).sqrt())
+        .collect();
+    let max_scale = scales.iter().copied().fold(1.0, f64::max);
+    let open: Vec<String> = series
+        .iter()
+        .filter(|s| !s.1.window_closed)
+        .map(|s| s.0.clone())
+        .collect();
+    let run_tau = n_blocks as f64 * block_tau;
+    let lower_bound =
+        !corr_tau.is_finite() || run_tau < MIN_RUN_TAUS * corr_tau || !open.is_empty();
+    GroupPlan {
+        n_groups,
+        group_tau,
+        corr_tau,
+        slowest,
+        scales,
+        max_scale,
+        groups_short,
+        lower_bound,
+        open,
+    }
 }
 
 /// Split `n` consecutive blocks into `groups` contiguous groups as evenly as possible:

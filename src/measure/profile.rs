@@ -48,7 +48,9 @@
 //! `RunSummary.block_tau` is the group length and `corr_tau` the measured time. Slow modes longer
 //! than the window cannot be seen by any within-run estimator: the report compares these errors
 //! with the scatter between independent replicas.
-use super::blocks::{group_ranges, jackknife_err, mean, Autocorr, BLOCK_TAUS};
+use super::blocks::{
+    group_ranges, jackknife_err, mean, plan_groups, Autocorr, BLOCK_TAUS, MIN_RUN_TAUS,
+};
 use super::sample::{
     AREA, COUNT, CXX, CYX, CYX_U, CYY, DISS, FIELDS, INERTIA, IW, IWW, IWWCY, MASS, MASS_AREA,
     MC2CY, MU, MUU, MXU, MXX, MXY, MYY, NCONTACT, NF, PSI6, PX, PY, QC, WDISS,
@@ -192,6 +194,27 @@ pub struct RunSummary {
     /// fewer than 2 stored blocks per half.
     #[serde(default)]
     pub bulk_drift: BTreeMap<String, (f64, f64)>,
+    /// What the errors rest on: the measured correlation times and whether the run was long
+    /// enough to calibrate its own errors.
+    #[serde(default)]
+    pub error_basis: ErrorBasis,
+}
+
+/// Correlation times behind a run's errors and the lower-bound guard.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ErrorBasis {
+    /// Integrated autocorrelation time [τ] by series: each bulk quantity's per-block series
+    /// (`nu`, `vx`, `T_over_gdot2`, …) and the fine-sampled `series ke`, `series vx_mean`.
+    pub tau_int: BTreeMap<String, f64>,
+    /// The series with the largest τ_int (it sets the group length).
+    pub slowest: String,
+    /// Averaging window over the slowest τ_int.
+    pub run_over_tau_int: f64,
+    /// True when the run is shorter than `MIN_RUN_TAUS` slowest τ_int (or a Sokal window did not
+    /// close, or nothing could be measured): every error of the run is then a lower bound.
+    pub lower_bound: bool,
+    /// One line for the report ("error is a lower bound: run shorter than 20 τ_int …").
+    pub detail: String,
 }
 
 /// Steadiness of the averaging window, as stored in the summary.
@@ -491,6 +514,28 @@ fn mean_over(v: &[f64], idx: &[usize]) -> f64 {
     idx.iter().map(|&b| v[b]).sum::<f64>() / idx.len() as f64
 }
 
+/// The reported bulk quantities whose own correlation sets the error: bulk means of ν, v_x,
+/// T/γ̇², S/N, T_rot/T, ∂q/(Sγ̇) and the energy residual over the production, in that order.
+/// `cols` are one estimate's columns (possibly of a single stored block).
+fn bulk_scalars(cols: &[Vec<f64>], bulk_idx: &[usize], n_bins: usize) -> Vec<(&'static str, f64)> {
+    let m = |c: &str| mean_over(&cols[col(c)], bulk_idx);
+    let prod: Vec<f64> = (0..n_bins)
+        .map(|b| cols[col("S")][b] * cols[col("shear_rate")][b])
+        .collect();
+    vec![
+        ("nu", m("nu")),
+        ("vx", m("vx")),
+        ("T_over_gdot2", m("T_over_gdot2")),
+        ("S_over_N", m("mu")),
+        ("T_rot_over_T", m("T_rot_over_T")),
+        ("dq_over_Sgdot", m("dq_over_Sgdot")),
+        (
+            "energy_residual_over_Sgdot",
+            m("energy_residual") / mean_over(&prod, bulk_idx),
+        ),
+    ]
+}
+
 /// Everything computed from one set of summed blocks.
 struct Estimate {
     cols: Vec<Vec<f64>>,
@@ -585,68 +630,7 @@ pub fn compute_profiles(
         ));
         window = series.to_vec();
     }
-    // Correlation time (integrated, of ke and vx_mean) and block grouping.
-    // The slower of the two series (larger τ_int) sets the block length and the finite-block
-    // correction of every error.
-    let mut slowest: Option<(Autocorr, f64, &str)> = None;
-    let corr_tau = if window.len() >= 8 {
-        let dt = (window[window.len() - 1].t - window[0].t) / (window.len() - 1) as f64;
-        let ke: Vec<f64> = window.iter().map(|s| s.ke).collect();
-        let vx: Vec<f64> = window.iter().map(|s| s.vx_mean).collect();
-        for (name, x) in [("ke", &ke), ("vx_mean", &vx)] {
-            if let Some(ac) = Autocorr::measure(x) {
-                if slowest.as_ref().is_none_or(|s| ac.tau_int > s.0.tau_int) {
-                    slowest = Some((ac, dt, name));
-                }
-            }
-        }
-        slowest.as_ref().map_or(0.0, |(ac, dt, _)| ac.tau_int * dt)
-    } else {
-        notes
-            .push("no usable time series: correlation time not measured, blocks not merged".into());
-        f64::NAN
-    };
-    let nbk = store.n_blocks;
-    let want = if corr_tau.is_finite() {
-        (BLOCK_TAUS * corr_tau / block_tau).ceil().max(1.0)
-    } else {
-        1.0
-    };
-    let mut n_groups = ((nbk as f64 / want).floor() as usize).max(1);
-    let min_groups = nbk.min(4);
-    if n_groups < min_groups {
-        n_groups = min_groups;
-        notes.push(format!(
-            "groups shorter than {BLOCK_TAUS} correlation times ({corr_tau:.3} τ) even after merging to \
-             {n_groups} groups: errors rest on the finite-block correction; average longer"
-        ));
-    }
-    let ranges = group_ranges(nbk, n_groups);
-    let group_tau = nbk as f64 / n_groups as f64 * block_tau;
-    if n_groups < nbk {
-        notes.push(format!(
-            "stored blocks of {block_tau} τ merged into {n_groups} groups of ≈{group_tau:.3} τ \
-             (≥ {BLOCK_TAUS} × correlation time {corr_tau:.3} τ)"
-        ));
-    }
-    // Finite-group correction: groups of b samples see the fraction `efficiency` of the variance
-    // of the mean (measured ρ_k of the slowest series); every jackknife error is divided by its
-    // square root.
-    let efficiency = slowest
-        .as_ref()
-        .map_or(1.0, |(ac, dt, _)| ac.block_efficiency(group_tau / dt));
-    let err_scale = 1.0 / efficiency.sqrt();
-    let jk = |r: &[f64]| jackknife_err(r) * err_scale;
-    if let Some((ac, _, name)) = &slowest {
-        notes.push(format!(
-            "errors: jackknife over {n_groups} groups, × {err_scale:.4} for finite groups \
-             (slowest series {name}, τ_int = {:.3} samples, groups see {:.1} % of the variance)",
-            ac.tau_int,
-            100.0 * efficiency
-        ));
-    }
-
-    // Per-group fine sums (slab-major) and total.
+    // Fine sums (slab-major) of groups of consecutive blocks, and their total.
     let sum_groups = |ranges: &[std::ops::Range<usize>]| -> Vec<Vec<f64>> {
         ranges
             .iter()
@@ -663,13 +647,7 @@ pub fn compute_profiles(
             })
             .collect()
     };
-    let groups = sum_groups(&ranges);
-    let mut total = vec![0.0; ns * NF];
-    for g in &groups {
-        for (t, v) in total.iter_mut().zip(g) {
-            *t += v;
-        }
-    }
+    let total = sum_groups(&[0..store.n_blocks]).remove(0);
     // Bins up to the highest one holding any disk area.
     let n_bins_all = ns.div_ceil(k);
     let top_slab = (0..ns).rev().find(|&s| total[s * NF + AREA] > 0.0);
@@ -702,28 +680,8 @@ pub fn compute_profiles(
         let surface = surface_height(&cols[col("nu")], settings.dy, settings);
         Estimate { cols, surface }
     };
-    let full = estimate(&total, nbk);
-    let reps: Vec<Estimate> = (0..n_groups)
-        .map(|g| {
-            let sums: Vec<f64> = total.iter().zip(&groups[g]).map(|(t, x)| t - x).collect();
-            estimate(&sums, nbk - ranges[g].len())
-        })
-        .collect();
-
-    // Errors.
-    let errs: Vec<Vec<f64>> = (0..COLUMNS.len())
-        .map(|c| {
-            (0..n_bins)
-                .map(|b| {
-                    let r: Vec<f64> = reps.iter().map(|e| e.cols[c][b]).collect();
-                    jk(&r)
-                })
-                .collect()
-        })
-        .collect();
+    let full = estimate(&total, store.n_blocks);
     let surface = full.surface;
-    let surface_err = jk(&reps.iter().map(|e| e.surface).collect::<Vec<_>>());
-
     // Regions.
     let y: Vec<f64> = (0..n_bins)
         .map(|b| (b as f64 + 0.5) * settings.dy)
@@ -746,6 +704,147 @@ pub fn compute_profiles(
         })
         .collect();
     let bulk_idx: Vec<usize> = (0..n_bins).filter(|&b| region[b] == "bulk").collect();
+    // Correlation times and block grouping. τ_int is measured on the series of every reported
+    // bulk quantity itself — its value in each stored block, from that block's sums over the
+    // run's bulk bins — and on the fine-sampled ke and vx_mean of the series (fast modes shorter
+    // than a block). The slowest of them sets the group length; each bulk quantity's
+    // finite-group correction uses its own ρ_k, every other error the largest correction.
+    let nbk = store.n_blocks;
+    let mut taus: Vec<(String, Autocorr, f64)> = Vec::new();
+    if window.len() >= 8 {
+        let dt = (window[window.len() - 1].t - window[0].t) / (window.len() - 1) as f64;
+        let ke: Vec<f64> = window.iter().map(|s| s.ke).collect();
+        let vx: Vec<f64> = window.iter().map(|s| s.vx_mean).collect();
+        for (name, x) in [("ke", &ke), ("vx_mean", &vx)] {
+            if let Some(ac) = Autocorr::measure(x) {
+                taus.push((format!("series {name}"), ac, dt));
+            }
+        }
+    } else {
+        notes.push("no usable time series: ke and vx_mean correlation not measured".into());
+    }
+    if !bulk_idx.is_empty() {
+        let single: Vec<std::ops::Range<usize>> = (0..nbk).map(|b| b..b + 1).collect();
+        let per_block: Vec<Vec<(&str, f64)>> = sum_groups(&single)
+            .iter()
+            .map(|g| bulk_scalars(&estimate(g, 1).cols, &bulk_idx, n_bins))
+            .collect();
+        for (q, (name, _)) in per_block[0].iter().enumerate() {
+            let x: Vec<f64> = per_block.iter().map(|v| v[q].1).collect();
+            match Autocorr::measure(&x) {
+                Some(ac) if x.iter().all(|v| v.is_finite()) => {
+                    taus.push((name.to_string(), ac, block_tau))
+                }
+                _ => notes.push(format!(
+                    "bulk {name}: per-block series not usable (non-finite, constant or < 8 \
+                     blocks): τ_int not measured"
+                )),
+            }
+        }
+    }
+    let plan = plan_groups(&taus, nbk, block_tau);
+    let slowest = plan.slowest.map(|i| &taus[i]);
+    let (corr_tau, n_groups, group_tau, err_scale) =
+        (plan.corr_tau, plan.n_groups, plan.group_tau, plan.max_scale);
+    if plan.groups_short {
+        notes.push(format!(
+            "groups shorter than {BLOCK_TAUS} correlation times ({corr_tau:.3} τ) even after merging to \
+             {n_groups} groups: errors rest on the finite-block correction; average longer"
+        ));
+    }
+    let ranges = group_ranges(nbk, n_groups);
+    if n_groups < nbk {
+        notes.push(format!(
+            "stored blocks of {block_tau} τ merged into {n_groups} groups of ≈{group_tau:.3} τ \
+             (≥ {BLOCK_TAUS} × correlation time {corr_tau:.3} τ)"
+        ));
+    }
+    // Each bulk quantity's error carries its own finite-group factor, every other error the
+    // largest one.
+    let quantity_scale: BTreeMap<String, f64> = taus
+        .iter()
+        .zip(&plan.scales)
+        .filter(|((n, _, _), _)| !n.starts_with("series "))
+        .map(|((n, _, _), s)| (n.clone(), *s))
+        .collect();
+    let jk = |r: &[f64]| jackknife_err(r) * err_scale;
+    let jk_of = |name: &str, r: &[f64]| {
+        jackknife_err(r) * quantity_scale.get(name).copied().unwrap_or(err_scale)
+    };
+    let run_tau = nbk as f64 * block_tau;
+    let mut error_basis = ErrorBasis {
+        tau_int: taus
+            .iter()
+            .map(|(n, ac, dt)| (n.clone(), ac.tau_int * dt))
+            .collect(),
+        slowest: slowest.map_or(String::new(), |s| s.0.clone()),
+        run_over_tau_int: run_tau / corr_tau,
+        lower_bound: false,
+        detail: String::new(),
+    };
+    let open = &plan.open;
+    if !corr_tau.is_finite() {
+        error_basis.lower_bound = true;
+        error_basis.detail = "error is a lower bound: correlation time not measured".into();
+    } else if plan.lower_bound {
+        error_basis.lower_bound = true;
+        let mut why = Vec::new();
+        if run_tau < MIN_RUN_TAUS * corr_tau {
+            why.push(format!(
+                "run shorter than {MIN_RUN_TAUS} τ_int ({run_tau:.1} τ = {:.1} τ_int of the slowest \
+                 quantity, {}, τ_int = {corr_tau:.3} τ)",
+                run_tau / corr_tau,
+                error_basis.slowest
+            ));
+        }
+        if !open.is_empty() {
+            why.push(format!(
+                "autocorrelation window not closed for {} (correlated over most of the run)",
+                open.join(", ")
+            ));
+        }
+        error_basis.detail = format!("error is a lower bound: {}", why.join("; "));
+    } else {
+        error_basis.detail = format!(
+            "run = {:.1} τ_int of the slowest quantity ({}, τ_int = {corr_tau:.3} τ)",
+            run_tau / corr_tau,
+            error_basis.slowest
+        );
+    }
+    notes.push(error_basis.detail.clone());
+    if let Some((name, ac, dt)) = slowest {
+        notes.push(format!(
+            "errors: jackknife over {n_groups} groups; slowest {name} (τ_int = {:.3} samples of \
+             {dt} τ); finite-group factors: profile columns × {err_scale:.4}, {}",
+            ac.tau_int,
+            quantity_scale
+                .iter()
+                .map(|(n, s)| format!("{n} × {s:.4}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    let groups = sum_groups(&ranges);
+    let reps: Vec<Estimate> = (0..n_groups)
+        .map(|g| {
+            let sums: Vec<f64> = total.iter().zip(&groups[g]).map(|(t, x)| t - x).collect();
+            estimate(&sums, nbk - ranges[g].len())
+        })
+        .collect();
+
+    // Errors.
+    let errs: Vec<Vec<f64>> = (0..COLUMNS.len())
+        .map(|c| {
+            (0..n_bins)
+                .map(|b| {
+                    let r: Vec<f64> = reps.iter().map(|e| e.cols[c][b]).collect();
+                    jk(&r)
+                })
+                .collect()
+        })
+        .collect();
+    let surface_err = jk(&reps.iter().map(|e| e.surface).collect::<Vec<_>>());
+
     let mut blocking = String::new();
     if bulk_idx.is_empty() {
         notes.push(format!(
@@ -786,7 +885,8 @@ pub fn compute_profiles(
                 .iter()
                 .map(|e| mean_over(&e.cols[c], &bulk_idx))
                 .collect();
-            bulk.insert(name.to_string(), (v, jk(&r)));
+            let key = if *name == "mu" { "S_over_N" } else { name };
+            bulk.insert(name.to_string(), (v, jk_of(key, &r)));
         }
         if let Some(&v) = bulk.get("mu") {
             bulk.insert("S_over_N".into(), v);
@@ -804,7 +904,7 @@ pub fn compute_profiles(
             ("energy_residual_work_over_Sgdot", "energy_residual_work"),
         ] {
             let r: Vec<f64> = reps.iter().map(|e| rel(&e.cols, res)).collect();
-            bulk.insert(key.into(), (rel(&full.cols, res), jk(&r)));
+            bulk.insert(key.into(), (rel(&full.cols, res), jk_of(key, &r)));
         }
     }
 
@@ -970,6 +1070,7 @@ pub fn compute_profiles(
         bulk,
         mass_ratio,
         bulk_drift,
+        error_basis,
     };
     Ok((t, summary))
 }

@@ -682,6 +682,13 @@ pub fn summary_json(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Val
                 "block_tau": num(r.summary.block_tau),
                 "corr_tau": num(r.summary.corr_tau),
                 "n_blocks": r.summary.n_blocks,
+                "error_basis": {
+                    "tau_int": r.summary.error_basis.tau_int.iter().map(|(k, x)| (k.clone(), num(*x))).collect::<Map<String, Value>>(),
+                    "slowest": r.summary.error_basis.slowest,
+                    "run_over_tau_int": num(r.summary.error_basis.run_over_tau_int),
+                    "lower_bound": r.summary.error_basis.lower_bound,
+                    "detail": r.summary.error_basis.detail,
+                },
                 "mass_ratio": num(r.summary.mass_ratio),
                 "regime": regime,
                 "T_rot_factor": an.run_trot_factor.get(&r.key).map(|(f, e)| json!({"value": num(*f), "err": num(*e)})),

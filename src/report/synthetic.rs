@@ -396,6 +396,7 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
         bulk,
         mass_ratio: 1.0,
         bulk_drift: Default::default(),
+        error_basis: Default::default(),
     };
     let mut series = Table::new();
     let ts: Vec<f64> = (0..10).map(|k| k as f64 * 100.0).collect();

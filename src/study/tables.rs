@@ -205,6 +205,7 @@ mod tests {
             .collect(),
             mass_ratio: 1.0,
             bulk_drift: Default::default(),
+            error_basis: Default::default(),
         };
         let text = to_toml(&s).unwrap();
         let back: RunSummary = from_toml(&text).unwrap();
