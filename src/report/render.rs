@@ -302,9 +302,14 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
     let mut rows = Vec::new();
     for r in &study.runs {
         let v = RunView::new(r);
+        let lb = if r.summary.error_basis.lower_bound {
+            "≥"
+        } else {
+            ""
+        };
         let bulk = |k: &str| {
             v.bulk(k)
-                .map_or("n/a".into(), |(x, e)| format!("{} ± {}", g(x), g(e)))
+                .map_or("n/a".into(), |(x, e)| format!("{} ± {lb}{}", g(x), g(e)))
         };
         rows.push(vec![
             r.key.chars().take(12).collect(),
@@ -374,6 +379,27 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
             .collect(),
         rows,
     ));
+    let lower: Vec<String> = study
+        .runs
+        .iter()
+        .filter(|r| r.summary.error_basis.lower_bound)
+        .map(|r| {
+            format!(
+                "`{}`: {}",
+                r.key.chars().take(12).collect::<String>(),
+                r.summary.error_basis.detail
+            )
+        })
+        .collect();
+    if !lower.is_empty() {
+        b.push(Block::P(format!(
+            "Errors marked ≥ are lower bounds (every error of that run, here and in summary.json \
+             `error_basis`): a run must span {} integrated autocorrelation times of its slowest \
+             quantity to calibrate its own error. {}.",
+            crate::measure::blocks::MIN_RUN_TAUS,
+            lower.join("; ")
+        )));
+    }
     if with_reps {
         replica_blocks(&mut b, study);
     }
