@@ -185,7 +185,10 @@ fn per_quantity_errors_from_the_slowest_grouping_are_calibrated_on_ar1() {
         let s = vec![ar1(&mut rng, 0.5, n), ar1(&mut rng, 0.95, n)];
         let (m0, e0, lb0) = planned_error(&s, 0);
         let (m1, e1, _) = planned_error(&s, 1);
-        assert!(!lb0, "a run of 205 τ_int is long enough to calibrate itself");
+        assert!(
+            !lb0,
+            "a run of 205 τ_int is long enough to calibrate itself"
+        );
         mf.push(m0);
         ef.push(e0);
         ms.push(m1);
@@ -213,7 +216,10 @@ fn a_run_too_short_for_its_slowest_series_is_flagged_a_lower_bound() {
     let fast = ar1(&mut rng, 0.5, 400);
     let slow = ar1(&mut rng, 0.99, 400);
     let (_, _, lb) = planned_error(&[fast.clone(), slow], 0);
-    assert!(lb, "the fast series' error must be flagged too: the slow one sets the groups");
+    assert!(
+        lb,
+        "the fast series' error must be flagged too: the slow one sets the groups"
+    );
     // The same fast series alone is 267 τ_int long: not a lower bound.
     let (_, _, lb) = planned_error(&[fast], 0);
     assert!(!lb);

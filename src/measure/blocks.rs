@@ -202,7 +202,11 @@ pub struct GroupPlan {
 /// √[`Autocorr::block_efficiency`] of its own ρ_k at that group length. Why the slowest sets the
 /// length for all: a profile's ratios and differences mix quantities, and one set of jackknife
 /// groups keeps their covariances.
-pub fn plan_groups(series: &[(String, Autocorr, f64)], n_blocks: usize, block_tau: f64) -> GroupPlan {
+pub fn plan_groups(
+    series: &[(String, Autocorr, f64)],
+    n_blocks: usize,
+    block_tau: f64,
+) -> GroupPlan {
     let slowest = series
         .iter()
         .enumerate()

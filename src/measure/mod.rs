@@ -1,6 +1,6 @@
 //! Measurement: from engine frames to depth profiles with uncertainties.
 //!
-//! Two cached stages (DESIGN.md): [`sample`] runs inside the simulation stage and accumulates, per
+//! Two stages, cached separately so that re-measuring never re-simulates: [`sample`] runs inside the simulation stage and accumulates, per
 //! time block and per fine slab, the sums that every profile needs (so the raw frames never need
 //! storing); [`profile`] turns those stored sums into profiles at any bin width that is a multiple of
 //! the stored resolution, with block-average uncertainties, and is cached on its own key.

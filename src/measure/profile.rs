@@ -40,13 +40,19 @@
 //! groups of consecutive stored blocks: θ_(k) recomputed from all groups but k,
 //! σ² = (n−1)/n Σ (θ_(k) − θ̄)². For a plain mean this is the standard error of the block means;
 //! for ratios and differences it propagates correlations between numerator and denominator
-//! without linearising by hand. The stored blocks are merged into groups of at least
-//! [`BLOCK_TAUS`] = 5 integrated correlation times (Sokal window) of the series' ke and vx_mean
-//! (the slower of the two), keeping ≥ 4 groups, and every error is divided by √efficiency, the
-//! fraction of the variance of the mean that groups of that length see given the measured ρ_k
-//! ([`Autocorr::block_efficiency`]; ≈ 0.8 at 5 τ_int for an exponential decay).
-//! `RunSummary.block_tau` is the group length and `corr_tau` the measured time. Slow modes longer
-//! than the window cannot be seen by any within-run estimator: the report compares these errors
+//! without linearising by hand. The integrated correlation time τ_int (Sokal's automatic window)
+//! is measured on the series of each reported bulk quantity itself — ν, v_x, T/γ̇², S/N, T_rot/T,
+//! ∂q/(Sγ̇) and the energy residual, each evaluated on every stored block's sums over the run's
+//! bulk bins — and on the fine-sampled ke and vx_mean (modes faster than a block). The stored
+//! blocks are merged into groups of at least [`BLOCK_TAUS`] = 5 τ_int of the slowest of these
+//! (keeping ≥ 4 groups), one grouping for all so that ratios keep their covariances. Each of those
+//! bulk quantities' errors is divided by √efficiency of its own ρ_k, the fraction of the variance
+//! of the mean that groups of that length see ([`Autocorr::block_efficiency`]; ≈ 0.8 at 5 τ_int
+//! for an exponential decay); every other error by the smallest efficiency. A run shorter than
+//! [`MIN_RUN_TAUS`] = 20 τ_int of its slowest series (or whose Sokal window does not close) cannot
+//! calibrate itself: its errors are flagged as lower bounds (`RunSummary.error_basis`).
+//! `RunSummary.block_tau` is the group length and `corr_tau` the slowest τ_int. Slow modes longer
+//! than the run cannot be seen by any within-run estimator: the report compares these errors
 //! with the scatter between independent replicas.
 use super::blocks::{
     group_ranges, jackknife_err, mean, plan_groups, Autocorr, BLOCK_TAUS, MIN_RUN_TAUS,
@@ -78,17 +84,18 @@ pub struct ProfileSettings {
 
 impl Default for ProfileSettings {
     /// Δy = 1σ, bottom layer y ≤ 10, bulk 15σ from the base and from the surface (the paper's
-    /// regions for H = 50), crystalline when ⟨|ψ6|⟩ > 0.75, midway between the measured values
-    /// of the two states: a hexagonal lattice with rms displacements 0.05σ gives 0.92
-    /// (tests/measure.rs), the sheared dense flow at θ = 22° (ν ≈ 0.75, H = 20 and 50) gives
-    /// 0.60–0.62 in the bulk (tests/measure_flow.rs).
+    /// regions for H = 50), crystalline when ⟨|ψ6|⟩ > 0.7 (the manifest's default, so that the
+    /// library and a study agree). The two states it separates: a hexagonal lattice with rms
+    /// displacements 0.05σ gives 0.92 (tests/measure.rs), the sheared dense flow at θ = 22°
+    /// (ν ≈ 0.75, H = 20 and 50) gives 0.60–0.62 in the bulk (tests/measure_flow.rs); 0.7 sits
+    /// 0.08 above the flow, so a partly ordered layer is flagged before it is a full lattice.
     fn default() -> Self {
         ProfileSettings {
             dy: 1.0,
             bottom: 10.0,
             bulk_from_base: 15.0,
             bulk_from_surface: 15.0,
-            psi6_crystal: 0.75,
+            psi6_crystal: 0.7,
         }
     }
 }
@@ -542,7 +549,7 @@ struct Estimate {
     surface: f64,
 }
 
-/// Profiles (one row per bin; contract columns of DESIGN.md with `_err`) and the run summary.
+/// Profiles (one row per bin; every column of [`COLUMNS`] with its `_err`) and the run summary.
 ///
 /// Rows: bins of width `settings.dy` from y = 0 up to the highest bin holding disk area; columns
 /// `y`, `region`, then every name of [`COLUMNS`] followed by `<name>_err`. Table metadata:
@@ -1044,8 +1051,9 @@ pub fn compute_profiles(
         "profile.error_method".into(),
         format!(
             "jackknife over groups of consecutive blocks (leave one group out), groups ≥ {BLOCK_TAUS} \
-             τ_int of the slowest of ke, vx_mean (Sokal window), errors × {err_scale:?} \
-             (finite-group correction)"
+             τ_int of the slowest of the bulk quantities' per-block series and the series' ke, \
+             vx_mean (Sokal window); finite-group correction per bulk quantity from its own ρ_k, \
+             other errors × {err_scale:?}"
         ),
     );
     md.insert(

@@ -1,4 +1,4 @@
-//! Speed against error (issue 6 item 1): for studies whose grid varies a numerical setting
+//! Speed against error: for studies whose grid varies a numerical setting
 //! (`model.kn`, `run.dt`, `run.average`, `scene.L`, `measure.dy`), the cost of each setting (CPU
 //! seconds and particle-steps) against its error in bulk ν, T/γ̇², S/N and the bulk velocity
 //! profile, each measured against the most precise — by construction the most expensive — setting

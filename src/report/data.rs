@@ -1,4 +1,5 @@
-//! Read access to a run's profile table by the contract column names (DESIGN.md), tolerant of
+//! Read access to a run's profile table by its column names (`measure::profile::COLUMNS`, listed
+//! in docs/pipeline.md, "Study outputs"), tolerant of
 //! missing columns: every accessor returns `Option` so that an invariant which cannot be evaluated
 //! says why instead of panicking.
 use super::regime::{Regime, RegimeVerdict};

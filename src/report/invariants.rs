@@ -1,4 +1,4 @@
-//! The paper's claims as checks over a study's profiles (issue 5 item 2). Each check yields an
+//! The paper's claims as checks over a study's profiles. Each check yields an
 //! [`Invariant`] with the measured value, its 1σ uncertainty, the threshold and a verdict. A check
 //! that the data cannot decide (too few runs, a missing column) is reported with `pass = false`
 //! and a detail that says why; values that do not exist are NaN here and `null` in summary.json.

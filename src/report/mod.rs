@@ -1,9 +1,10 @@
 //! The study report: kinetic theory against measured profiles, the paper's invariants, figures.
 //!
 //! [`write_report`] writes into `out_dir`: `report.md`, a self-contained `report.html` (figures
-//! inline as SVG), every figure as `figures/<name>.svg` and `.png`, and `summary.json` (the contract
-//! of DESIGN.md plus provenance). The invariants are computed in [`invariants`]; a failed invariant is
-//! a finding, returned, never an error.
+//! inline as SVG), every figure as `figures/<name>.svg` and `.png`, and `summary.json` (study,
+//! invariants, runs plus provenance; schema in docs/pipeline.md, "Study outputs"). The
+//! invariants are computed in [`invariants`]; a failed invariant is a finding, returned, never an
+//! error.
 use crate::measure::RunSummary;
 use crate::table::Table;
 use serde::{Deserialize, Serialize};

@@ -656,7 +656,8 @@ fn inv_json(i: &Invariant) -> Value {
     })
 }
 
-/// summary.json: the DESIGN.md contract {"study", "invariants", "runs"} plus provenance.
+/// summary.json: {"study", "invariants", "runs"} (what downstream scripts read) plus provenance;
+/// the schema is documented in docs/pipeline.md, "Study outputs".
 /// Non-finite numbers become null. No timestamps: same inputs give the same bytes.
 /// summary.json `replicas`: null without replicas; else the calibration per quantity and the
 /// per-point combination (mean, between, within, ratio, calibrated).
