@@ -654,7 +654,8 @@ pub fn compute_profiles(
             })
             .collect()
     };
-    let total = sum_groups(&[0..store.n_blocks]).remove(0);
+    let whole = std::iter::once(0..store.n_blocks).collect::<Vec<_>>();
+    let total = sum_groups(&whole).remove(0);
     // Bins up to the highest one holding any disk area.
     let n_bins_all = ns.div_ceil(k);
     let top_slab = (0..ns).rev().find(|&s| total[s * NF + AREA] > 0.0);
