@@ -302,9 +302,14 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
     let mut rows = Vec::new();
     for r in &study.runs {
         let v = RunView::new(r);
+        let lb = if r.summary.error_basis.lower_bound {
+            "≥"
+        } else {
+            ""
+        };
         let bulk = |k: &str| {
             v.bulk(k)
-                .map_or("n/a".into(), |(x, e)| format!("{} ± {}", g(x), g(e)))
+                .map_or("n/a".into(), |(x, e)| format!("{} ± {lb}{}", g(x), g(e)))
         };
         rows.push(vec![
             r.key.chars().take(12).collect(),
@@ -374,6 +379,27 @@ fn blocks(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Vec<Block> {
             .collect(),
         rows,
     ));
+    let lower: Vec<String> = study
+        .runs
+        .iter()
+        .filter(|r| r.summary.error_basis.lower_bound)
+        .map(|r| {
+            format!(
+                "`{}`: {}",
+                r.key.chars().take(12).collect::<String>(),
+                r.summary.error_basis.detail
+            )
+        })
+        .collect();
+    if !lower.is_empty() {
+        b.push(Block::P(format!(
+            "Errors marked ≥ are lower bounds (every error of that run, here and in summary.json \
+             `error_basis`): a run must span {} integrated autocorrelation times of its slowest \
+             quantity to calibrate its own error. {}.",
+            crate::measure::blocks::MIN_RUN_TAUS,
+            lower.join("; ")
+        )));
+    }
     if with_reps {
         replica_blocks(&mut b, study);
     }
@@ -447,19 +473,27 @@ fn replica_blocks(b: &mut Vec<Block>, study: &StudyResults) {
         "Replicas and the calibration of the errors".into(),
     ));
     b.push(Block::P(
-        "Each point was run as independent replicas (different start seeds). For every pair of usable replicas of a point, z = (x_a − x_b)/√(e_a² + e_b²) with e the within-run (jackknife, finite-block corrected) errors: honest errors give z a unit spread. The fits use each point's replica mean with the calibrated error max(between-replica standard error, within-run error of the mean). Pairs sharing a replica are correlated: with R replicas per point the RMS's own uncertainty exceeds 1/√(2 n_pairs).".into(),
+        "Each point was run as independent replicas (different start seeds). For every pair of usable replicas of a point, z = (x_a − x_b)/√(e_a² + e_b²) with e the within-run (jackknife, finite-block corrected) errors: honest errors give z a unit spread. The fits use each point's replica mean with the calibrated error max(between-replica standard error, within-run error of the mean). Pairs sharing a replica are correlated: with R replicas per point the RMS's own uncertainty u exceeds 1/√(2 n_pairs); a verdict outside [0.7, 1.4] is given only when RMS·(1 ± u) lies wholly outside and there are at least 3 pairs, otherwise it is undecided.".into(),
     ));
     let rows: Vec<Vec<String>> = calibration(study)
         .iter()
         .map(|c| {
+            // The RMS of n pair z-scores is uncertain by at least u = 1/√(2n) (more: pairs
+            // sharing a replica are correlated); a verdict outside the band needs the whole
+            // z·(1 ± u) outside it, and fewer than 3 pairs decide nothing.
+            let u = 1.0 / (2.0 * c.n_pairs as f64).sqrt();
             let verdict = if c.n_pairs == 0 {
                 "no pairs".to_string()
             } else if (0.7..=1.4).contains(&c.z_rms) {
                 "calibrated".to_string()
-            } else if c.z_rms > 1.4 {
+            } else if c.n_pairs < 3 {
+                format!("undecided: {} pair(s)", c.n_pairs)
+            } else if c.z_rms * (1.0 - u) > 1.4 {
                 "within-run errors too small".to_string()
-            } else {
+            } else if c.z_rms * (1.0 + u) < 0.7 {
                 "within-run errors too large".to_string()
+            } else {
+                format!("undecided: ± {:.0} % from {} pairs", 100.0 * u, c.n_pairs)
             };
             vec![
                 c.label.clone(),
@@ -630,7 +664,8 @@ fn inv_json(i: &Invariant) -> Value {
     })
 }
 
-/// summary.json: the DESIGN.md contract {"study", "invariants", "runs"} plus provenance.
+/// summary.json: {"study", "invariants", "runs"} (what downstream scripts read) plus provenance;
+/// the schema is documented in docs/pipeline.md, "Study outputs".
 /// Non-finite numbers become null. No timestamps: same inputs give the same bytes.
 /// summary.json `replicas`: null without replicas; else the calibration per quantity and the
 /// per-point combination (mean, between, within, ratio, calibrated).
@@ -682,6 +717,13 @@ pub fn summary_json(study: &StudyResults, an: &Analysis, figs: &[Figure]) -> Val
                 "block_tau": num(r.summary.block_tau),
                 "corr_tau": num(r.summary.corr_tau),
                 "n_blocks": r.summary.n_blocks,
+                "error_basis": {
+                    "tau_int": r.summary.error_basis.tau_int.iter().map(|(k, x)| (k.clone(), num(*x))).collect::<Map<String, Value>>(),
+                    "slowest": r.summary.error_basis.slowest,
+                    "run_over_tau_int": num(r.summary.error_basis.run_over_tau_int),
+                    "lower_bound": r.summary.error_basis.lower_bound,
+                    "detail": r.summary.error_basis.detail,
+                },
                 "mass_ratio": num(r.summary.mass_ratio),
                 "regime": regime,
                 "T_rot_factor": an.run_trot_factor.get(&r.key).map(|(f, e)| json!({"value": num(*f), "err": num(*e)})),
