@@ -89,6 +89,38 @@ fn spec_value(spec: &RunSpec) -> serde_json::Value {
     serde_json::from_str(&spec.json()).unwrap_or(serde_json::Value::Null)
 }
 
+/// Record an engine stop in the cache (`<key>.failed.json`), so that a later run reports it
+/// instead of repeating a deterministic, doomed simulation. `outcome` is the stop's physical name
+/// where the simulation stage gave one.
+fn record_engine_stop(
+    ctx: &Ctx<'_>,
+    key: &str,
+    label: &str,
+    spec: &RunSpec,
+    message: &str,
+    outcome: Option<serde_json::Value>,
+    wall_s: f64,
+) {
+    let mut rec = serde_json::json!({
+        "key": key,
+        "point": label,
+        "error": message,
+        "granstudy_version": VERSION,
+        "fingerprint": cache::sim_fingerprint(spec),
+        "host": cache::host_name(),
+        "wall_s": wall_s,
+        "created_unix": cache::now_unix(),
+        "spec": spec_value(spec),
+    });
+    if let Some(o) = outcome {
+        rec["outcome"] = o;
+    }
+    if let Err(w) = ctx.cache.record_failure(Stage::Sim, key, &rec) {
+        ctx.rep
+            .log(&format!("{label}: could not record the failure: {w}"));
+    }
+}
+
 fn base_meta(
     stage: Stage,
     key: &str,
@@ -325,21 +357,16 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<Co
             let message = format!("{outcome}: {detail}; {e}");
             pp.finish(&format!("{label}: stopped: {message}"));
             checkpoint::remove(&ck_path);
-            let rec = serde_json::json!({
-                "key": key,
-                "point": label,
-                "error": message,
-                "outcome": outcome,
-                "granstudy_version": VERSION,
-                "fingerprint": cache::sim_fingerprint(spec),
-                "host": cache::host_name(),
-                "wall_s": wall_before + t0.elapsed().as_secs_f64(),
-                "created_unix": cache::now_unix(),
-                "spec": spec_value(spec),
-            });
-            if let Err(w) = ctx.cache.record_failure(Stage::Sim, key, &rec) {
-                rep.log(&format!("{label}: could not record the failure: {w}"));
-            }
+            let wall = wall_before + t0.elapsed().as_secs_f64();
+            record_engine_stop(
+                ctx,
+                key,
+                &label,
+                spec,
+                &message,
+                Some(serde_json::json!(outcome)),
+                wall,
+            );
             return Err(RunError::EngineStopped {
                 point: label,
                 message,
@@ -361,20 +388,8 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<Co
                     source: e,
                 });
             }
-            let rec = serde_json::json!({
-                "key": key,
-                "point": label,
-                "error": e.to_string(),
-                "granstudy_version": VERSION,
-                "fingerprint": cache::sim_fingerprint(spec),
-                "host": cache::host_name(),
-                "wall_s": wall_before + t0.elapsed().as_secs_f64(),
-                "created_unix": cache::now_unix(),
-                "spec": spec_value(spec),
-            });
-            if let Err(w) = ctx.cache.record_failure(Stage::Sim, key, &rec) {
-                rep.log(&format!("{label}: could not record the failure: {w}"));
-            }
+            let wall = wall_before + t0.elapsed().as_secs_f64();
+            record_engine_stop(ctx, key, &label, spec, &e.to_string(), None, wall);
             return Err(RunError::EngineStopped {
                 point: label,
                 message: e.to_string(),
