@@ -48,9 +48,9 @@ fn end_state(out: &SimOutput) -> granstudy::dem::start::OrderCheck {
 
 #[test]
 fn auto_start_reaches_the_fluid_branch_where_random_crystallises() {
-    // Threshold 0.75: the measurement's crystal threshold (midway between the bulk ⟨|ψ6|⟩ of
-    // sheared dense flows and of the plugs seen from random starts, ≈ 0.95–1.0).
-    let psi6_crystal = 0.75;
+    // The watchdog's own threshold (0.75: above sheared, partly layered flows at 0.70–0.74, below
+    // the crystals grown from random starts at 0.84–0.94).
+    let psi6_crystal = simulate::watchdog::CRYSTAL_PSI6;
     let random = run(r#"start = "random""#, 11);
     let r_end = end_state(&random);
     let r_state = simulate::flow_state(&r_end, psi6_crystal);

@@ -212,12 +212,9 @@ impl RunSpec {
             run: &'a RunControls,
             sampler: SamplerPart,
         }
-        // The stored sums' resolution, and the crystal threshold the start watchdog acts on
-        // (simulate.rs): both change what the simulation stage stores.
         #[derive(Serialize)]
         struct SamplerPart {
             dy_fine: f64,
-            psi6_crystal: f64,
         }
         canonical_json(&Sim {
             model: &self.model,
@@ -225,7 +222,6 @@ impl RunSpec {
             run: &self.run,
             sampler: SamplerPart {
                 dy_fine: self.measure.dy_fine,
-                psi6_crystal: self.measure.psi6_crystal,
             },
         })
     }

@@ -105,6 +105,11 @@ pub mod watchdog {
     pub const STRIKES: u64 = 2;
     /// Restarts allowed before the watchdog only records.
     pub const MAX_RECOVERIES: u64 = 3;
+    /// Bulk |ψ6| above which the bulk counts as ordered. Sheared dense flows measure 0.55–0.68,
+    /// the crystals grown from random starts 0.84–0.94; sheared, partly layered flows at low μ and
+    /// e reach 0.70–0.74 (shear index ≥ 0.49) and are flowing, so the watchdog keeps its own
+    /// threshold above them instead of the measurement's `psi6_crystal` (0.7 by default).
+    pub const CRYSTAL_PSI6: f64 = 0.75;
     /// Shear index (v_up − v_low)/|v_up| below which the bulk moves as a plug (a Bagnold profile
     /// gives ≈ 0.37–0.46, the two slab means of a plug differ only by noise).
     pub const PLUG_SHEAR: f64 = 0.1;
@@ -481,7 +486,7 @@ impl SimState {
             // is part of the checkpoint, so a run resumed at a check's step makes it exactly once).
             if now >= n_from && now.is_multiple_of(n_every) && self.watch.checked_step != now {
                 self.watch.checked_step = now;
-                if self.watch_check(spec) {
+                if self.watch_check() {
                     let w = std::mem::take(&mut self.watch);
                     *self = SimState::start_attempt(spec, w)?;
                     return Ok(true);
@@ -496,13 +501,13 @@ impl SimState {
     }
 
     /// One watchdog check; `true` when the run must restart.
-    fn watch_check(&mut self, spec: &RunSpec) -> bool {
+    fn watch_check(&mut self) -> bool {
         let c = dem::start::order_check(
             self.sim.time(),
             self.sim.particles(),
             self.sim.scene().length,
         );
-        let state = flow_state(&c, spec.measure.psi6_crystal);
+        let state = flow_state(&c, watchdog::CRYSTAL_PSI6);
         let w = &mut self.watch;
         w.checks += 1;
         w.last = Some(c);
