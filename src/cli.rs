@@ -739,8 +739,11 @@ fn cache_cmd(cache: &Cache, action: CacheAction) -> Result<(), Failure> {
             for m in &manifests {
                 let plan = Plan::load(m)?;
                 for p in &plan.points {
-                    let sk = cache::sim_key(&p.spec);
-                    keep.insert((Stage::Profile, cache::profile_key(&sk, &p.spec)));
+                    let sk = crate::study::keys::sim_key(&p.spec);
+                    keep.insert((
+                        Stage::Profile,
+                        crate::study::keys::profile_key(&sk, &p.spec),
+                    ));
                     keep.insert((Stage::Sim, sk));
                 }
             }

@@ -101,9 +101,9 @@ fn sigkill_at_random_moments_then_resume_is_bit_identical() {
             let p = plan
                 .points
                 .iter()
-                .find(|p| checkpoint::path(&cache, &granstudy::cache::sim_key(&p.spec)) == ck)
+                .find(|p| checkpoint::path(&cache, &granstudy::study::keys::sim_key(&p.spec)) == ck)
                 .expect("a checkpoint of a study point");
-            let key = granstudy::cache::sim_key(&p.spec);
+            let key = granstudy::study::keys::sim_key(&p.spec);
             let got = checkpoint::load(&ck, &key, &p.spec);
             assert!(matches!(got, Ok(Some(_))), "trial {trial}: {:?}", got.err());
             ck_seen += 1;

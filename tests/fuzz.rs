@@ -36,7 +36,7 @@ fn base() -> &'static Base {
         let plan = Plan::load(&root.join("study.toml")).unwrap();
         runner::run_study(&plan, &opts(&root), &AtomicBool::new(false)).unwrap();
         let spec = &plan.points[0].spec;
-        let key = granstudy::cache::sim_key(spec);
+        let key = granstudy::study::keys::sim_key(spec);
         let mut ckpt = Vec::new();
         let mut n = 0;
         let _ = run_sim(spec, None, &mut |p, st| {
@@ -230,10 +230,10 @@ fn point_of_key(plan: &Plan, stage: Stage, key: &str) -> usize {
     plan.points
         .iter()
         .position(|p| {
-            let sk = granstudy::cache::sim_key(&p.spec);
+            let sk = granstudy::study::keys::sim_key(&p.spec);
             match stage {
                 Stage::Sim => sk == key,
-                Stage::Profile => granstudy::cache::profile_key(&sk, &p.spec) == key,
+                Stage::Profile => granstudy::study::keys::profile_key(&sk, &p.spec) == key,
             }
         })
         .expect("entry of a study point")
@@ -347,8 +347,8 @@ proptest! {
         // The profile stage reads samples.parquet and series.parquet: recompute it.
         if stage == Stage::Sim {
             let i = point_of_key(&b.plan, stage, &key);
-            let sk = granstudy::cache::sim_key(&b.plan.points[i].spec);
-            let pk = granstudy::cache::profile_key(&sk, &b.plan.points[i].spec);
+            let sk = granstudy::study::keys::sim_key(&b.plan.points[i].spec);
+            let pk = granstudy::study::keys::profile_key(&sk, &b.plan.points[i].spec);
             std::fs::remove_dir_all(cache.entry_dir(Stage::Profile, &pk)).unwrap();
             let r = no_panic("run_study", || runner::run_study(&b.plan, &opts(d.path()), &AtomicBool::new(false)));
             if let Err(e) = &r {

@@ -400,7 +400,7 @@ fn sigterm_stops_a_run_between_distant_series_samples_promptly_with_exit_130() {
         0,
         "no entry may look complete"
     );
-    let key = cache::sim_key(&Plan::load(&p).unwrap().points[0].spec);
+    let key = granstudy::study::keys::sim_key(&Plan::load(&p).unwrap().points[0].spec);
     assert!(
         checkpoint::path(&Cache::new(&cache_dir), &key).exists(),
         "the stop writes a checkpoint where it stopped"
@@ -413,7 +413,7 @@ fn sigint_ends_the_wait_for_another_process_lock_with_exit_130() {
     let (d, p) = study(&text);
     let cache_dir = d.path().join("cache");
     let c = Cache::new(&cache_dir);
-    let key = cache::sim_key(&Plan::load(&p).unwrap().points[0].spec);
+    let key = granstudy::study::keys::sim_key(&Plan::load(&p).unwrap().points[0].spec);
     // This test process plays the other runner: it holds the entry's lock throughout.
     let _held = c.try_lock(Stage::Sim, &key).unwrap().expect("free");
     let mut child = Command::new(BIN)

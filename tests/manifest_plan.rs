@@ -1,5 +1,4 @@
 //! Grid expansion, resolution into RunSpecs, canonical JSON and cache keys.
-use granstudy::cache;
 use granstudy::study::{Coord, Manifest, Plan, RunSpec};
 use std::path::Path;
 
@@ -72,12 +71,13 @@ include = [{ "scene.H" = 40, "scene.theta_deg" = 25.0 }, { "scene.bc" = "BC2", "
 fn restitution_and_gamma_n_are_both_resolved() {
     let p = plan("[study]\nname = \"r\"\n[model]\nrestitution = 0.92\n");
     let m = &p.points[0].spec.model;
-    // PHYSICS.md: γ_n ≈ 33.56 gives e = 0.92 at k_n = 2e5 (quoted to 4 digits, hence 0.005).
+    // docs/physics.md, e = exp(−π γ_n/√(4k_n/m_eff − γ_n²)) with m_eff = 1/2: γ_n ≈ 33.56 gives
+    // e = 0.92 at k_n = 2e5 (4 digits, hence 0.005).
     assert!((m.gamma_n - 33.56).abs() < 0.005, "gamma_n = {}", m.gamma_n);
     assert_eq!(m.restitution, 0.92);
     let p = plan("[study]\nname = \"r\"\n[model]\ngamma_n = 50.0\n");
     let m = &p.points[0].spec.model;
-    // PHYSICS.md: γ_n = 50 gives e = 0.883 (quoted to 3 digits).
+    // The same closed form: γ_n = 50 gives e = 0.883 (3 digits).
     assert!(
         (m.restitution - 0.883).abs() < 0.0005,
         "e = {}",
@@ -134,21 +134,28 @@ fn keys_depend_on_what_changes_each_stage() {
     let h = plan(&format!("{base}[scene]\nH = 51\n")).points[0]
         .spec
         .clone();
-    let ka = cache::sim_key(&a);
+    let ka = granstudy::study::keys::sim_key(&a);
     assert_eq!(ka.len(), 64);
-    assert_eq!(ka, cache::sim_key(&same), "H = 50 and 50.0 are one run");
     assert_eq!(
         ka,
-        cache::sim_key(&other_study),
+        granstudy::study::keys::sim_key(&same),
+        "H = 50 and 50.0 are one run"
+    );
+    assert_eq!(
+        ka,
+        granstudy::study::keys::sim_key(&other_study),
         "study and report settings do not enter the key"
     );
     assert_eq!(
         ka,
-        cache::sim_key(&dy),
+        granstudy::study::keys::sim_key(&dy),
         "profile settings do not change the simulation"
     );
-    assert_ne!(cache::profile_key(&ka, &a), cache::profile_key(&ka, &dy));
-    assert_ne!(ka, cache::sim_key(&h));
+    assert_ne!(
+        granstudy::study::keys::profile_key(&ka, &a),
+        granstudy::study::keys::profile_key(&ka, &dy)
+    );
+    assert_ne!(ka, granstudy::study::keys::sim_key(&h));
 }
 
 #[test]
@@ -181,7 +188,10 @@ fn shipped_studies_plan_as_documented() {
     let mut keys = std::collections::BTreeSet::new();
     for pt in &p.points {
         let s = &pt.spec;
-        assert!(keys.insert(cache::sim_key(s)), "duplicate sim key");
+        assert!(
+            keys.insert(granstudy::study::keys::sim_key(s)),
+            "duplicate sim key"
+        );
         assert_eq!(format!("{:?}", s.scene.start), "Auto");
         let th = (s.scene.theta_deg * 10.0).round() as i64;
         let bc = format!("{:?}", s.scene.bc);

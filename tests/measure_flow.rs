@@ -15,7 +15,7 @@ use granstudy::measure::{
 use granstudy::table::Table;
 use std::time::Instant;
 
-/// The paper's contact law with e_p = 0.92 (PHYSICS.md).
+/// The paper's contact law with e_p = 0.92 (docs/physics.md).
 fn law() -> ContactLaw {
     let kn = 2e5;
     ContactLaw {

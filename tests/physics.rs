@@ -62,7 +62,7 @@ fn collide(sim: &mut Simulation) -> f64 {
 
 /// Head-on collisions, disk–disk (m_eff = 1/2) and disk–base (m_eff = m = 1).
 /// Tolerances: dt = 1e-6 gives t_c/dt ≈ 5000 steps (t_c ≈ 5e-3); the Verlet error of e with the
-/// half-step dashpot velocity is O(dt/t_c) (PHYSICS.md: 0.886 vs 0.883 at dt = 1e-4, i.e. 3e-3 at
+/// half-step dashpot velocity is O(dt/t_c) (an earlier measurement: 0.886 vs 0.883 at dt = 1e-4, i.e. 3e-3 at
 /// 50 steps), so ≈ 3e-5 here, well inside the required 1e-3. The contact duration is counted
 /// in whole steps: resolution dt/t_c = 2e-4, inside the required 1 %.
 #[test]

@@ -49,8 +49,8 @@ fn replica_zero_is_the_point_itself() {
         assert_eq!(a.index, b.index);
         assert_eq!(a.spec.json(), b.spec.json());
         assert_eq!(
-            granstudy::cache::sim_key(&a.spec),
-            granstudy::cache::sim_key(&b.spec)
+            granstudy::study::keys::sim_key(&a.spec),
+            granstudy::study::keys::sim_key(&b.spec)
         );
     }
     // Replicas r ≥ 1 follow, r-major; they differ from replica 0 only in the seed.

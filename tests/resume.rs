@@ -253,7 +253,7 @@ fn a_corrupt_checkpoint_is_ignored_and_the_run_starts_over() {
     let p = d.path().join("s.toml");
     std::fs::write(&p, &manifest).unwrap();
     let plan = Plan::load(&p).unwrap();
-    let key = granstudy::cache::sim_key(&plan.points[0].spec);
+    let key = granstudy::study::keys::sim_key(&plan.points[0].spec);
     let cache = granstudy::cache::Cache::new(env.path().join("cache"));
     let ck = checkpoint::path(&cache, &key);
     std::fs::create_dir_all(ck.parent().unwrap()).unwrap();

@@ -68,49 +68,14 @@ pub const SIM_FORMAT: &str = "granstudy-sim-format-1";
 /// Version of what the profile stage stores.
 pub const PROFILE_FORMAT: &str = "granstudy-profile-format-1";
 
-/// The code set of the simulation stage of `spec` (build.rs `STAGES`): the engine, sampler and
-/// `study/simulate.rs`; for an `"auto"` transient also `measure/steady.rs` and
-/// `measure/blocks.rs`, which decide where the transient ends (a fixed-transient run must not be
-/// recomputed when they change).
-pub fn sim_code_set(spec: &crate::study::RunSpec) -> &'static str {
-    if spec.run.transient == crate::study::manifest::Transient::Auto {
-        "SIM_AUTO"
-    } else {
-        "SIM"
-    }
-}
-
 /// Code set of the profile stage.
 pub const PROFILE_CODE_SET: &str = "PROFILE";
 
-/// Fingerprint of the simulation stage of `spec`: the token fingerprint of its code set, the
-/// stored format, and the test salt.
-pub fn sim_fingerprint(spec: &crate::study::RunSpec) -> String {
-    sha256_parts(&[
-        fingerprint::stage(sim_code_set(spec)).fingerprint,
-        SIM_FORMAT,
-        &salt(),
-    ])
-}
-
-/// Fingerprint of the profile stage: the token fingerprint of the measurement sources, the
-/// stored format, and the test salt.
-pub fn profile_fingerprint() -> String {
-    sha256_parts(&[
-        fingerprint::stage(PROFILE_CODE_SET).fingerprint,
-        PROFILE_FORMAT,
-        &salt(),
-    ])
-}
-
-/// Simulation-stage key of a spec.
-pub fn sim_key(spec: &crate::study::RunSpec) -> String {
-    sha256_parts(&[&spec.sim_json(), &sim_fingerprint(spec)])
-}
-
-/// Profile-stage key of a spec whose simulation key is `sim_key`.
-pub fn profile_key(sim_key: &str, spec: &crate::study::RunSpec) -> String {
-    sha256_parts(&[sim_key, &spec.profile_json(), &profile_fingerprint()])
+/// Fingerprint of a stage's code: the token fingerprint of `code_set` (build.rs `STAGES`), the
+/// stored `format`, and the test salt. Which set a stage uses is the caller's business
+/// (`study::keys`): the cache only hashes what it is given.
+pub fn code_fingerprint(code_set: &str, format: &str) -> String {
+    sha256_parts(&[fingerprint::stage(code_set).fingerprint, format, &salt()])
 }
 
 /// A cache stage.

@@ -1,6 +1,6 @@
 //! [`Table`] ↔ Parquet (ZSTD), with the table's metadata in both the Parquet footer and the Arrow
 //! schema (pyarrow's `read_schema(p).metadata` shows the latter, `read_metadata(p).metadata` the
-//! former; RUST-NOTES.md).
+//! former).
 //!
 //! Types: `F64` ↔ Float64, `I64` ↔ Int64, `Str` ↔ Utf8 (pandas: float64, int64, str). Readers
 //! validate everything and return errors; a panic inside the parquet crate on a malformed file is

@@ -106,7 +106,7 @@ fn record_engine_stop(
         "point": label,
         "error": message,
         "granstudy_version": VERSION,
-        "fingerprint": cache::sim_fingerprint(spec),
+        "fingerprint": crate::study::keys::sim_fingerprint(spec),
         "host": cache::host_name(),
         "wall_s": wall_s,
         "created_unix": cache::now_unix(),
@@ -142,7 +142,7 @@ fn base_meta(
         files: BTreeMap::new(),
         info,
         code: Some(cache::fingerprint::record(match stage {
-            Stage::Sim => cache::sim_code_set(spec),
+            Stage::Sim => crate::study::keys::sim_code_set(spec),
             Stage::Profile => cache::PROFILE_CODE_SET,
         })),
     }
@@ -460,7 +460,7 @@ fn compute_sim(point: &Point, key: &str, dir: &Path, ctx: &Ctx<'_>) -> Result<Co
         out.steps as f64 * spec.run.dt,
         out.particle_steps / wall.max(1e-9)
     ));
-    Ok((wall, info, cache::sim_fingerprint(spec)))
+    Ok((wall, info, crate::study::keys::sim_fingerprint(spec)))
 }
 
 /// Read a sim entry's series.
@@ -534,7 +534,7 @@ fn compute_profile(
     Ok((
         t0.elapsed().as_secs_f64(),
         serde_json::json!({ "sim_key": sim_key }),
-        cache::profile_fingerprint(),
+        crate::study::keys::profile_fingerprint(),
     ))
 }
 
@@ -547,7 +547,7 @@ fn do_point(
     blocking: bool,
 ) -> Result<(bool, Option<bool>), RunError> {
     let label = point.label();
-    let sk = cache::sim_key(&point.spec);
+    let sk = crate::study::keys::sim_key(&point.spec);
     if let Some(rec) = ctx.cache.failure(Stage::Sim, &sk) {
         if !matches!(ctx.cache.lookup(Stage::Sim, &sk), Lookup::Complete(_)) {
             let msg = rec.get("error").and_then(|v| v.as_str()).unwrap_or("?");
@@ -573,7 +573,7 @@ fn do_point(
         Got::Reused => false,
         Got::Computed => true,
     };
-    let pk = cache::profile_key(&sk, &point.spec);
+    let pk = crate::study::keys::profile_key(&sk, &point.spec);
     if let Some(rec) = ctx.cache.failure(Stage::Profile, &pk) {
         if !matches!(ctx.cache.lookup(Stage::Profile, &pk), Lookup::Complete(_)) {
             let msg = rec.get("error").and_then(|v| v.as_str()).unwrap_or("?");
@@ -614,7 +614,7 @@ fn write_status(plan: &Plan, cache_dir: &Path, index: usize, state: &str, detail
         "study": plan.manifest.study.name,
         "index": index,
         "point": p.label(),
-        "key": cache::sim_key(&p.spec),
+        "key": crate::study::keys::sim_key(&p.spec),
         "state": state,
         "detail": detail,
         "host": cache::host_name(),
@@ -868,8 +868,8 @@ fn run_study_inner(
 
 /// The loaded results of one point.
 fn load_point(plan: &Plan, p: &Point, cache: &Cache) -> Result<Option<RunResult>, RunError> {
-    let sk = cache::sim_key(&p.spec);
-    let pk = cache::profile_key(&sk, &p.spec);
+    let sk = crate::study::keys::sim_key(&p.spec);
+    let pk = crate::study::keys::profile_key(&sk, &p.spec);
     let (Lookup::Complete(sm), Lookup::Complete(_)) = (
         cache.lookup(Stage::Sim, &sk),
         cache.lookup(Stage::Profile, &pk),
@@ -969,7 +969,7 @@ pub fn report_study_until(
             Some(r) => runs.push(r),
             None => {
                 let why = cache
-                    .failure(Stage::Sim, &cache::sim_key(&p.spec))
+                    .failure(Stage::Sim, &crate::study::keys::sim_key(&p.spec))
                     .and_then(|r| r.get("error").and_then(|v| v.as_str()).map(String::from))
                     .map_or(String::new(), |e| format!(": the engine stopped it: {e}"));
                 missing.push(format!("point {} ({}){why}", p.index, p.label()))
@@ -1200,8 +1200,8 @@ pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
         .par_iter()
         .with_min_len(256)
         .map(|p| {
-            let sk = cache::sim_key(&p.spec);
-            let pk = cache::profile_key(&sk, &p.spec);
+            let sk = crate::study::keys::sim_key(&p.spec);
+            let pk = crate::study::keys::profile_key(&sk, &p.spec);
             let status = if cache.is_locked(Stage::Sim, &sk) || cache.is_locked(Stage::Profile, &pk)
             {
                 Status::Running
@@ -1252,7 +1252,7 @@ pub fn code_change_reasons(plan: &Plan, cache: &Cache, selected: &[usize]) -> Ve
     let mut out = Vec::new();
     for &i in selected {
         let spec = &plan.points[i].spec;
-        let sk = cache::sim_key(spec);
+        let sk = crate::study::keys::sim_key(spec);
         if !cache.entry_dir(Stage::Sim, &sk).exists() {
             let why = why_missing(spec, &idx);
             if why.starts_with(CODE_CHANGED) && seen.insert(sk) {
@@ -1260,7 +1260,7 @@ pub fn code_change_reasons(plan: &Plan, cache: &Cache, selected: &[usize]) -> Ve
             }
             continue;
         }
-        let pk = cache::profile_key(&sk, spec);
+        let pk = crate::study::keys::profile_key(&sk, spec);
         if !cache.entry_dir(Stage::Profile, &pk).exists() {
             let why = why_profile_missing(&sk, spec, &idx);
             if why.starts_with(MEASURE_CODE_CHANGED) {
@@ -1283,7 +1283,7 @@ const MEASURE_CODE_CHANGED: &str = "measurement code changed";
 /// changed, from the entry's code record), else the nearest cached spec.
 fn why_missing(spec: &RunSpec, idx: &CacheIndex) -> String {
     let sim = spec.sim_json();
-    let fp = cache::sim_fingerprint(spec);
+    let fp = crate::study::keys::sim_fingerprint(spec);
     if let Some((_, m)) = idx
         .sims
         .iter()
@@ -1292,7 +1292,10 @@ fn why_missing(spec: &RunSpec, idx: &CacheIndex) -> String {
     {
         return format!(
             "{CODE_CHANGED}: {}",
-            cache::fingerprint::changes_since(m.code.as_ref(), cache::sim_code_set(spec))
+            cache::fingerprint::changes_since(
+                m.code.as_ref(),
+                crate::study::keys::sim_code_set(spec)
+            )
         );
     }
     // Nearest cached spec by the number of differing simulation leaves: among entries of this
@@ -1327,7 +1330,10 @@ fn why_missing(spec: &RunSpec, idx: &CacheIndex) -> String {
     match nearest(false).filter(|(d, _)| !d.is_empty() && d.len() <= 3) {
         Some((d, m)) => format!(
             "{CODE_CHANGED}: {}; and vs that entry: {}",
-            cache::fingerprint::changes_since(m.code.as_ref(), cache::sim_code_set(spec)),
+            cache::fingerprint::changes_since(
+                m.code.as_ref(),
+                crate::study::keys::sim_code_set(spec)
+            ),
             d.join(", ")
         ),
         None => "new point".into(),
@@ -1337,7 +1343,7 @@ fn why_missing(spec: &RunSpec, idx: &CacheIndex) -> String {
 /// Why the profile of a cached simulation `sim_key` is not cached: a profile of it with the same
 /// settings made by other measurement code (then which files changed), or new settings.
 fn why_profile_missing(sim_key: &str, spec: &RunSpec, idx: &CacheIndex) -> String {
-    let fp = cache::profile_fingerprint();
+    let fp = crate::study::keys::profile_fingerprint();
     let settings = spec.profile_json();
     let of_sim: Vec<&Meta> = idx
         .profiles

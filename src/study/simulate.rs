@@ -440,7 +440,7 @@ impl SimState {
                 chute.seed,
             );
         }
-        // I = f m σ², σ the disk's diameter (f = 0.1: κ = 4I/(mσ²) = 0.4, PHYSICS.md).
+        // I = f m σ², σ the disk's diameter (f = 0.1: κ = 4I/(mσ²) = 0.4, the paper's value; docs/physics.md).
         let f = spec.model.inertia_factor;
         for i in 0..particles.len() {
             let d = 2.0 * particles.radius[i];

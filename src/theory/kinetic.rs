@@ -205,7 +205,7 @@ fn f3_g(nu: f64, g: f64, p: &KineticParams) -> f64 {
 /// Source, what was found and what is assumed: the rough-disk conductivity of Jenkins & Richman,
 /// Phys. Fluids 28, 3485 (1985) could not be retrieved (the paper under study does not print it, and
 /// no later text quoting its 2D form was found). We use the 2D Enskog conductivity of smooth elastic
-/// hard disks (Gass 1971; quoted in PHYSICS.md):
+/// hard disks (Gass, J. Chem. Phys. 54, 1898 (1971); docs/physics.md):
 /// f4 = (2/√π)[1/g0 + 3ν + (9/4 + 4/π) ν² g0] = (2/(√π g0))(1 + 3νg0/2)² + (8/π^{3/2}) ν² g0.
 /// Consistency check that supports it: the same Enskog construction gives the 2D shear viscosity
 /// (1/(2√π))[1/g0 + 2ν + (1 + 8/π)ν² g0], which is exactly Table I's f2 at e_p = 1, β = −1 (smooth).

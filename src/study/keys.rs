@@ -1,0 +1,40 @@
+//! Cache keys of a run's stages: which code set and which part of the spec feed each key.
+//!
+//! Key of the simulation stage = sha256(canonical sim part of the RunSpec ‖ SIM fingerprint); key
+//! of the profile stage = sha256(sim key ‖ canonical `[measure]` settings ‖ PROFILE fingerprint).
+//! The rule (which files feed which set) is in docs/pipeline.md and docs/architecture.md.
+use super::manifest::Transient;
+use super::RunSpec;
+use crate::cache::{self, sha256_parts, PROFILE_CODE_SET, PROFILE_FORMAT, SIM_FORMAT};
+
+/// The code set of the simulation stage of `spec` (build.rs `STAGES`): the engine, sampler and
+/// `study/simulate.rs`; for an `"auto"` transient also `measure/steady.rs` and
+/// `measure/blocks.rs`, which decide where the transient ends (a fixed-transient run must not be
+/// recomputed when they change).
+pub fn sim_code_set(spec: &RunSpec) -> &'static str {
+    if spec.run.transient == Transient::Auto {
+        "SIM_AUTO"
+    } else {
+        "SIM"
+    }
+}
+
+/// Fingerprint of the simulation stage of `spec`.
+pub fn sim_fingerprint(spec: &RunSpec) -> String {
+    cache::code_fingerprint(sim_code_set(spec), SIM_FORMAT)
+}
+
+/// Fingerprint of the profile stage.
+pub fn profile_fingerprint() -> String {
+    cache::code_fingerprint(PROFILE_CODE_SET, PROFILE_FORMAT)
+}
+
+/// Simulation-stage key of a spec.
+pub fn sim_key(spec: &RunSpec) -> String {
+    sha256_parts(&[&spec.sim_json(), &sim_fingerprint(spec)])
+}
+
+/// Profile-stage key of a spec whose simulation key is `sim_key`.
+pub fn profile_key(sim_key: &str, spec: &RunSpec) -> String {
+    sha256_parts(&[sim_key, &spec.profile_json(), &profile_fingerprint()])
+}
