@@ -27,7 +27,7 @@ const STAGES: &[(&str, &[&str])] = &[
             "src/dem",
             "src/measure/mod.rs",
             "src/measure/sample.rs",
-            "src/study/simulate.rs",
+            "src/study/simulate",
         ],
     ),
     // Simulation stage of a run with an "auto" transient: the steadiness test decides where the
@@ -38,7 +38,7 @@ const STAGES: &[(&str, &[&str])] = &[
             "src/dem",
             "src/measure/mod.rs",
             "src/measure/sample.rs",
-            "src/study/simulate.rs",
+            "src/study/simulate",
             "src/measure/steady.rs",
             "src/measure/blocks.rs",
         ],
@@ -50,7 +50,7 @@ const STAGES: &[(&str, &[&str])] = &[
         &[
             "src/dem",
             "src/measure",
-            "src/study/simulate.rs",
+            "src/study/simulate",
             "src/study/averaging.rs",
         ],
     ),

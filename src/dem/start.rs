@@ -175,6 +175,18 @@ pub struct OrderCheck {
     pub vx_up: f64,
     /// (v_up − v_low)/|v_up|: ≈ 0.4–0.5 for a Bagnold flow, ≈ 0 for a plug.
     pub shear_index: f64,
+    /// Widest band of consecutive [`BAND_DY`] height bins (between the base layer and the dilute
+    /// surface, [`BAND`]) whose mean |ψ6| is above [`super::order::CRYSTAL_PSI6`] [σ]; 0 when none.
+    /// A crystalline layer inside a sheared bulk can leave the bulk mean below the threshold.
+    #[serde(default)]
+    pub band: f64,
+    /// Lower edge of that band [σ] (NaN when there is none).
+    #[serde(default = "nan")]
+    pub band_lo: f64,
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 /// Fractions of the disks (by height rank) in the bulk: above the base layer, below the dilute
@@ -182,6 +194,13 @@ pub struct OrderCheck {
 const BULK: (f64, f64) = (0.25, 0.85);
 const SLAB_LOW: (f64, f64) = (0.25, 0.45);
 const SLAB_UP: (f64, f64) = (0.65, 0.85);
+/// Height-rank fractions scanned for ordered bands: above the base layer (a tenth of the disks,
+/// ≈ 10σ at H = 100, the measurement's bottom layer) up to the bulk's top.
+const BAND: (f64, f64) = (0.10, 0.85);
+/// Height bins of the band scan [σ] (the measurement's default Δy).
+pub const BAND_DY: f64 = 1.0;
+/// Fewest disks for a bin to count (a bin cut by the rank limits holds only a few).
+const BAND_MIN_DISKS: usize = 3;
 
 /// Measure bulk |ψ6| and the shear between two bulk slabs (see [`OrderCheck`]).
 pub fn order_check(t: f64, p: &Particles, length: f64) -> OrderCheck {
@@ -212,12 +231,46 @@ pub fn order_check(t: f64, p: &Particles, length: f64) -> OrderCheck {
     } else {
         bulk.iter().map(|&i| psi[i]).sum::<f64>() / bulk.len() as f64
     };
+    let (band, band_lo) = ordered_band(p, &psi, slab(BAND));
     OrderCheck {
         t,
         psi6,
         vx_low,
         vx_up,
         shear_index,
+        band,
+        band_lo,
+    }
+}
+
+/// Widest run of consecutive [`BAND_DY`] bins of the disks `ids` (sorted by height) whose mean
+/// |ψ6| exceeds the crystal threshold: (width, lower edge) [σ], (0, NaN) when none.
+fn ordered_band(p: &Particles, psi: &[f64], ids: &[usize]) -> (f64, f64) {
+    let (Some(&first), Some(&last)) = (ids.first(), ids.last()) else {
+        return (0.0, f64::NAN);
+    };
+    let y0 = (p.y[first] / BAND_DY).floor() * BAND_DY;
+    let nb = ((p.y[last] - y0) / BAND_DY) as usize + 1;
+    let (mut sum, mut count) = (vec![0.0; nb], vec![0usize; nb]);
+    for &i in ids {
+        let b = (((p.y[i] - y0) / BAND_DY) as usize).min(nb - 1);
+        sum[b] += psi[i];
+        count[b] += 1;
+    }
+    let (mut best, mut best_at, mut run) = (0usize, 0usize, 0usize);
+    for b in 0..nb {
+        let ordered =
+            count[b] >= BAND_MIN_DISKS && sum[b] / count[b] as f64 > super::order::CRYSTAL_PSI6;
+        run = if ordered { run + 1 } else { 0 };
+        if run > best {
+            best = run;
+            best_at = b + 1 - run;
+        }
+    }
+    if best == 0 {
+        (0.0, f64::NAN)
+    } else {
+        (best as f64 * BAND_DY, y0 + best_at as f64 * BAND_DY)
     }
 }
 
@@ -251,6 +304,40 @@ mod tests {
         let c = order_check(0.0, &p, 20.0);
         assert!((c.psi6 - 1.0).abs() < 1e-9, "{c:?}");
         assert!(c.shear_index.abs() < 1e-12, "{c:?}");
+        // Ordered from the 10th to the 85th percentile of heights: 0.75 × 20 rows × √0.75 σ.
+        assert!(c.band >= 12.0 && c.band <= 14.0, "{c:?}");
+    }
+
+    #[test]
+    fn ordered_band_inside_a_disordered_bulk_is_found() {
+        // Rows 8–15 of a 24-row lattice keep their lattice sites (|ψ6| = 1); the others are
+        // displaced at random by up to ±0.45σ (mean |ψ6| well below 0.75). The bulk mean stays
+        // below the threshold; the band is the 8 ordered rows, 8 × √0.75 ≈ 6.9σ tall, starting
+        // within one row of row 8's height (the rows next to it see displaced neighbours).
+        let mut p = lattice(20, 24, |_| 1.0);
+        let mut rng = crate::dem::SplitMix64::new(7);
+        let h = 0.75f64.sqrt();
+        for i in 0..p.len() {
+            let row = ((p.y[i] - 1.0) / h).round() as usize;
+            if !(8..16).contains(&row) {
+                p.x[i] += rng.range(-0.45, 0.45);
+                p.y[i] += rng.range(-0.45, 0.45);
+            }
+        }
+        let c = order_check(0.0, &p, 20.0);
+        assert!(c.psi6 < 0.75, "{c:?}");
+        assert!(c.band >= 4.0 && c.band <= 8.0, "{c:?}");
+        let row8 = 1.0 + 8.0 * h;
+        assert!((c.band_lo - row8).abs() <= 1.5, "{c:?}");
+        // Fully disordered: no band.
+        let mut q = lattice(20, 24, |_| 1.0);
+        for i in 0..q.len() {
+            q.x[i] += rng.range(-0.45, 0.45);
+            q.y[i] += rng.range(-0.45, 0.45);
+        }
+        let c = order_check(0.0, &q, 20.0);
+        assert_eq!(c.band, 0.0, "{c:?}");
+        assert!(c.band_lo.is_nan());
     }
 
     #[test]

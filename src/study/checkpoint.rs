@@ -110,7 +110,15 @@ impl W {
         self.0.extend_from_slice(b);
     }
     fn check(&mut self, c: &OrderCheck) {
-        for v in [c.t, c.psi6, c.vx_low, c.vx_up, c.shear_index] {
+        for v in [
+            c.t,
+            c.psi6,
+            c.vx_low,
+            c.vx_up,
+            c.shear_index,
+            c.band,
+            c.band_lo,
+        ] {
             self.f(v);
         }
     }
@@ -205,6 +213,8 @@ impl<'a> R<'a> {
             vx_low: self.f()?,
             vx_up: self.f()?,
             shear_index: self.f()?,
+            band: self.f()?,
+            band_lo: self.f()?,
         })
     }
     fn state(&mut self) -> Res<FlowState> {

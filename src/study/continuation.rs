@@ -651,8 +651,8 @@ pub fn parent_state(
     };
     if let Some(w) = what {
         return Err(refuse(format!(
-            "its end state is {w} (bulk |ψ6| {:.3}, slab v_x {:.3}/{:.3} σ/τ, shear index {:.3} at t = {:.1} τ), not the flowing branch",
-            c.psi6, c.vx_low, c.vx_up, c.shear_index, c.t
+            "its end state is {w} (bulk |ψ6| {:.3}, widest ordered band {:.0} σ, slab v_x {:.3}/{:.3} σ/τ, shear index {:.3} at t = {:.1} τ), not the flowing branch",
+            c.psi6, c.band, c.vx_low, c.vx_up, c.shear_index, c.t
         )));
     }
     let series = crate::store::read_table(&dir.join("series.parquet"))
