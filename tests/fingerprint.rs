@@ -100,7 +100,9 @@ fn build_script_and_tokeniser_agree_on_the_real_sets() {
         .iter()
         .map(|f| f.path)
         .collect();
-    assert!(paths.contains(&"src/dem/contact.rs") && paths.contains(&"src/study/simulate.rs"));
+    assert!(
+        paths.contains(&"src/dem/contact.rs") && paths.contains(&"src/study/simulate/state.rs")
+    );
     assert!(!paths.iter().any(|p| p.starts_with("src/report")
         || p.starts_with("src/cache")
         || *p == "src/measure/profile.rs"));

@@ -166,7 +166,7 @@ fn smoke_incremental_runs() {
 
 #[test]
 fn fingerprints_exclude_report_cli_and_docs() {
-    // The stage fingerprints (build.rs) hash only engine and measurement sources (+ simulate.rs);
+    // The stage fingerprints (build.rs) hash only engine and measurement sources (+ study/simulate/);
     // so a change under src/report, src/cli.rs or docs cannot change any cache key.
     let b =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("build.rs")).unwrap();

@@ -77,6 +77,7 @@ fn committed_study(dir: &Path) -> StudyResults {
             profile: rows_of(&prof, &key),
             series,
             summary,
+            watchdog: None,
             wall_s: f(&r["wall_s"]),
             particle_steps: f(&r["particle_steps"]),
             averaging: None,

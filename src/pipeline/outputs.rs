@@ -146,6 +146,11 @@ fn load_point(plan: &Plan, p: &Point, cache: &Cache) -> Result<Option<RunResult>
         wall_s: sm.wall_s,
         particle_steps,
         averaging: sm.info.get("averaging").cloned(),
+        watchdog: sm
+            .info
+            .get("transient")
+            .and_then(|t| t.get("watchdog"))
+            .cloned(),
         snapshot,
     }))
 }

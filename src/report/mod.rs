@@ -104,6 +104,9 @@ pub struct RunResult {
     /// How an error-targeted averaging (`run.average = "auto"`) ended: the simulation entry's
     /// `info.averaging` (targets, reached errors, length, verdict); `None` for a fixed length.
     pub averaging: Option<serde_json::Value>,
+    /// What the start's crystallisation watchdog saw and did: the simulation entry's
+    /// `info.transient.watchdog` (restarts, discarded τ, events); `None` when not stored.
+    pub watchdog: Option<serde_json::Value>,
     /// The last stored snapshot of the disks (None: the run stored none, or it was not loaded).
     pub snapshot: Option<snapshot::Snapshot>,
 }

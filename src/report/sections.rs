@@ -119,11 +119,60 @@ pub fn mismatch_blocks(b: &mut Vec<Block>, rep: &Report) {
     }
 }
 
+/// The start watchdog's record in one cell: restarts made (with what each restart saw and the τ
+/// discarded), or what it only recorded (`random`/`bagnold` starts), "0" when it saw nothing, "n/a"
+/// when no record was stored.
+fn watchdog_cell(w: Option<&serde_json::Value>) -> String {
+    let Some(w) = w else {
+        return "n/a".into();
+    };
+    let events = w
+        .get("events")
+        .and_then(|e| e.as_array())
+        .cloned()
+        .unwrap_or_default();
+    let restarts = w.get("attempt").and_then(|a| a.as_u64()).unwrap_or(0);
+    let states: Vec<String> = events
+        .iter()
+        .map(|e| {
+            let st = e.get("state").and_then(|s| s.as_str()).unwrap_or("?");
+            let t = e
+                .get("check")
+                .and_then(|c| c.get("t"))
+                .and_then(|t| t.as_f64());
+            let band = e
+                .get("check")
+                .and_then(|c| c.get("band"))
+                .and_then(|b| b.as_f64());
+            let mut s = st.to_string();
+            if let Some(t) = t {
+                s += &format!(" at {} τ", fmt_num(t));
+            }
+            if let Some(b) = band.filter(|b| *b > 0.0) {
+                s += &format!(", band {} σ", fmt_num(b));
+            }
+            s
+        })
+        .collect();
+    if restarts > 0 {
+        let disc = w.get("discarded").and_then(|d| d.as_f64()).unwrap_or(0.0);
+        format!(
+            "{restarts} ({}; {} τ discarded)",
+            states.join("; "),
+            fmt_num(disc)
+        )
+    } else if !states.is_empty() {
+        format!("0 (seen: {})", states.join("; "))
+    } else {
+        "0".into()
+    }
+}
+
 pub fn runs_blocks(b: &mut Vec<Block>, rep: &Report) {
     let study = rep.study;
     b.push(Block::H(2, "Runs".into()));
     b.push(Block::P(
-        "One steadiness story per run: `regime` is the single classification (steady, slowly drifting, accelerating, decelerating, crystallised, creeping, stopped, not judged) of the averaging window, from the half-to-half drift of its kinetic energy and mean velocity against their errors, the crystal/plug detection and the final RMS speed; `steady` is read from it (yes, drifting ± its size, no, or — when another class excludes the run). Only steady and slowly drifting runs enter the fits; a slowly drifting run's bound on each bulk mean (its half-to-half drift) is in summary.json (`regime.bounds`).".into(),
+        "One steadiness story per run: `regime` is the single classification (steady, slowly drifting, accelerating, decelerating, crystallised, creeping, stopped, not judged) of the averaging window, from the half-to-half drift of its kinetic energy and mean velocity against their errors, the crystal/plug detection and the final RMS speed; `steady` is read from it (yes, drifting ± its size, no, or — when another class excludes the run). Only steady and slowly drifting runs enter the fits; a slowly drifting run's bound on each bulk mean (its half-to-half drift) is in summary.json (`regime.bounds`). `restarts`: how often the start's crystallisation watchdog discarded an ordered or plug-like transient and started over (`start = \"auto\"`; what it saw, and the τ discarded; docs/starts.md), or what it only recorded for other starts.".into(),
     ));
     let with_reps = super::replicas::has_replicas(&study.runs);
     let extra = extra_axes(study);
@@ -182,6 +231,7 @@ pub fn runs_blocks(b: &mut Vec<Block>, rep: &Report) {
                     fmt_num(t)
                 }
             }),
+            watchdog_cell(r.watchdog.as_ref()),
             format!("{:.1}", r.wall_s),
             v.regime().regime.as_str().to_string(),
         ]);
@@ -214,6 +264,7 @@ pub fn runs_blocks(b: &mut Vec<Block>, rep: &Report) {
                     "steady",
                     "crystallised",
                     "transient [τ]",
+                    "restarts",
                     "wall [s]",
                     "regime",
                 ]

@@ -83,6 +83,7 @@ pub fn summary_json(rep: &Report) -> Value {
                 "mass_ratio": num(r.summary.mass_ratio),
                 "regime": regime,
                 "averaging": r.averaging,
+                "watchdog": r.watchdog,
                 "T_rot_factor": an.run_trot_factor.get(&r.key).map(|(f, e)| json!({"value": num(*f), "err": num(*e)})),
                 "bulk": bulk,
                 "spec": spec,

@@ -8,7 +8,7 @@ use super::RunSpec;
 use crate::cache::{self, sha256_parts, PROFILE_CODE_SET, PROFILE_FORMAT, SIM_FORMAT};
 
 /// The code set of the simulation stage of `spec` (build.rs `STAGES`): the engine, sampler and
-/// `study/simulate.rs`; for an `"auto"` transient also `measure/steady.rs` and
+/// `study/simulate/`; for an `"auto"` transient also `measure/steady.rs` and
 /// `measure/blocks.rs`, which decide where the transient ends (a fixed-transient run must not be
 /// recomputed when they change).
 /// An `"auto"` averaging stops on the profile stage's errors: its set also holds `src/measure/**`
