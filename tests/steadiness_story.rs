@@ -52,6 +52,7 @@ fn committed_study(dir: &Path) -> StudyResults {
             bottom_hi: f(&r["bottom_hi"]),
             steady: averaging_verdict(&avg),
             crystallized: r["crystallized"].as_bool().unwrap(),
+            crystal_band: None,
             block_tau: f(&r["block_tau"]),
             corr_tau: f(&r["corr_tau"]),
             n_blocks: r["n_blocks"].as_u64().unwrap() as usize,

@@ -401,6 +401,7 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
             },
         },
         crystallized: crystal,
+        crystal_band: None,
         block_tau: 50.0,
         corr_tau: 5.0,
         n_blocks: 20,

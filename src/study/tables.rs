@@ -194,6 +194,13 @@ mod tests {
                 detail: "x \"y\"\nz".into(),
             },
             crystallized: true,
+            crystal_band: Some(crate::measure::profile::CrystalBand {
+                y_lo: 12.0,
+                y_hi: 19.5,
+                width: 7.5,
+                peak: 0.81,
+                threshold: 0.75,
+            }),
             block_tau: 20.0,
             corr_tau: 0.1 + 0.2,
             n_blocks: 7,
@@ -216,5 +223,6 @@ mod tests {
         assert_eq!(back.corr_tau, 0.1 + 0.2);
         assert_eq!(back.bulk["T"], (1e-300, 2.5));
         assert_eq!(back.steady.detail, s.steady.detail);
+        assert_eq!(back.crystal_band, s.crystal_band);
     }
 }
