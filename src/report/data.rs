@@ -172,12 +172,28 @@ impl<'a> RunView<'a> {
         (!why.is_empty()).then(|| why.join("; "))
     }
     /// What the measurement's crystal flag saw, in words: the bulk mean |ψ6|, and the widest
-    /// band of consecutive bins above the crystal threshold (`dem::order::CRYSTAL_PSI6`, the
-    /// measurement's default), with its heights and peak: a partly crystallised layer and a
-    /// crystallised bulk read differently.
+    /// band of consecutive bins above the crystal threshold, with its heights and peak: a partly
+    /// crystallised layer and a crystallised bulk read differently. The band is the one the
+    /// measurement stored (`RunSummary::crystal_band`, with its threshold); for summaries without
+    /// it, the profile is re-scanned with `dem::order::CRYSTAL_PSI6`.
     pub fn crystal_reason(&self) -> String {
-        let thr = crate::dem::order::CRYSTAL_PSI6;
         let bulk = self.run.summary.bulk.get("psi6").map(|x| x.0);
+        let head = |bulk: Option<f64>| {
+            format!(
+                "crystallised: bulk ⟨|ψ6|⟩ = {}",
+                bulk.map_or("n/a".into(), |b| format!("{b:.3}"))
+            )
+        };
+        let band = |thr: f64, y_lo: f64, y_hi: f64, width: f64, peak: f64| {
+            format!(
+                "; widest band with |ψ6| > {thr}: y = {y_lo:.1}–{y_hi:.1} σ ({width:.1} σ, peak {peak:.3})"
+            )
+        };
+        // The measurement stores the band it found; older summaries lack it, so re-scan the profile.
+        if let Some(b) = &self.run.summary.crystal_band {
+            return head(bulk) + &band(b.threshold, b.y_lo, b.y_hi, b.width, b.peak);
+        }
+        let thr = crate::dem::order::CRYSTAL_PSI6;
         let (Some(y), Some(psi)) = (self.col("y"), self.col("psi6")) else {
             return "crystallised (flagged by the measurement)".into();
         };
@@ -195,18 +211,16 @@ impl<'a> RunView<'a> {
                 _ => {}
             }
         }
-        let mut out = format!(
-            "crystallised: bulk ⟨|ψ6|⟩ = {}",
-            bulk.map_or("n/a".into(), |b| format!("{b:.3}"))
-        );
+        let mut out = head(bulk);
         if let Some((a, b)) = best {
             let dy = if y.len() > 1 { y[1] - y[0] } else { 1.0 };
             let peak = psi[a..b].iter().copied().fold(f64::NAN, f64::max);
-            out += &format!(
-                "; widest band with |ψ6| > {thr}: y = {:.1}–{:.1} σ ({:.1} σ, peak {peak:.3})",
+            out += &band(
+                thr,
                 y[a] - dy / 2.0,
                 y[b - 1] + dy / 2.0,
-                dy * (b - a) as f64
+                dy * (b - a) as f64,
+                peak,
             );
         }
         out
