@@ -39,8 +39,11 @@ fn report_states_limit_order_and_front() {
         }
     }
     // The regime column: the synthetic runs are steady (flat series, no drift), so every run is
-    // "steady" in both the regime and the steady column.
-    assert!(md.contains("| yes | no | n/a | 160.0 | steady |"), "{md}");
+    // "steady" in both the regime and the steady column (no watchdog record: restarts "n/a").
+    assert!(
+        md.contains("| yes | no | n/a | n/a | 160.0 | steady |"),
+        "{md}"
+    );
     let html = read(&dir.join("report.html"));
     assert!(html.contains("<h2>Speed against error</h2>"));
     let js: serde_json::Value = serde_json::from_str(&read(&dir.join("summary.json"))).unwrap();

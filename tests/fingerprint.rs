@@ -105,7 +105,7 @@ fn build_script_and_tokeniser_agree_on_the_real_sets() {
     );
     assert!(!paths.iter().any(|p| p.starts_with("src/report")
         || p.starts_with("src/cache")
-        || *p == "src/measure/profile.rs"));
+        || p.starts_with("src/measure/profile")));
     let auto: Vec<&str> = fingerprint::stage("SIM_AUTO")
         .files
         .iter()
@@ -555,11 +555,11 @@ fn plan_and_run_name_the_changed_file() {
     let profs = entry_dirs(&dir.path().join("cache/profile"));
     assert_eq!(profs.len(), 1, "{profs:?}");
     fake_older_entry(&profs[0], &"cd".repeat(32), &|m| {
-        alter_item(m, "src/measure/profile.rs", "fn compute_profiles")
+        alter_item(m, "src/measure/profile/mod.rs", "fn compute_profiles")
     });
     let plan = gs(&["plan", "study.toml"]);
     assert!(
-        plan.contains("profile stage only: measurement code changed: src/measure/profile.rs changed since this entry (`fn compute_profiles`)"),
+        plan.contains("profile stage only: measurement code changed: src/measure/profile/mod.rs changed since this entry (`fn compute_profiles`)"),
         "{plan}"
     );
     // The newest entry of the same parameters is one from before per-file records.

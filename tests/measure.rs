@@ -812,7 +812,7 @@ fn surface_regions_and_order_detection() {
 }
 
 /// The averaging window's verdict: the transient's rule, plus the 2 % drift floor
-/// (`AVERAGE_DRIFT_FLOOR`, justified in src/measure/profile.rs). A quiet series drifting by 1 %
+/// (`AVERAGE_DRIFT_FLOOR`, justified in src/measure/profile/window.rs). A quiet series drifting by 1 %
 /// half to half is rejected by the 3σ rule but accepted for averaging; one drifting by 4 % (ke,
 /// while vx_mean is flat) is rejected by both; stationary noise passes the strict rule itself.
 #[test]

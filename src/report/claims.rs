@@ -3,7 +3,7 @@
 //! margin in words. Built from the invariants (the numbers are theirs), rendered in the report's
 //! first table, in summary.json `claims` and as plain text for the terminal (`claims.txt`).
 use super::format::{fmt_num, pm, sig};
-use super::Invariant;
+use super::{CheckRow, Invariant};
 use crate::theory::kinetic::PAPER_TROT_FACTORS;
 use serde::Serialize;
 
@@ -322,6 +322,26 @@ fn margin(i: &Invariant, expect: bool, judge: Judge) -> String {
                 (true, true) => {
                     format!("holds: {:.0} % of the allowed {}", 100.0 * r, sig(allowed))
                 }
+                (false, true) if r <= 1.0 => {
+                    // Failed although the value is within its bound: another criterion of the
+                    // check failed (e.g. a crystal band or a plug under a fluid-like mean ψ6).
+                    // Name it from the first failing row instead of a misleading "0.9×".
+                    let failing: Vec<&CheckRow> =
+                        i.rows.iter().filter(|r| r.pass == Some(false)).collect();
+                    let why = failing.first().map_or_else(
+                        || "another criterion of the check".to_string(),
+                        |f| format!("{}: {}", f.run, f.allowed),
+                    );
+                    let more = match failing.len() {
+                        0 | 1 => String::new(),
+                        n => format!(" (+{} more)", n - 1),
+                    };
+                    format!(
+                        "fails on {why}{more}; the value is {:.0} % of the allowed {}",
+                        100.0 * r,
+                        sig(allowed)
+                    )
+                }
                 (false, true) => format!("fails: {:.1}× the allowed {}", r, sig(allowed)),
                 (false, false) => format!(
                     "theory misses, as the paper says: {:.1}× the allowed {}",
@@ -494,4 +514,62 @@ pub fn text_table(claims: &[Claim], width: usize) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fluid(pass: bool, rows: Vec<CheckRow>) -> Invariant {
+        Invariant {
+            name: "bulk_sheared_fluid".into(),
+            value: 0.704,
+            uncertainty: 0.025,
+            threshold: 0.75,
+            pass,
+            detail: "not a sheared fluid: …".into(),
+            rows,
+        }
+    }
+
+    fn row(run: &str, allowed: &str, pass: bool) -> CheckRow {
+        CheckRow {
+            run: run.into(),
+            value: 0.7,
+            error: 0.02,
+            allowed: allowed.into(),
+            pass: Some(pass),
+            order: (20.0, 100.0, String::new()),
+        }
+    }
+
+    #[test]
+    fn a_failure_within_the_bound_names_the_criterion_that_failed() {
+        // Mean ψ6 0.704 < 0.75 (94 %), but one run carries a crystal band: the margin must say so,
+        // not "fails: 0.9× the allowed".
+        let i = fluid(
+            false,
+            vec![
+                row("θ=20° H=50 BC1", "ψ6 ≤ 0.75, γ̇ > 0, no plug", true),
+                row(
+                    "θ=20° H=100 BC1",
+                    "flagged crystallised by the measurement",
+                    false,
+                ),
+                row("θ=20° H=100 BC2", "a bulk bin shears at 0.01 (plug)", false),
+            ],
+        );
+        let m = margin(&i, true, Judge::Bound);
+        assert_eq!(
+            m,
+            "fails on θ=20° H=100 BC1: flagged crystallised by the measurement (+1 more); \
+             the value is 94 % of the allowed 0.75"
+        );
+        // Beyond the bound the ratio stays the message.
+        let mut j = fluid(false, vec![]);
+        j.value = 0.9;
+        assert!(margin(&j, true, Judge::Bound).starts_with("fails: 1.2× the allowed"));
+        // And a pass is a pass.
+        assert!(margin(&fluid(true, vec![]), true, Judge::Bound).starts_with("holds: 94 %"));
+    }
 }

@@ -168,6 +168,65 @@ fn watchdog_cell(w: Option<&serde_json::Value>) -> String {
     }
 }
 
+/// One paragraph on the transients: how many runs ended their `"auto"` transient steady, the
+/// median and the longest time to steady among them, how many ran to `transient_max`, and how
+/// many the start watchdog restarted (with the τ it discarded). `None` without auto transients.
+pub(crate) fn transients_note(study: &StudyResults) -> Option<String> {
+    let mut steady: Vec<f64> = Vec::new();
+    let mut at_max = 0usize;
+    for r in &study.runs {
+        let v = RunView::new(r);
+        let auto = serde_json::from_str::<serde_json::Value>(&r.spec_json)
+            .ok()
+            .and_then(|s| s["run"]["transient"].as_str().map(|t| t == "auto"))
+            .unwrap_or(false);
+        match v.transient() {
+            Some((_, true)) if auto => at_max += 1,
+            Some((t, false)) if auto => steady.push(t),
+            _ => {}
+        }
+    }
+    if steady.is_empty() && at_max == 0 {
+        return None;
+    }
+    steady.sort_by(f64::total_cmp);
+    let median = if steady.is_empty() {
+        f64::NAN
+    } else if steady.len() % 2 == 1 {
+        steady[steady.len() / 2]
+    } else {
+        0.5 * (steady[steady.len() / 2 - 1] + steady[steady.len() / 2])
+    };
+    let (mut restarted, mut restarts, mut discarded) = (0usize, 0u64, 0.0);
+    for r in &study.runs {
+        let Some(w) = &r.watchdog else { continue };
+        let k = w.get("attempt").and_then(|a| a.as_u64()).unwrap_or(0);
+        if k > 0 {
+            restarted += 1;
+            restarts += k;
+            discarded += w.get("discarded").and_then(|d| d.as_f64()).unwrap_or(0.0);
+        }
+    }
+    let mut s = format!(
+        "Transients (\"auto\"): {} of {} runs reached a steady verdict",
+        steady.len(),
+        steady.len() + at_max
+    );
+    if let Some(worst) = steady.last() {
+        s += &format!(
+            ", after a median {} τ and at most {} τ",
+            fmt_num(median.round()),
+            fmt_num(worst.round())
+        );
+    }
+    s += &format!(
+        "; {at_max} ran to `transient_max` without one. The start watchdog restarted {restarted} run(s) \
+         ({restarts} restart(s) in all, {} τ of discarded transients).",
+        fmt_num(discarded.round())
+    );
+    Some(s)
+}
+
 pub fn runs_blocks(b: &mut Vec<Block>, rep: &Report) {
     let study = rep.study;
     b.push(Block::H(2, "Runs".into()));
@@ -273,6 +332,9 @@ pub fn runs_blocks(b: &mut Vec<Block>, rep: &Report) {
             .collect(),
         rows,
     ));
+    if let Some(p) = transients_note(study) {
+        b.push(Block::P(p));
+    }
     let lower: Vec<String> = study
         .runs
         .iter()
@@ -572,4 +634,51 @@ pub fn table(f: &Family) -> (Vec<String>, Vec<Vec<String>>) {
         })
         .collect();
     (head, rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::synthetic::{synthetic_study, SynthOptions};
+    use crate::table::Table;
+
+    /// A run whose auto transient ends at `end` τ (`transient_max` 600), with `restarts`
+    /// watchdog restarts that discarded `disc` τ.
+    fn set_run(r: &mut crate::report::RunResult, end: f64, restarts: u64, disc: f64) {
+        r.spec_json = r#"{"run":{"transient":"auto","transient_max":600.0}}"#.into();
+        let ts: Vec<f64> = (0..=14).map(|k| 50.0 * k as f64).collect();
+        let phase: Vec<String> = ts
+            .iter()
+            .map(|&t| if t < end { "transient" } else { "average" }.to_string())
+            .collect();
+        let mut s = Table::new();
+        s.push_f64("t", ts).unwrap();
+        s.push_str("phase", phase).unwrap();
+        r.series = s;
+        r.watchdog =
+            Some(serde_json::json!({"attempt": restarts, "discarded": disc, "events": []}));
+    }
+
+    #[test]
+    fn the_transients_note_counts_steady_runs_and_restarts() {
+        let mut st = synthetic_study(&SynthOptions::paper_like());
+        assert!(transients_note(&st).is_none(), "no auto transient, no note");
+        st.runs.truncate(4);
+        set_run(&mut st.runs[0], 200.0, 0, 0.0);
+        set_run(&mut st.runs[1], 300.0, 1, 80.0);
+        set_run(&mut st.runs[2], 450.0, 2, 100.0);
+        set_run(&mut st.runs[3], 600.0, 0, 0.0); // at transient_max: not steady
+        let n = transients_note(&st).unwrap();
+        assert!(
+            n.starts_with(
+                "Transients (\"auto\"): 3 of 4 runs reached a steady verdict, after a median 300 τ \
+                 and at most 450 τ; 1 ran to `transient_max` without one."
+            ),
+            "{n}"
+        );
+        assert!(
+            n.contains("restarted 2 run(s) (3 restart(s) in all, 180 τ"),
+            "{n}"
+        );
+    }
 }
