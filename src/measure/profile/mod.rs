@@ -268,7 +268,7 @@ pub fn compute_profiles(
     let window = window::window_series(store, series, &mut notes);
     let block_tau = store.block_tau();
     let nbk = store.n_blocks;
-    let total = blocks.sum_groups(&[0..nbk]).remove(0);
+    let total = blocks.sum_groups(std::slice::from_ref(&(0..nbk))).remove(0);
     let n_bins = bins_with_area(&total, ns, k)?;
     let est = Estimator::new(store, ctx, settings, k, &total, n_bins);
     let full = est.estimate(&total, nbk);
