@@ -242,13 +242,7 @@ pub fn calibration(study: &StudyResults) -> Vec<Calibration> {
             }
             let z_rms = rms(&z);
             ratios.sort_by(|a, b| a.total_cmp(b));
-            let median_ratio = if ratios.is_empty() {
-                f64::NAN
-            } else if ratios.len() % 2 == 1 {
-                ratios[ratios.len() / 2]
-            } else {
-                0.5 * (ratios[ratios.len() / 2 - 1] + ratios[ratios.len() / 2])
-            };
+            let median_ratio = median_sorted(&ratios);
             Calibration {
                 key: key.to_string(),
                 label: label.to_string(),
@@ -454,6 +448,15 @@ pub fn profile_tables(runs: &[RunResult]) -> Vec<Table> {
         }
     }
     out
+}
+
+/// Median of values sorted ascending (NaN when empty).
+pub(crate) fn median_sorted(v: &[f64]) -> f64 {
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
 }
 
 #[cfg(test)]

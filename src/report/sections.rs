@@ -190,13 +190,7 @@ pub(crate) fn transients_note(study: &StudyResults) -> Option<String> {
         return None;
     }
     steady.sort_by(f64::total_cmp);
-    let median = if steady.is_empty() {
-        f64::NAN
-    } else if steady.len() % 2 == 1 {
-        steady[steady.len() / 2]
-    } else {
-        0.5 * (steady[steady.len() / 2 - 1] + steady[steady.len() / 2])
-    };
+    let median = super::replicas::median_sorted(&steady);
     let (mut restarted, mut restarts, mut discarded) = (0usize, 0u64, 0.0);
     for r in &study.runs {
         let Some(w) = &r.watchdog else { continue };
