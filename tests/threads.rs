@@ -154,3 +154,75 @@ fn thread_count_out_of_range_is_refused() {
     }
     assert_eq!(sim.threads(), 1);
 }
+
+/// A run that fails stops in the same state, with the same error, on every thread count. The
+/// threaded step runs the next step's drift inside its force gather, so these two cases check
+/// that it drifts nothing after an overlap over the limit, and that a drift which puts a disk
+/// through the floor is reported at the same step with the same disk.
+#[test]
+fn failing_steps_leave_the_same_state_on_every_thread_count() {
+    // (a) Overlap limit: 0.5 % of a diameter, which the Bagnold start's first hard collisions
+    // exceed (the default 10 % is far from them).
+    let overlap = |threads| {
+        let (scene, parts) = build_chute(&ChuteSpec {
+            theta_deg: 22.0,
+            depth: 30.0,
+            length: 100.0,
+            base: BaseKind::BC1,
+            seed: 7,
+            start: StartState::Bagnold { amplitude: 10.0 },
+            polydispersity: 0.0,
+        })
+        .expect("chute");
+        let controls = Controls {
+            threads,
+            skin: 0.05,
+            max_overlap: 0.005,
+            ..Controls::default()
+        };
+        Simulation::new(scene, law(0.5, 0.0), parts, controls).expect("valid settings")
+    };
+    // (b) Floor 0.02 σ below the lowest flowing disk's centre: the first disk to sink that far
+    // is reported as through the base.
+    let floor = |threads| {
+        let (mut scene, parts) = build_chute(&ChuteSpec {
+            theta_deg: 22.0,
+            depth: 30.0,
+            length: 100.0,
+            base: BaseKind::BC1,
+            seed: 7,
+            start: StartState::Bagnold { amplitude: 10.0 },
+            polydispersity: 0.0,
+        })
+        .expect("chute");
+        let lowest = parts.y.iter().cloned().fold(f64::INFINITY, f64::min);
+        scene.floor = Some(lowest - 0.02);
+        let controls = Controls {
+            threads,
+            skin: 0.05,
+            ..Controls::default()
+        };
+        Simulation::new(scene, law(0.5, 0.0), parts, controls).expect("valid settings")
+    };
+    for (name, make) in [
+        ("overlap", &overlap as &dyn Fn(usize) -> Simulation),
+        ("floor", &floor),
+    ] {
+        let run = |threads| {
+            let mut sim = make(threads);
+            let e = sim.step(20_000).expect_err("the case must fail");
+            (e.to_string(), sim.steps(), sim.checkpoint().data)
+        };
+        let (e1, steps1, s1) = run(1);
+        assert!(
+            steps1 > 1,
+            "{name}: fails at step {steps1}; too early to test the threaded step"
+        );
+        for threads in [2, 4] {
+            let (e, steps, s) = run(threads);
+            assert_eq!(e, e1, "{name}: {threads} threads");
+            assert_eq!(steps, steps1, "{name}: {threads} threads");
+            assert!(s == s1, "{name}: {threads} threads leave a different state");
+        }
+    }
+}

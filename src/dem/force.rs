@@ -264,7 +264,7 @@ impl Simulation {
     /// the step count this evaluation belongs to (for the slip records).
     pub(super) fn forces<const M: bool, const F: bool>(&mut self, stamp: u64) -> bool {
         if self.pool.is_some() && self.slots_fit() {
-            return self.forces_threads::<M, F>(stamp);
+            return self.forces_threads::<M, F>(stamp, None).0;
         }
         let a = self.arrays();
         let k = self.kern;

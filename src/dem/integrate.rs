@@ -42,7 +42,10 @@ impl Simulation {
         let l = self.scene.length;
         let floor = self.scene.floor.unwrap_or(f64::NEG_INFINITY);
         let mut result = Ok(());
-        for _ in 0..n {
+        // The kick–drift result of a pass already run by the threaded force evaluation of the
+        // step before (`forces_threads` with `next`): the same pass, run by the gather tasks.
+        let mut drifted: Option<(f64, bool)> = None;
+        for s in 0..n {
             // Kick and drift in one pass (leapfrog form of velocity Verlet): the internal
             // velocities u are v_{k−1/2}, so u += (dt/m) F_k gives v_{k+1/2} in one step; the very
             // first step uses ½dt (u_0 = v_0). The full-step velocities v_k = u + (½dt/m) F_k are
@@ -60,7 +63,10 @@ impl Simulation {
                 i_uniform: self.i_uniform,
                 tau: (self.since_rebuild + 1) as f64 * dt,
             };
-            let (emax2, bad) = self.kick_drift::<M, F>(first, &d);
+            let (emax2, bad) = match drifted.take() {
+                Some(r) => r,
+                None => self.kick_drift::<M, F>(first, &d),
+            };
             if bad {
                 result = Err(self.position_error());
                 break;
@@ -70,7 +76,20 @@ impl Simulation {
             if natural || (self.rebuild_every > 0 && self.since_rebuild >= self.rebuild_every) {
                 self.rebuild::<F>(!natural);
             }
-            let over = self.forces::<M, F>(self.steps + 1);
+            let over = if s + 1 < n && self.pool.is_some() && self.slots_fit() {
+                // The next step's drift arguments (never the first step's).
+                let next = DriftArgs {
+                    c_mono: self.dt_im[0],
+                    ci_mono: self.dt_ii[0],
+                    tau: (self.since_rebuild + 1) as f64 * dt,
+                    ..d
+                };
+                let (over, r) = self.forces_threads::<M, F>(self.steps + 1, Some(&next));
+                drifted = r;
+                over
+            } else {
+                self.forces::<M, F>(self.steps + 1)
+            };
             self.steps += 1;
             if over {
                 result = Err(self.overlap_error(self.steps as f64 * dt, self.steps));
