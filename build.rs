@@ -20,10 +20,12 @@ use std::path::{Path, PathBuf};
 /// Files (or directories, recursively) whose tokens define each stage.
 const STAGES: &[(&str, &[&str])] = &[
     // Simulation stage: the engine, the in-run sampler that writes the stored sums, and the
-    // measure module's root (its re-exports and error type are what simulate.rs reaches).
+    // measure module's root (its re-exports and error type are what simulate.rs reaches), and
+    // the byte codec the engine's restart is read with (a continuation starts from one).
     (
         "SIM",
         &[
+            "src/codec.rs",
             "src/dem",
             "src/measure/mod.rs",
             "src/measure/sample.rs",
@@ -35,6 +37,7 @@ const STAGES: &[(&str, &[&str])] = &[
     (
         "SIM_AUTO",
         &[
+            "src/codec.rs",
             "src/dem",
             "src/measure/mod.rs",
             "src/measure/sample.rs",
@@ -48,6 +51,7 @@ const STAGES: &[(&str, &[&str])] = &[
     (
         "SIM_TARGET",
         &[
+            "src/codec.rs",
             "src/dem",
             "src/measure",
             "src/study/simulate",

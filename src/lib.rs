@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod cache;
 pub mod cli;
+pub mod codec;
 pub mod dem;
 pub mod measure;
 pub mod pipeline;

@@ -16,6 +16,13 @@ const FACE: &[&str] = &["cli", "bench", "bench_lammps", "pipeline"];
 
 /// (folder under src/, module paths it must not import, besides [`FACE`]).
 const RULES: &[(&str, &[&str])] = &[
+    // The byte codec is a leaf: it imports nothing of the crate, so every layer may use it.
+    (
+        "codec",
+        &[
+            "dem", "measure", "study", "cache", "report", "theory", "store", "table",
+        ],
+    ),
     // The engine knows nothing of manifests, measurements, caches, files or theories.
     (
         "dem",

@@ -35,6 +35,7 @@
 //! disk has u_j = 0. The lever arm R (not R − δ/2) is the engine's: its torque on i is a_i × f
 //! = −R_i F_t and its tangential slip velocity is (u_i − u_j)·t, so f·(u_i − u_j) is exactly the
 //! power the contact gives to the pair and the ½P-at-each-centre bookkeeping closes.
+use crate::codec::{CodecError, Reader, Writer};
 use crate::dem::{ContactView, Frame};
 use crate::table::{Column, Table};
 use std::collections::BTreeMap;
@@ -168,6 +169,13 @@ pub const MAX_SLABS: usize = 200_000;
 
 /// Magic and version of [`Sampler::to_bytes`].
 const SAMPLER_MAGIC: &[u8] = b"granstudy-sampler-v1\0";
+
+/// Bytes that do not decode are a sampler state that cannot be restored.
+impl From<CodecError> for super::MeasureError {
+    fn from(e: CodecError) -> Self {
+        super::MeasureError::Corrupt(format!("sampler state: {e}"))
+    }
+}
 
 /// Table format version written to the metadata.
 const FORMAT: &str = "granstudy.sample.v1";
@@ -629,58 +637,38 @@ impl Sampler {
     /// The accumulated state as bytes (f64 by bit pattern), for checkpoints: [`Sampler::from_bytes`]
     /// restores a sampler that continues bit-identically (the ψ6 scratch buffers are not state).
     pub fn to_bytes(&self) -> Vec<u8> {
-        let mut w = Vec::new();
-        let u = |w: &mut Vec<u8>, v: u64| w.extend_from_slice(&v.to_le_bytes());
-        let fs = |w: &mut Vec<u8>, v: &[f64]| {
-            w.extend_from_slice(&(v.len() as u64).to_le_bytes());
-            for x in v {
-                w.extend_from_slice(&x.to_bits().to_le_bytes());
-            }
-        };
-        w.extend_from_slice(SAMPLER_MAGIC);
-        u(&mut w, self.cfg.dy_fine.to_bits());
-        u(&mut w, self.cfg.samples_per_block as u64);
-        u(&mut w, self.sample_dt.to_bits());
-        fs(&mut w, &self.cur);
-        u(&mut w, self.cur_samples as u64);
-        u(&mut w, self.done.len() as u64);
+        let mut w = Writer::new();
+        w.raw(SAMPLER_MAGIC);
+        w.f64(self.cfg.dy_fine);
+        w.u64(self.cfg.samples_per_block as u64);
+        w.f64(self.sample_dt);
+        w.f64s(&self.cur);
+        w.u64(self.cur_samples as u64);
+        w.u64(self.done.len() as u64);
         for b in &self.done {
-            fs(&mut w, b);
+            w.f64s(b);
         }
-        u(&mut w, self.max_slabs as u64);
-        u(&mut w, self.length.to_bits());
-        u(&mut w, self.n_flow as u64);
-        u(&mut w, self.t_first.is_some() as u64);
-        u(&mut w, self.t_first.unwrap_or(0.0).to_bits());
-        u(&mut w, self.total_mass.to_bits());
-        u(&mut w, self.n_clipped);
-        w
+        w.u64(self.max_slabs as u64);
+        w.f64(self.length);
+        w.u64(self.n_flow as u64);
+        w.flag(self.t_first.is_some());
+        w.f64(self.t_first.unwrap_or(0.0));
+        w.f64(self.total_mass);
+        w.u64(self.n_clipped);
+        w.into_bytes()
     }
 
     /// Inverse of [`Sampler::to_bytes`]; checks every length and invariant, never panics.
     pub fn from_bytes(b: &[u8]) -> Result<Self, super::MeasureError> {
         use super::MeasureError::Corrupt;
         let bad = |m: &str| Corrupt(format!("sampler state: {m}"));
-        let mut pos = 0usize;
-        let mut take = |n: usize| -> Result<&[u8], super::MeasureError> {
-            let end = pos.checked_add(n).filter(|e| *e <= b.len());
-            let end = end.ok_or_else(|| bad("truncated"))?;
-            let s = &b[pos..end];
-            pos = end;
-            Ok(s)
-        };
-        if take(SAMPLER_MAGIC.len())? != SAMPLER_MAGIC {
+        let mut r = Reader::new(b);
+        if r.raw(SAMPLER_MAGIC.len())? != SAMPLER_MAGIC {
             return Err(bad("wrong magic or version"));
         }
-        let mut u = || -> Result<u64, super::MeasureError> {
-            let s = take(8)?;
-            let mut a = [0u8; 8];
-            a.copy_from_slice(s);
-            Ok(u64::from_le_bytes(a))
-        };
-        let dy_fine = f64::from_bits(u()?);
-        let spb = u()?;
-        let sample_dt = f64::from_bits(u()?);
+        let dy_fine = r.f64()?;
+        let spb = r.u64()?;
+        let sample_dt = r.f64()?;
         let cfg = SamplerConfig {
             dy_fine,
             samples_per_block: usize::try_from(spb).map_err(|_| bad("samples_per_block"))?,
@@ -690,44 +678,35 @@ impl Sampler {
             return Err(bad("sample_dt"));
         }
         // A slab-major block: a whole number of slabs, at most MAX_SLABS.
-        let fs = |u: &mut dyn FnMut() -> Result<u64, super::MeasureError>| {
-            let n = u()?;
-            if n % NF as u64 != 0 || n > (MAX_SLABS * NF) as u64 || n > (b.len() / 8) as u64 {
+        let block = |r: &mut Reader| -> Result<Vec<f64>, super::MeasureError> {
+            let v = r.f64s()?;
+            if v.len() % NF != 0 || v.len() > MAX_SLABS * NF {
                 return Err(bad("block length"));
             }
-            (0..n)
-                .map(|_| u().map(f64::from_bits))
-                .collect::<Result<Vec<f64>, _>>()
+            Ok(v)
         };
-        let cur = fs(&mut u)?;
-        let cur_samples = u()? as usize;
+        let cur = block(&mut r)?;
+        let cur_samples = r.u64()? as usize;
         if cur_samples >= cfg.samples_per_block {
             return Err(bad("samples in the open block"));
         }
-        let n_done = u()?;
-        if n_done > (b.len() / 8) as u64 {
-            return Err(bad("number of blocks"));
-        }
-        let mut done = Vec::with_capacity(n_done as usize);
+        // Each block is at least its 8-byte length.
+        let n_done = r.count(8)?;
+        let mut done = Vec::with_capacity(n_done);
         for _ in 0..n_done {
-            done.push(fs(&mut u)?);
+            done.push(block(&mut r)?);
         }
-        let max_slabs = u()? as usize;
+        let max_slabs = r.u64()? as usize;
         if max_slabs != done.iter().map(|d| d.len() / NF).max().unwrap_or(0) {
             return Err(bad("max_slabs does not match the blocks"));
         }
-        let length = f64::from_bits(u()?);
-        let n_flow = usize::try_from(u()?).map_err(|_| bad("n_flow"))?;
-        let has_t = u()?;
-        let t0 = f64::from_bits(u()?);
-        let total_mass = f64::from_bits(u()?);
-        let n_clipped = u()?;
-        if has_t > 1 {
-            return Err(bad("t_first flag"));
-        }
-        if pos != b.len() {
-            return Err(bad("trailing data"));
-        }
+        let length = r.f64()?;
+        let n_flow = usize::try_from(r.u64()?).map_err(|_| bad("n_flow"))?;
+        let has_t = r.flag().map_err(|_| bad("t_first flag"))?;
+        let t0 = r.f64()?;
+        let total_mass = r.f64()?;
+        let n_clipped = r.u64()?;
+        r.finish()?;
         Ok(Sampler {
             cfg,
             sample_dt,
@@ -737,7 +716,7 @@ impl Sampler {
             max_slabs,
             length,
             n_flow,
-            t_first: (has_t == 1).then_some(t0),
+            t_first: has_t.then_some(t0),
             total_mass,
             n_clipped,
             psi: Vec::new(),

@@ -13,12 +13,14 @@
 //! result.
 //!
 //! This file is not part of the simulation fingerprint (it changes no result); instead
-//! `CODEC` is a hash of this file's source, so a checkpoint written by other code is never read.
+//! [`codec`] is a hash of this file's source and of the byte codec's (`src/codec.rs`, which
+//! writes every field), so a checkpoint written by other code is never read.
 use super::plan::RunSpec;
 use super::simulate::{
     FlowState, SimState, Snapshot, StageState, TransientRecord, WatchEvent, WatchdogRecord,
 };
 use crate::cache::{self, Cache, Stage};
+use crate::codec::{Reader, Writer};
 use crate::dem::start::OrderCheck;
 use crate::dem::{self, SeriesSample, Simulation};
 use crate::measure::{Sampler, SteadyVerdict};
@@ -65,9 +67,14 @@ pub struct Header {
     pub created_unix: u64,
 }
 
-/// Hash of this file's source: checkpoints are read only by the code that wrote them.
+/// Hash of this file's and the byte codec's source: checkpoints are read only by the code that
+/// wrote them.
 pub fn codec() -> String {
-    cache::sha256_parts(&[include_str!("checkpoint.rs"), env!("CARGO_PKG_VERSION")])
+    cache::sha256_parts(&[
+        include_str!("checkpoint.rs"),
+        include_str!("../codec.rs"),
+        env!("CARGO_PKG_VERSION"),
+    ])
 }
 
 /// Periodic checkpoint interval from [`INTERVAL_ENV`] (`None`: only on a stop signal).
@@ -89,201 +96,140 @@ pub fn path(cache: &Cache, key: &str) -> PathBuf {
     d.with_file_name(name)
 }
 
-// ---- binary codec -------------------------------------------------------------------------
+// ---- the payload's records (fields in the crate's byte codec) ----------------------------
 
-struct W(Vec<u8>);
-impl W {
-    fn u(&mut self, v: u64) {
-        self.0.extend_from_slice(&v.to_le_bytes());
+fn put_check(w: &mut Writer, c: &OrderCheck) {
+    for v in [
+        c.t,
+        c.psi6,
+        c.vx_low,
+        c.vx_up,
+        c.shear_index,
+        c.band,
+        c.band_lo,
+    ] {
+        w.f64(v);
     }
-    fn f(&mut self, v: f64) {
-        self.u(v.to_bits());
+}
+
+fn put_watch(w: &mut Writer, wr: &WatchdogRecord) {
+    w.flag(wr.recovers);
+    for v in [wr.checks, wr.strikes, wr.attempt, wr.checked_step] {
+        w.u64(v);
     }
-    fn fs(&mut self, v: &[f64]) {
-        self.u(v.len() as u64);
-        for &x in v {
-            self.f(x);
+    w.f64(wr.discarded);
+    w.u64(wr.events.len() as u64);
+    for e in &wr.events {
+        w.u64(e.attempt);
+        w.u64(e.state.to_code());
+        put_check(w, &e.check);
+        w.flag(e.recovered);
+    }
+    match (&wr.last, wr.last_state) {
+        (Some(c), Some(s)) => {
+            w.flag(true);
+            put_check(w, c);
+            w.u64(s.to_code());
         }
+        _ => w.flag(false),
     }
-    fn bytes(&mut self, b: &[u8]) {
-        self.u(b.len() as u64);
-        self.0.extend_from_slice(b);
-    }
-    fn check(&mut self, c: &OrderCheck) {
-        for v in [
-            c.t,
-            c.psi6,
-            c.vx_low,
-            c.vx_up,
-            c.shear_index,
-            c.band,
-            c.band_lo,
-        ] {
-            self.f(v);
-        }
-    }
-    fn watch(&mut self, w: &WatchdogRecord) {
-        self.u(w.recovers as u64);
-        for v in [w.checks, w.strikes, w.attempt, w.checked_step] {
-            self.u(v);
-        }
-        self.f(w.discarded);
-        self.u(w.events.len() as u64);
-        for e in &w.events {
-            self.u(e.attempt);
-            self.u(e.state.to_code());
-            self.check(&e.check);
-            self.u(e.recovered as u64);
-        }
-        match (&w.last, w.last_state) {
-            (Some(c), Some(s)) => {
-                self.u(1);
-                self.check(c);
-                self.u(s.to_code());
-            }
-            _ => self.u(0),
-        }
-    }
-    fn verdict(&mut self, v: &Option<SteadyVerdict>) {
-        match v {
-            None => self.u(0),
-            Some(v) => {
-                self.u(1);
-                self.u(v.steady as u64);
-                self.f(v.drift);
-                self.f(v.drift_err);
-                self.bytes(v.detail.as_bytes());
-            }
+}
+
+fn put_verdict(w: &mut Writer, v: &Option<SteadyVerdict>) {
+    match v {
+        None => w.flag(false),
+        Some(v) => {
+            w.flag(true);
+            w.flag(v.steady);
+            w.f64(v.drift);
+            w.f64(v.drift_err);
+            w.bytes(v.detail.as_bytes());
         }
     }
 }
 
-struct R<'a> {
-    d: &'a [u8],
-    pos: usize,
-}
 type Res<T> = Result<T, String>;
-impl<'a> R<'a> {
-    fn take(&mut self, n: usize) -> Res<&'a [u8]> {
-        let end = self
-            .pos
-            .checked_add(n)
-            .filter(|e| *e <= self.d.len())
-            .ok_or("truncated")?;
-        let s = &self.d[self.pos..end];
-        self.pos = end;
-        Ok(s)
+
+fn get_check(r: &mut Reader) -> Res<OrderCheck> {
+    Ok(OrderCheck {
+        t: r.f64()?,
+        psi6: r.f64()?,
+        vx_low: r.f64()?,
+        vx_up: r.f64()?,
+        shear_index: r.f64()?,
+        band: r.f64()?,
+        band_lo: r.f64()?,
+    })
+}
+
+fn get_state(r: &mut Reader) -> Res<FlowState> {
+    let c = r.u64()?;
+    FlowState::from_code(c).ok_or_else(|| format!("flow state code {c}"))
+}
+
+fn get_watch(r: &mut Reader) -> Res<WatchdogRecord> {
+    let recovers = r.flag()?;
+    let (checks, strikes, attempt, checked_step) = (r.u64()?, r.u64()?, r.u64()?, r.u64()?);
+    let discarded = r.f64()?;
+    let ne = r.count(8 * 8)?;
+    let mut events = Vec::with_capacity(ne);
+    for _ in 0..ne {
+        events.push(WatchEvent {
+            attempt: r.u64()?,
+            state: get_state(r)?,
+            check: get_check(r)?,
+            recovered: r.flag()?,
+        });
     }
-    fn u(&mut self) -> Res<u64> {
-        let mut a = [0u8; 8];
-        a.copy_from_slice(self.take(8)?);
-        Ok(u64::from_le_bytes(a))
+    let (last, last_state) = if r.flag()? {
+        (Some(get_check(r)?), Some(get_state(r)?))
+    } else {
+        (None, None)
+    };
+    Ok(WatchdogRecord {
+        recovers,
+        checks,
+        strikes,
+        attempt,
+        discarded,
+        events,
+        last,
+        last_state,
+        checked_step,
+    })
+}
+
+fn get_verdict(r: &mut Reader) -> Res<Option<SteadyVerdict>> {
+    if !r.flag()? {
+        return Ok(None);
     }
-    fn f(&mut self) -> Res<f64> {
-        self.u().map(f64::from_bits)
-    }
-    /// A count of items of at least `item` bytes each: bounded by what is left (no huge allocation).
-    fn count(&mut self, item: usize) -> Res<usize> {
-        let n = self.u()?;
-        let left = (self.d.len() - self.pos) / item.max(1);
-        if n > left as u64 {
-            return Err(format!("count {n} exceeds the data left"));
-        }
-        Ok(n as usize)
-    }
-    fn fs(&mut self) -> Res<Vec<f64>> {
-        let n = self.count(8)?;
-        (0..n).map(|_| self.f()).collect()
-    }
-    fn bytes(&mut self) -> Res<&'a [u8]> {
-        let n = self.count(1)?;
-        self.take(n)
-    }
-    fn flag(&mut self) -> Res<bool> {
-        match self.u()? {
-            0 => Ok(false),
-            1 => Ok(true),
-            v => Err(format!("flag {v} is not 0 or 1")),
-        }
-    }
-    fn check(&mut self) -> Res<OrderCheck> {
-        Ok(OrderCheck {
-            t: self.f()?,
-            psi6: self.f()?,
-            vx_low: self.f()?,
-            vx_up: self.f()?,
-            shear_index: self.f()?,
-            band: self.f()?,
-            band_lo: self.f()?,
-        })
-    }
-    fn state(&mut self) -> Res<FlowState> {
-        let c = self.u()?;
-        FlowState::from_code(c).ok_or_else(|| format!("flow state code {c}"))
-    }
-    fn watch(&mut self) -> Res<WatchdogRecord> {
-        let recovers = self.flag()?;
-        let (checks, strikes, attempt, checked_step) = (self.u()?, self.u()?, self.u()?, self.u()?);
-        let discarded = self.f()?;
-        let ne = self.count(8 * 8)?;
-        let mut events = Vec::with_capacity(ne);
-        for _ in 0..ne {
-            events.push(WatchEvent {
-                attempt: self.u()?,
-                state: self.state()?,
-                check: self.check()?,
-                recovered: self.flag()?,
-            });
-        }
-        let (last, last_state) = if self.flag()? {
-            (Some(self.check()?), Some(self.state()?))
-        } else {
-            (None, None)
-        };
-        Ok(WatchdogRecord {
-            recovers,
-            checks,
-            strikes,
-            attempt,
-            discarded,
-            events,
-            last,
-            last_state,
-            checked_step,
-        })
-    }
-    fn verdict(&mut self) -> Res<Option<SteadyVerdict>> {
-        if !self.flag()? {
-            return Ok(None);
-        }
-        Ok(Some(SteadyVerdict {
-            steady: self.flag()?,
-            drift: self.f()?,
-            drift_err: self.f()?,
-            detail: String::from_utf8(self.bytes()?.to_vec()).map_err(|e| e.to_string())?,
-        }))
-    }
+    Ok(Some(SteadyVerdict {
+        steady: r.flag()?,
+        drift: r.f64()?,
+        drift_err: r.f64()?,
+        detail: String::from_utf8(r.bytes()?.to_vec()).map_err(|e| e.to_string())?,
+    }))
 }
 
 /// Encode a state (the payload of a checkpoint file).
 pub fn encode_state(st: &SimState) -> Vec<u8> {
-    let mut w = W(Vec::new());
+    let mut w = Writer::new();
     w.bytes(&st.sim.checkpoint().data);
-    w.u(st.n_flow as u64);
-    w.u(st.series.len() as u64);
+    w.u64(st.n_flow as u64);
+    w.u64(st.series.len() as u64);
     for s in &st.series {
         for v in [s.t, s.ke, s.ke_rot, s.vx_mean, s.surface, s.max_overlap] {
-            w.f(v);
+            w.f64(v);
         }
     }
-    w.u(st.snapshots.len() as u64);
+    w.u64(st.snapshots.len() as u64);
     for s in &st.snapshots {
-        w.f(s.t);
+        w.f64(s.t);
         let p = &s.particles;
         for v in [
             &p.x, &p.y, &p.vx, &p.vy, &p.omega, &p.radius, &p.mass, &p.inertia,
         ] {
-            w.fs(v);
+            w.f64s(v);
         }
     }
     match &st.stage {
@@ -292,46 +238,46 @@ pub fn encode_state(st: &SimState) -> Vec<u8> {
             verdict,
             target,
         } => {
-            w.u(0);
-            w.u(*checks as u64);
-            w.verdict(verdict);
-            w.u(target.is_some() as u64);
-            w.u(target.unwrap_or(0));
+            w.u64(0);
+            w.u64(*checks as u64);
+            put_verdict(&mut w, verdict);
+            w.flag(target.is_some());
+            w.u64(target.unwrap_or(0));
         }
         StageState::Average {
             transient,
             start,
             sampler,
         } => {
-            w.u(1);
-            w.u(transient.auto as u64);
-            w.f(transient.length);
-            w.u(match transient.steady_reached {
+            w.u64(1);
+            w.flag(transient.auto);
+            w.f64(transient.length);
+            w.u64(match transient.steady_reached {
                 None => 0,
                 Some(false) => 1,
                 Some(true) => 2,
             });
-            w.verdict(&transient.verdict);
-            w.u(transient.checks as u64);
-            w.u(*start);
+            put_verdict(&mut w, &transient.verdict);
+            w.u64(transient.checks as u64);
+            w.u64(*start);
             w.bytes(&sampler.to_bytes());
         }
     }
-    w.watch(&st.watch);
-    w.0
+    put_watch(&mut w, &st.watch);
+    w.into_bytes()
 }
 
 /// Decode a payload; checks every length, and that the state fits `spec` (time step, number of
 /// disks). Never panics on bad data (a panic inside the engine's restore is caught as well).
 pub fn decode_state(data: &[u8], spec: &RunSpec) -> Result<SimState, String> {
-    let mut r = R { d: data, pos: 0 };
+    let mut r = Reader::new(data);
     let ck = dem::Checkpoint {
         data: r.bytes()?.to_vec(),
     };
     let sim = std::panic::catch_unwind(|| Simulation::restore(&ck))
         .map_err(|_| "the engine failed to restore its state".to_string())?
         .map_err(|e| e.to_string())?;
-    let n_flow = r.u()? as usize;
+    let n_flow = r.u64()? as usize;
     if n_flow != sim.particles().len() || n_flow != spec.n_flow() {
         return Err(format!(
             "{n_flow} flowing disks, the engine state has {} and the spec {}",
@@ -350,27 +296,27 @@ pub fn decode_state(data: &[u8], spec: &RunSpec) -> Result<SimState, String> {
     let mut series = Vec::with_capacity(ns);
     for _ in 0..ns {
         series.push(SeriesSample {
-            t: r.f()?,
-            ke: r.f()?,
-            ke_rot: r.f()?,
-            vx_mean: r.f()?,
-            surface: r.f()?,
-            max_overlap: r.f()?,
+            t: r.f64()?,
+            ke: r.f64()?,
+            ke_rot: r.f64()?,
+            vx_mean: r.f64()?,
+            surface: r.f64()?,
+            max_overlap: r.f64()?,
         });
     }
     let nsnap = r.count(8 * 9)?;
     let mut snapshots = Vec::with_capacity(nsnap);
     for _ in 0..nsnap {
-        let t = r.f()?;
+        let t = r.f64()?;
         let particles = dem::Particles {
-            x: r.fs()?,
-            y: r.fs()?,
-            vx: r.fs()?,
-            vy: r.fs()?,
-            omega: r.fs()?,
-            radius: r.fs()?,
-            mass: r.fs()?,
-            inertia: r.fs()?,
+            x: r.f64s()?,
+            y: r.f64s()?,
+            vx: r.f64s()?,
+            vy: r.f64s()?,
+            omega: r.f64s()?,
+            radius: r.f64s()?,
+            mass: r.f64s()?,
+            inertia: r.f64s()?,
         };
         let n = particles.x.len();
         let p = &particles;
@@ -383,12 +329,12 @@ pub fn decode_state(data: &[u8], spec: &RunSpec) -> Result<SimState, String> {
         }
         snapshots.push(Snapshot { t, particles });
     }
-    let mut stage = match r.u()? {
+    let mut stage = match r.u64()? {
         0 => {
-            let checks = r.u()? as usize;
-            let verdict = r.verdict()?;
+            let checks = r.u64()? as usize;
+            let verdict = get_verdict(&mut r)?;
             let has = r.flag()?;
-            let tg = r.u()?;
+            let tg = r.u64()?;
             StageState::Transient {
                 checks,
                 verdict,
@@ -397,16 +343,16 @@ pub fn decode_state(data: &[u8], spec: &RunSpec) -> Result<SimState, String> {
         }
         1 => {
             let auto = r.flag()?;
-            let length = r.f()?;
-            let steady_reached = match r.u()? {
+            let length = r.f64()?;
+            let steady_reached = match r.u64()? {
                 0 => None,
                 1 => Some(false),
                 2 => Some(true),
                 v => return Err(format!("steady_reached code {v}")),
             };
-            let verdict = r.verdict()?;
-            let checks = r.u()? as usize;
-            let start = r.u()?;
+            let verdict = get_verdict(&mut r)?;
+            let checks = r.u64()? as usize;
+            let start = r.u64()?;
             if start > sim.steps() {
                 return Err(format!(
                     "averaging starts at step {start}, after the engine's {}",
@@ -429,13 +375,11 @@ pub fn decode_state(data: &[u8], spec: &RunSpec) -> Result<SimState, String> {
         }
         v => return Err(format!("stage code {v}")),
     };
-    let watch = r.watch()?;
+    let watch = get_watch(&mut r)?;
     if let StageState::Average { transient, .. } = &mut stage {
         *transient.watchdog = watch.clone();
     }
-    if r.pos != data.len() {
-        return Err("trailing data".into());
-    }
+    r.finish()?;
     if series.is_empty() || snapshots.is_empty() {
         return Err("no series sample or snapshot (a run records both at t = 0)".into());
     }
@@ -458,12 +402,13 @@ fn sha256(b: &[u8]) -> [u8; 32] {
 /// The bytes of a checkpoint file.
 pub fn file_bytes(header: &Header, payload: &[u8]) -> Vec<u8> {
     let hj = serde_json::to_vec(header).unwrap_or_default();
-    let mut w = W(MAGIC.to_vec());
+    let mut w = Writer::new();
+    w.raw(MAGIC);
     w.bytes(&hj);
     w.bytes(payload);
-    let sum = sha256(&w.0);
-    w.0.extend_from_slice(&sum);
-    w.0
+    let sum = sha256(w.as_bytes());
+    w.raw(&sum);
+    w.into_bytes()
 }
 
 /// Split and verify a checkpoint file's bytes: (header, payload). Checks checksum, magic, key and
@@ -479,10 +424,7 @@ pub fn parse_file<'a>(b: &'a [u8], key: &str) -> Result<(Header, &'a [u8]), Stri
     if !body.starts_with(MAGIC) {
         return Err("not a granstudy checkpoint (magic)".into());
     }
-    let mut r = R {
-        d: body,
-        pos: MAGIC.len(),
-    };
+    let mut r = Reader::new(&body[MAGIC.len()..]);
     let header: Header = serde_json::from_slice(r.bytes()?).map_err(|e| format!("header: {e}"))?;
     if header.key != key {
         return Err(format!("written for key {}, not {key}", header.key));
@@ -491,9 +433,7 @@ pub fn parse_file<'a>(b: &'a [u8], key: &str) -> Result<(Header, &'a [u8]), Stri
         return Err("written by another granstudy build (codec differs)".into());
     }
     let payload = r.bytes()?;
-    if r.pos != body.len() {
-        return Err("trailing data".into());
-    }
+    r.finish()?;
     Ok((header, payload))
 }
 
