@@ -76,6 +76,16 @@ impl Schedule<'_> {
 /// returning `false` stops the run.
 pub type Hook<'a> = dyn FnMut(&SimProgress, &SimState) -> bool + 'a;
 
+/// The spec's moments of inertia: I = f m σ², σ the disk's diameter (f = 0.1: κ = 4I/(mσ²) = 0.4,
+/// the paper's value; docs/physics.md).
+fn set_inertia(p: &mut dem::Particles, spec: &RunSpec) {
+    let f = spec.model.inertia_factor;
+    for i in 0..p.len() {
+        let d = 2.0 * p.radius[i];
+        p.inertia[i] = f * p.mass[i] * d * d;
+    }
+}
+
 impl SimState {
     /// The state at t = 0: chute built, first series sample and snapshot recorded.
     pub fn start(spec: &RunSpec) -> Result<Self, SimError> {
@@ -127,31 +137,31 @@ impl SimState {
                 chute.seed,
             );
         }
-        // I = f m σ², σ the disk's diameter (f = 0.1: κ = 4I/(mσ²) = 0.4, the paper's value; docs/physics.md).
-        let f = spec.model.inertia_factor;
-        for i in 0..particles.len() {
-            let d = 2.0 * particles.radius[i];
-            particles.inertia[i] = f * particles.mass[i] * d * d;
-        }
-        let n_flow = particles.len();
+        set_inertia(&mut particles, spec);
         let sim = Simulation::new(scene, spec.contact_law(), particles, controls)?;
+        Ok(Self::at_start(sim, watch))
+    }
+
+    /// The state at t = 0 of `sim`: in the transient, with the first series sample and snapshot
+    /// recorded.
+    fn at_start(sim: Simulation, watch: WatchdogRecord) -> Self {
         let series = vec![sim.series_sample()];
         let snapshots = vec![Snapshot {
             t: sim.time(),
             particles: sim.particles().clone(),
         }];
-        Ok(SimState {
+        SimState {
+            n_flow: sim.particles().len(),
             sim,
             series,
             snapshots,
-            n_flow,
             stage: StageState::Transient {
                 checks: 0,
                 verdict: None,
                 target: None,
             },
             watch,
-        })
+        }
     }
 
     /// The state at t = 0 of a continuation: the disks (positions, velocities, spins) of the
@@ -172,7 +182,8 @@ impl SimState {
                 name: "parent",
                 value: particles.len() as f64,
                 reason: format!(
-                    "the parent's end state ({} disks, L = {}, {} base disks) does not fit this                      spec (N = {n}, L = {}, {:?})",
+                    "the parent's end state ({} disks, L = {}, {} base disks) does not fit this \
+                     spec (N = {n}, L = {}, {:?})",
                     particles.len(),
                     p.scene().length,
                     p.scene().base.len(),
@@ -186,29 +197,9 @@ impl SimState {
             gravity: [t.sin(), -t.cos()],
             ..p.scene().clone()
         };
-        let f = spec.model.inertia_factor;
-        for i in 0..particles.len() {
-            let d = 2.0 * particles.radius[i];
-            particles.inertia[i] = f * particles.mass[i] * d * d;
-        }
+        set_inertia(&mut particles, spec);
         let sim = Simulation::new(scene, spec.contact_law(), particles, controls)?;
-        let series = vec![sim.series_sample()];
-        let snapshots = vec![Snapshot {
-            t: sim.time(),
-            particles: sim.particles().clone(),
-        }];
-        Ok(SimState {
-            sim,
-            series,
-            snapshots,
-            n_flow: n,
-            stage: StageState::Transient {
-                checks: 0,
-                verdict: None,
-                target: None,
-            },
-            watch: WatchdogRecord::default(),
-        })
+        Ok(Self::at_start(sim, WatchdogRecord::default()))
     }
 
     /// Current phase.
