@@ -65,21 +65,16 @@ pub fn classify_stop(e: DemError, series: &[SeriesSample], spec: &RunSpec) -> Si
     if !runtime {
         return SimError::Dem(e);
     }
+    // Only an overlap stop after a series long enough to judge can be named by its physics.
     let overlap = matches!(e, DemError::Overlap { .. });
-    let (Some(l), Some(short)) = (series.last(), rise_over(series, ACCEL_WINDOW)) else {
+    let (true, Some(l), Some(short)) = (overlap, series.last(), rise_over(series, ACCEL_WINDOW))
+    else {
         return SimError::Stopped {
             outcome: StopOutcome::NumericalFailure,
             detail: "the integration broke down".into(),
             source: e,
         };
     };
-    if !overlap {
-        return SimError::Stopped {
-            outcome: StopOutcome::NumericalFailure,
-            detail: "the integration broke down".into(),
-            source: e,
-        };
-    }
     let span = l.t - series[0].t;
     let long = rise_over(series, LONG_WINDOW.min(0.5 * span));
     let speed = (2.0 * l.ke).sqrt();
