@@ -38,7 +38,7 @@ pub(super) fn run_transient(
         Transient::Fixed(t) => {
             let n = steps_of(t, dt);
             while st
-                .advance_watched(spec, n, t + r.average_bound(), &sc, hook)
+                .advance_watched(spec, n, t + r.average_bound(), sc, hook)
                 .map_err(|e| physics(e, st, spec))?
             {}
             TransientRecord {
@@ -73,7 +73,7 @@ pub(super) fn run_transient(
                 let t_end =
                     (tg as f64 * dt + r.steady_check).min(r.transient_max) + r.average_bound();
                 if st
-                    .advance_watched(spec, tg, t_end, &sc, hook)
+                    .advance_watched(spec, tg, t_end, sc, hook)
                     .map_err(|e| physics(e, st, spec))?
                 {
                     continue;
