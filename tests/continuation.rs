@@ -1,10 +1,12 @@
 //! Continuation (`scene.start = "continue"`): a point starts from the stored end state of another
 //! point of its study. The parent's key is part of the child's, a child is bit-identical whether
 //! its parent was cached or computed in the same run, the runner orders parents first (also with
-//! two workers and with a selection that leaves the parent out), and bad parents are refused
-//! with a message naming both points.
+//! two workers and with a selection that leaves the parent out), a child with its parent's
+//! tangential law starts with its parent's contact histories, and bad parents are refused with a
+//! message naming both points.
 //!
 //! CI-sized: N = 200 disks (H = 20, L = 10, BC1), 30 τ of transient and 10 τ of averaging.
+use granstudy::dem::{PairHistory, Simulation};
 use granstudy::pipeline::run_study;
 use granstudy::study::keys;
 use granstudy::study::manifest::Manifest;
@@ -284,6 +286,48 @@ fn the_child_starts_from_the_parents_end_state_with_its_own_angle() {
     assert_eq!(end.omega, start.omega);
     // No watchdog restart for a continuation: it would not be one.
     assert!(!child.transient.watchdog.recovers);
+}
+
+/// A continuation whose tangential law (k_t, μ) is its parent's starts with the parent's contact
+/// histories: the same contacts, and ξ the parent's wherever the child's Coulomb limit does not
+/// bind. With another μ they start as in a fresh start (none is the parent's).
+#[test]
+fn a_continuation_with_the_parents_law_keeps_its_contact_histories() {
+    let p = plan2(RULE, "[grid]\n\"scene.theta_deg\" = [22.0, 23.0]");
+    let parent = simulate::simulate(&p.points[0].spec, &mut |_| true).expect("parent");
+    let old = Simulation::restore(&parent.end_state)
+        .expect("end state")
+        .tangential_history();
+    // A flowing pile of 200 disks has a few tens of contacts at a time.
+    assert!(old.len() >= 10, "{} contacts with history", old.len());
+    let child_spec = &p.points[1].spec;
+    let st = SimState::from_parent(child_spec, &parent.end_state).expect("start");
+    assert_eq!(st.sim.time(), 0.0);
+    let new = st.sim.tangential_history();
+    let pairs = |h: &[PairHistory]| h.iter().map(|x| (x.base, x.i, x.j)).collect::<Vec<_>>();
+    assert_eq!(pairs(&new), pairs(&old));
+    // With γ_t = 0 the Coulomb cap scales ξ down (to μ|F_n|/k_t) and keeps its sign.
+    assert_eq!(child_spec.model.gamma_t, 0.0);
+    let mut kept = 0;
+    for (a, b) in new.iter().zip(&old) {
+        if a.xi == b.xi {
+            kept += 1;
+        } else {
+            assert!(a.xi * b.xi > 0.0 && a.xi.abs() < b.xi.abs(), "{a:?} {b:?}");
+        }
+    }
+    assert!(
+        kept * 2 > old.len(),
+        "{kept} of {} histories are the parent's",
+        old.len()
+    );
+    // Another μ: not carried.
+    let mut other = child_spec.clone();
+    other.model.mu = 0.4;
+    let st = SimState::from_parent(&other, &parent.end_state).expect("start");
+    let fresh = st.sim.tangential_history();
+    assert!(!fresh.is_empty());
+    assert!(fresh.iter().all(|h| !old.contains(h)), "{fresh:?}");
 }
 
 #[test]

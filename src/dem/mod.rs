@@ -18,7 +18,8 @@
 //! - `parallel`: one scene on several threads, bit-identical to one thread;
 //! - [`neighbor`]: the cell and Verlet lists; `rebuild`: when to rebuild them, and the cell re-sort;
 //! - `observe`: read-only views ([`Frame`], [`ContactView`], [`SeriesSample`]);
-//! - `restart`: the [`Checkpoint`] format (save and bit-identical restore);
+//! - `restart`: the [`Checkpoint`] format (save and bit-identical restore), and the tangential
+//!   histories carried into a continuation;
 //! - [`scene`]: geometry, start states and the rough bases; [`start`]: the predicted flowing
 //!   start and the crystallisation watchdog's re-melt; [`error`]: what can stop a run.
 
@@ -42,7 +43,7 @@ mod sweep;
 pub use contact::ContactLaw;
 pub use error::DemError;
 pub use observe::{ContactView, Frame, SeriesSample};
-pub use restart::Checkpoint;
+pub use restart::{Checkpoint, PairHistory};
 pub use scene::{
     build_chute, BaseKind, ChuteSpec, Controls, FixedDisk, Particles, Scene, SplitMix64, StartState,
 };

@@ -1,7 +1,8 @@
 //! Restart: the complete engine state as bytes (every f64 by its bit pattern, little endian: the
 //! crate's [`codec`](crate::codec)), and its restore, after which the run continues
 //! bit-identically. Kept apart from the integrator, as LAMMPS keeps `write_restart` apart from
-//! its fixes.
+//! its fixes. Also the tangential contact histories by particle id ([`PairHistory`]), which a
+//! continuation carries from its parent's state into an engine built anew.
 use super::neighbor::NeighborList;
 use super::{ContactLaw, Controls, DemError, Particles, Scene, Simulation};
 use crate::codec::{CodecError, Reader, Writer};
@@ -11,6 +12,114 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Checkpoint {
     pub data: Vec<u8>,
+}
+
+/// The tangential spring elongation ξ of one listed pair (the contact law's history), by particle
+/// id: disks `i < j`, or disk `i` and base disk `j` when `base`. ξ does not depend on the order
+/// of the two disks (`neighbor.rs`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairHistory {
+    pub i: u32,
+    pub j: u32,
+    pub base: bool,
+    pub xi: f64,
+}
+
+impl Simulation {
+    /// The non-zero tangential histories, sorted by (`base`, `i`, `j`); empty without friction.
+    pub fn tangential_history(&self) -> Vec<PairHistory> {
+        let (nl, perm) = (&self.nl, &self.perm);
+        let mut out = Vec::new();
+        for r in 0..nl.rows.len() {
+            let a = perm[nl.rows[r] as usize];
+            for k in nl.start[r] as usize..nl.start[r + 1] as usize {
+                if nl.hist[k] != 0.0 {
+                    let b = perm[nl.pj[k] as usize];
+                    out.push(PairHistory {
+                        i: a.min(b),
+                        j: a.max(b),
+                        base: false,
+                        xi: nl.hist[k],
+                    });
+                }
+            }
+        }
+        for k in 0..nl.bi.len() {
+            if nl.bhist[k] != 0.0 {
+                out.push(PairHistory {
+                    i: perm[nl.bi[k] as usize],
+                    j: nl.bk[k],
+                    base: true,
+                    xi: nl.bhist[k],
+                });
+            }
+        }
+        out.sort_by_key(|h| (h.base, h.i, h.j));
+        out
+    }
+
+    /// Carry the tangential contact histories of `parent` over to this simulation, which was
+    /// just built ([`Simulation::new`], no step taken) from the parent's disks: the same ids and
+    /// the same base disks. Only when the tangential law is the parent's (k_t and μ bit for bit)
+    /// and friction is on; returns whether they were carried (otherwise nothing changes and the
+    /// histories stay those of a fresh start).
+    ///
+    /// Every listed pair takes the parent's ξ for the same two ids (0 if the parent has none),
+    /// and the forces of this state are evaluated again with them, without the slip increment
+    /// v_t dt of a step (this is not a step): ξ is the parent's wherever this state's Coulomb
+    /// limit μ|F_n| does not bind, and is capped where it does.
+    pub fn carry_tangential_history(&mut self, parent: &Simulation) -> Result<bool, DemError> {
+        let same = |a: f64, b: f64| a.to_bits() == b.to_bits();
+        if !self.fric || !same(self.law.kt, parent.law.kt) || !same(self.law.mu, parent.law.mu) {
+            return Ok(false);
+        }
+        if self.steps != 0
+            || parent.p.len() != self.p.len()
+            || parent.base_x.len() != self.base_x.len()
+        {
+            return Err(super::error::invalid(
+                "parent",
+                parent.p.len() as f64,
+                format!(
+                    "histories are carried only into a simulation at step 0 (this one is at {}) \
+                     with the parent's disks and base ({} and {} here, {} and {} there)",
+                    self.steps,
+                    self.p.len(),
+                    self.base_x.len(),
+                    parent.p.len(),
+                    parent.base_x.len()
+                ),
+            ));
+        }
+        let old = parent.tangential_history();
+        let xi = |base: bool, i: u32, j: u32| {
+            old.binary_search_by_key(&(base, i, j), |h| (h.base, h.i, h.j))
+                .map_or(0.0, |k| old[k].xi)
+        };
+        let (nl, perm) = (&mut self.nl, &self.perm);
+        for r in 0..nl.rows.len() {
+            let a = perm[nl.rows[r] as usize];
+            for k in nl.start[r] as usize..nl.start[r + 1] as usize {
+                let b = perm[nl.pj[k] as usize];
+                nl.hist[k] = xi(false, a.min(b), a.max(b));
+            }
+        }
+        for k in 0..nl.bi.len() {
+            nl.bhist[k] = xi(true, perm[nl.bi[k] as usize], nl.bk[k]);
+        }
+        // The forces of this state with these histories: the kernel's slip increment is v_t dt,
+        // so dt = 0 for this one evaluation. The slip records of the first evaluation are void.
+        self.slip_at.fill(u64::MAX);
+        self.bslip_at.fill(u64::MAX);
+        let kern = self.kern;
+        self.kern.dt = 0.0;
+        let over = self.compute_forces();
+        self.kern = kern;
+        if over {
+            return Err(self.overlap_error(0.0, 0));
+        }
+        Ok(true)
+    }
 }
 
 impl Simulation {

@@ -166,9 +166,12 @@ impl SimState {
 
     /// The state at t = 0 of a continuation: the disks (positions, velocities, spins) of the
     /// parent's end state `parent` on the parent's base, with this spec's gravity (θ), contact law
-    /// and controls. The engine is built anew from them, so the tangential contact histories start
-    /// at zero (they relax within one collision time; a different μ would not admit the old ones
-    /// anyway). The watchdog records only: a restart would not be a continuation.
+    /// and controls. The engine is built anew from them; when this spec's tangential law (k_t, μ)
+    /// is the parent's, the tangential contact histories ξ of the parent's contacts are carried
+    /// over (`Simulation::carry_tangential_history`: the springs hold their load, capped by this
+    /// spec's Coulomb limit). Otherwise they start at zero, as in a fresh start: under another k_t
+    /// the same ξ is another force, under another μ it may exceed the cap (they rebuild within
+    /// one collision time). The watchdog records only: a restart would not be a continuation.
     pub fn from_parent(spec: &RunSpec, parent: &dem::Checkpoint) -> Result<Self, SimError> {
         let p = Simulation::restore(parent)?;
         let (_, controls) = engine_inputs(spec);
@@ -198,7 +201,8 @@ impl SimState {
             ..p.scene().clone()
         };
         set_inertia(&mut particles, spec);
-        let sim = Simulation::new(scene, spec.contact_law(), particles, controls)?;
+        let mut sim = Simulation::new(scene, spec.contact_law(), particles, controls)?;
+        sim.carry_tangential_history(&p)?;
         Ok(Self::at_start(sim, WatchdogRecord::default()))
     }
 
