@@ -13,6 +13,17 @@ pub const OUTER_NU_MIN: f64 = 0.5;
 /// Grid axes that the label always names in its own form (θ, H, BC).
 const LABEL_AXES: [&str; 3] = ["scene.theta_deg", "scene.H", "scene.bc"];
 
+/// How a run's transient ended ([`RunView::transient`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TransientEnd {
+    /// Length of the discarded transient [τ]: the first series time in the averaging phase.
+    pub length: f64,
+    /// An `"auto"` transient (steadiness detection), not a fixed length.
+    pub auto: bool,
+    /// An `"auto"` transient that ran to its maximum (`transient_max` of the run's spec).
+    pub at_max: bool,
+}
+
 /// A run with helpers over its profile table.
 #[derive(Clone, Copy)]
 pub struct RunView<'a> {
@@ -44,9 +55,9 @@ impl<'a> RunView<'a> {
         let k: String = self.run.key.chars().take(8).collect();
         format!("{} [{}]", self.label(), k)
     }
-    /// Length of the discarded transient [τ]: the first series time in the averaging phase, and
-    /// whether an "auto" transient ran to its maximum (`transient_max` of the run's spec).
-    pub fn transient(&self) -> Option<(f64, bool)> {
+    /// How the run's transient ended (`None` without an averaging phase in the series or a
+    /// readable spec).
+    pub fn transient(&self) -> Option<TransientEnd> {
         let t = self.run.series.f64("t")?;
         let phase = self.run.series.str("phase")?;
         let start = t
@@ -58,8 +69,11 @@ impl<'a> RunView<'a> {
         let run = spec.get("run")?;
         let auto = run.get("transient").and_then(|v| v.as_str()) == Some("auto");
         let max = run.get("transient_max").and_then(|v| v.as_f64());
-        let at_max = auto && max.is_some_and(|m| start >= m - 1e-6);
-        Some((start, at_max))
+        Some(TransientEnd {
+            length: start,
+            auto,
+            at_max: auto && max.is_some_and(|m| start >= m - 1e-6),
+        })
     }
     pub fn col(&self, name: &str) -> Option<&'a [f64]> {
         self.run.profile.f64(name)

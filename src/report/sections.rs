@@ -175,14 +175,9 @@ pub(crate) fn transients_note(study: &StudyResults) -> Option<String> {
     let mut steady: Vec<f64> = Vec::new();
     let mut at_max = 0usize;
     for r in &study.runs {
-        let v = RunView::new(r);
-        let auto = serde_json::from_str::<serde_json::Value>(&r.spec_json)
-            .ok()
-            .and_then(|s| s["run"]["transient"].as_str().map(|t| t == "auto"))
-            .unwrap_or(false);
-        match v.transient() {
-            Some((_, true)) if auto => at_max += 1,
-            Some((t, false)) if auto => steady.push(t),
+        match RunView::new(r).transient() {
+            Some(t) if t.auto && t.at_max => at_max += 1,
+            Some(t) if t.auto => steady.push(t.length),
             _ => {}
         }
     }
@@ -277,11 +272,11 @@ pub fn runs_blocks(b: &mut Vec<Block>, rep: &Report) {
             } else {
                 "no".into()
             },
-            v.transient().map_or("n/a".into(), |(t, at_max)| {
-                if at_max {
-                    format!("{} (max, not steady)", fmt_num(t))
+            v.transient().map_or("n/a".into(), |t| {
+                if t.at_max {
+                    format!("{} (max, not steady)", fmt_num(t.length))
                 } else {
-                    fmt_num(t)
+                    fmt_num(t.length)
                 }
             }),
             watchdog_cell(r.watchdog.as_ref()),

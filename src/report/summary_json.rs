@@ -84,7 +84,7 @@ pub fn summary_json(rep: &Report) -> Value {
                 "regime": regime,
                 "averaging": r.averaging,
                 "watchdog": r.watchdog,
-                "transient": v.transient().map(|(t, at_max)| json!({"length": num(t), "at_max": at_max})),
+                "transient": v.transient().map(|t| json!({"length": num(t.length), "at_max": t.at_max})),
                 "T_rot_factor": an.run_trot_factor.get(&r.key).map(|(f, e)| json!({"value": num(*f), "err": num(*e)})),
                 "bulk": bulk,
                 "spec": spec,
