@@ -1,8 +1,11 @@
-//! Restart: the complete engine state as bytes (every f64 by its bit pattern, little endian),
-//! and its restore, after which the run continues bit-identically. Kept apart from the
-//! integrator, as LAMMPS keeps `write_restart` apart from its fixes.
+//! Restart: the complete engine state as bytes (every f64 by its bit pattern, little endian: the
+//! crate's [`codec`](crate::codec)), and its restore, after which the run continues
+//! bit-identically. Kept apart from the integrator, as LAMMPS keeps `write_restart` apart from
+//! its fixes. Also the tangential contact histories by particle id ([`PairHistory`]), which a
+//! continuation carries from its parent's state into an engine built anew.
 use super::neighbor::NeighborList;
 use super::{ContactLaw, Controls, DemError, Particles, Scene, Simulation};
+use crate::codec::{CodecError, Reader, Writer};
 use serde::{Deserialize, Serialize};
 
 /// Complete engine state; restoring it continues bit-identically.
@@ -11,100 +14,204 @@ pub struct Checkpoint {
     pub data: Vec<u8>,
 }
 
+/// The tangential spring elongation ξ of one listed pair (the contact law's history), by particle
+/// id: disks `i < j`, or disk `i` and base disk `j` when `base`. ξ does not depend on the order
+/// of the two disks (`neighbor.rs`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairHistory {
+    pub i: u32,
+    pub j: u32,
+    pub base: bool,
+    pub xi: f64,
+}
+
+impl Simulation {
+    /// The non-zero tangential histories, sorted by (`base`, `i`, `j`); empty without friction.
+    pub fn tangential_history(&self) -> Vec<PairHistory> {
+        let (nl, perm) = (&self.nl, &self.perm);
+        let mut out = Vec::new();
+        for r in 0..nl.rows.len() {
+            let a = perm[nl.rows[r] as usize];
+            for k in nl.start[r] as usize..nl.start[r + 1] as usize {
+                if nl.hist[k] != 0.0 {
+                    let b = perm[nl.pj[k] as usize];
+                    out.push(PairHistory {
+                        i: a.min(b),
+                        j: a.max(b),
+                        base: false,
+                        xi: nl.hist[k],
+                    });
+                }
+            }
+        }
+        for k in 0..nl.bi.len() {
+            if nl.bhist[k] != 0.0 {
+                out.push(PairHistory {
+                    i: perm[nl.bi[k] as usize],
+                    j: nl.bk[k],
+                    base: true,
+                    xi: nl.bhist[k],
+                });
+            }
+        }
+        out.sort_by_key(|h| (h.base, h.i, h.j));
+        out
+    }
+
+    /// Carry the tangential contact histories of `parent` over to this simulation, which was
+    /// just built ([`Simulation::new`], no step taken) from the parent's disks: the same ids and
+    /// the same base disks. Only when the tangential law is the parent's (k_t and μ bit for bit)
+    /// and friction is on; returns whether they were carried (otherwise nothing changes and the
+    /// histories stay those of a fresh start).
+    ///
+    /// Every listed pair takes the parent's ξ for the same two ids (0 if the parent has none),
+    /// and the forces of this state are evaluated again with them, without the slip increment
+    /// v_t dt of a step (this is not a step): ξ is the parent's wherever this state's Coulomb
+    /// limit μ|F_n| does not bind, and is capped where it does.
+    pub fn carry_tangential_history(&mut self, parent: &Simulation) -> Result<bool, DemError> {
+        let same = |a: f64, b: f64| a.to_bits() == b.to_bits();
+        if !self.fric || !same(self.law.kt, parent.law.kt) || !same(self.law.mu, parent.law.mu) {
+            return Ok(false);
+        }
+        if self.steps != 0
+            || parent.p.len() != self.p.len()
+            || parent.base_x.len() != self.base_x.len()
+        {
+            return Err(super::error::invalid(
+                "parent",
+                parent.p.len() as f64,
+                format!(
+                    "histories are carried only into a simulation at step 0 (this one is at {}) \
+                     with the parent's disks and base ({} and {} here, {} and {} there)",
+                    self.steps,
+                    self.p.len(),
+                    self.base_x.len(),
+                    parent.p.len(),
+                    parent.base_x.len()
+                ),
+            ));
+        }
+        let old = parent.tangential_history();
+        let xi = |base: bool, i: u32, j: u32| {
+            old.binary_search_by_key(&(base, i, j), |h| (h.base, h.i, h.j))
+                .map_or(0.0, |k| old[k].xi)
+        };
+        let (nl, perm) = (&mut self.nl, &self.perm);
+        for r in 0..nl.rows.len() {
+            let a = perm[nl.rows[r] as usize];
+            for k in nl.start[r] as usize..nl.start[r + 1] as usize {
+                let b = perm[nl.pj[k] as usize];
+                nl.hist[k] = xi(false, a.min(b), a.max(b));
+            }
+        }
+        for k in 0..nl.bi.len() {
+            nl.bhist[k] = xi(true, perm[nl.bi[k] as usize], nl.bk[k]);
+        }
+        // The forces of this state with these histories: the kernel's slip increment is v_t dt,
+        // so dt = 0 for this one evaluation. The slip records of the first evaluation are void.
+        self.slip_at.fill(u64::MAX);
+        self.bslip_at.fill(u64::MAX);
+        let kern = self.kern;
+        self.kern.dt = 0.0;
+        let over = self.compute_forces();
+        self.kern = kern;
+        if over {
+            return Err(self.overlap_error(0.0, 0));
+        }
+        Ok(true)
+    }
+}
+
 impl Simulation {
     /// Complete state (binary, f64 by bit pattern) so that a restored run continues bit-identically.
     pub fn checkpoint(&self) -> Checkpoint {
-        let mut w = Writer(Vec::new());
-        w.bytes(CK_MAGIC);
+        let mut w = Writer::new();
+        w.raw(CK_MAGIC);
         let s = &self.scene;
-        w.f(s.length);
-        w.f(s.gravity[0]);
-        w.f(s.gravity[1]);
-        w.u(s.base.len() as u64);
+        w.f64(s.length);
+        w.f64(s.gravity[0]);
+        w.f64(s.gravity[1]);
+        w.u64(s.base.len() as u64);
         for b in &s.base {
-            w.f(b.x);
-            w.f(b.y);
-            w.f(b.radius);
+            w.f64(b.x);
+            w.f64(b.y);
+            w.f64(b.radius);
         }
-        w.u(s.floor.is_some() as u64);
-        w.f(s.floor.unwrap_or(0.0));
+        w.flag(s.floor.is_some());
+        w.f64(s.floor.unwrap_or(0.0));
         let l = &self.law;
         for v in [l.kn, l.kt, l.gamma_n, l.gamma_t, l.mu] {
-            w.f(v);
+            w.f64(v);
         }
         let c = &self.controls;
         for v in [c.dt, c.skin, c.min_steps_per_collision, c.max_overlap] {
-            w.f(v);
+            w.f64(v);
         }
         let p = &self.p;
         for v in [
             &p.x, &p.y, &self.vxh, &self.vyh, &self.wh, &p.radius, &p.mass, &p.inertia, &self.fx,
             &self.fy, &self.tq,
         ] {
-            w.fs(v);
+            w.f64s(v);
         }
         let nl = &self.nl;
         for v in [&nl.rows, &nl.start, &nl.pj, &nl.bi, &nl.bk, &self.perm] {
-            w.us(v);
+            w.u32s(v);
         }
-        w.u(self.rebuilds_since_reorder);
-        w.fs(&nl.hist);
-        w.fs(&nl.bhist);
+        w.u64(self.rebuilds_since_reorder);
+        w.f64s(&nl.hist);
+        w.f64s(&nl.bhist);
         // The slip records of the current step (the only ones a frame reads), sparse.
         for (e, at) in [
             (&self.slip_e, &self.slip_at),
             (&self.bslip_e, &self.bslip_at),
         ] {
             let cur: Vec<usize> = (0..at.len()).filter(|&k| at[k] == self.steps).collect();
-            w.u(cur.len() as u64);
+            w.u64(cur.len() as u64);
             for k in cur {
-                w.u(k as u64);
-                w.f(e[k]);
+                w.u64(k as u64);
+                w.f64(e[k]);
             }
         }
-        w.u(self.steps);
+        w.u64(self.steps);
         for v in [&self.x0, &self.y0, &self.u0] {
-            w.fs(&v.iter().map(|&a| a as f64).collect::<Vec<f64>>());
+            w.f64s(&v.iter().map(|&a| a as f64).collect::<Vec<f64>>());
         }
-        w.f(self.ref_eps);
-        w.f(self.ref_g);
-        w.f(self.ref_umax);
-        w.f(self.ref_ulow);
-        w.u(self.rebuild_every);
-        w.u(self.since_rebuild);
-        w.u(self.n_rebuilds);
-        Checkpoint { data: w.0 }
+        w.f64(self.ref_eps);
+        w.f64(self.ref_g);
+        w.f64(self.ref_umax);
+        w.f64(self.ref_ulow);
+        w.u64(self.rebuild_every);
+        w.u64(self.since_rebuild);
+        w.u64(self.n_rebuilds);
+        Checkpoint {
+            data: w.into_bytes(),
+        }
     }
 
     /// Rebuild a simulation from [`Simulation::checkpoint`]; continuing it is bit-identical.
     pub fn restore(ck: &Checkpoint) -> Result<Self, DemError> {
         let bad = |m: &str| DemError::Checkpoint(m.to_string());
-        let mut r = Reader {
-            d: &ck.data,
-            pos: 0,
-        };
-        if r.take(CK_MAGIC.len()).ok_or_else(|| bad("truncated"))? != CK_MAGIC {
+        let mut r = Reader::new(&ck.data);
+        if r.raw(CK_MAGIC.len())? != CK_MAGIC {
             return Err(bad(
                 "not a granstudy engine checkpoint (wrong magic or version)",
             ));
         }
-        let e = || bad("truncated or corrupt data");
-        let length = r.f().ok_or_else(e)?;
-        let gravity = [r.f().ok_or_else(e)?, r.f().ok_or_else(e)?];
-        let nb = r.u().ok_or_else(e)? as usize;
-        if nb > ck.data.len() {
-            return Err(e());
-        }
+        let length = r.f64()?;
+        let gravity = [r.f64()?, r.f64()?];
+        // Three f64 per base disk.
+        let nb = r.count(24)?;
         let mut base = Vec::with_capacity(nb);
         for _ in 0..nb {
             base.push(super::FixedDisk {
-                x: r.f().ok_or_else(e)?,
-                y: r.f().ok_or_else(e)?,
-                radius: r.f().ok_or_else(e)?,
+                x: r.f64()?,
+                y: r.f64()?,
+                radius: r.f64()?,
             });
         }
-        let has_floor = r.u().ok_or_else(e)? != 0;
-        let fl = r.f().ok_or_else(e)?;
+        let has_floor = r.flag()?;
+        let fl = r.f64()?;
         let scene = Scene {
             length,
             gravity,
@@ -113,7 +220,7 @@ impl Simulation {
         };
         let mut lv = [0.0; 5];
         for v in &mut lv {
-            *v = r.f().ok_or_else(e)?;
+            *v = r.f64()?;
         }
         let law = ContactLaw {
             kn: lv[0],
@@ -124,7 +231,7 @@ impl Simulation {
         };
         let mut cv = [0.0; 4];
         for v in &mut cv {
-            *v = r.f().ok_or_else(e)?;
+            *v = r.f64()?;
         }
         let controls = Controls {
             dt: cv[0],
@@ -135,7 +242,7 @@ impl Simulation {
         };
         let mut arrs: Vec<Vec<f64>> = Vec::new();
         for _ in 0..11 {
-            arrs.push(r.fs().ok_or_else(e)?);
+            arrs.push(r.f64s()?);
         }
         let mut it = arrs.into_iter();
         let mut nx = || it.next().unwrap();
@@ -169,13 +276,13 @@ impl Simulation {
         sim.fy = fy;
         sim.tq = tq;
         let mut nl = NeighborList::default();
-        nl.rows = r.us().ok_or_else(e)?;
-        nl.start = r.us().ok_or_else(e)?;
-        nl.pj = r.us().ok_or_else(e)?;
-        nl.bi = r.us().ok_or_else(e)?;
-        nl.bk = r.us().ok_or_else(e)?;
-        sim.perm = r.us().ok_or_else(e)?;
-        sim.rebuilds_since_reorder = r.u().ok_or_else(e)?;
+        nl.rows = r.u32s()?;
+        nl.start = r.u32s()?;
+        nl.pj = r.u32s()?;
+        nl.bi = r.u32s()?;
+        nl.bk = r.u32s()?;
+        sim.perm = r.u32s()?;
+        sim.rebuilds_since_reorder = r.u64()?;
         let mut seen = vec![false; n];
         if sim.perm.len() != n
             || sim
@@ -185,8 +292,8 @@ impl Simulation {
         {
             return Err(bad("particle permutation is not a permutation"));
         }
-        nl.hist = r.fs().ok_or_else(e)?;
-        nl.bhist = r.fs().ok_or_else(e)?;
+        nl.hist = r.f64s()?;
+        nl.bhist = r.f64s()?;
         nl.validate(n, sim.base_x.len())
             .map_err(DemError::Checkpoint)?;
         nl.expand_rows();
@@ -199,19 +306,19 @@ impl Simulation {
             (&mut slips, sim.slip_e.len()),
             (&mut bslips, sim.bslip_e.len()),
         ] {
-            let c = r.u().ok_or_else(e)? as usize;
+            let c = r.count(16)?;
             if c > len {
                 return Err(bad("slip records do not match the neighbour list"));
             }
             for _ in 0..c {
-                let k = r.u().ok_or_else(e)? as usize;
+                let k = r.u64()? as usize;
                 if k >= len {
                     return Err(bad("slip record refers to a pair that does not exist"));
                 }
-                list.push((k, r.f().ok_or_else(e)?));
+                list.push((k, r.f64()?));
             }
         }
-        sim.steps = r.u().ok_or_else(e)?;
+        sim.steps = r.u64()?;
         for (k, v) in slips {
             sim.slip_e[k] = v;
             sim.slip_at[k] = sim.steps;
@@ -221,87 +328,31 @@ impl Simulation {
             sim.bslip_at[k] = sim.steps;
         }
         // f32 values round-trip exactly through f64.
-        sim.x0 = r.fs().ok_or_else(e)?.iter().map(|&a| a as f32).collect();
-        sim.y0 = r.fs().ok_or_else(e)?.iter().map(|&a| a as f32).collect();
-        sim.u0 = r.fs().ok_or_else(e)?.iter().map(|&a| a as f32).collect();
-        sim.ref_eps = r.f().ok_or_else(e)?;
-        sim.ref_g = r.f().ok_or_else(e)?;
-        sim.ref_umax = r.f().ok_or_else(e)?;
-        sim.ref_ulow = r.f().ok_or_else(e)?;
+        sim.x0 = r.f64s()?.iter().map(|&a| a as f32).collect();
+        sim.y0 = r.f64s()?.iter().map(|&a| a as f32).collect();
+        sim.u0 = r.f64s()?.iter().map(|&a| a as f32).collect();
+        sim.ref_eps = r.f64()?;
+        sim.ref_g = r.f64()?;
+        sim.ref_umax = r.f64()?;
+        sim.ref_ulow = r.f64()?;
         if sim.x0.len() != n || sim.y0.len() != n || sim.u0.len() != n {
             return Err(bad("reference arrays do not match the particles"));
         }
-        sim.rebuild_every = r.u().ok_or_else(e)?;
-        sim.since_rebuild = r.u().ok_or_else(e)?;
-        sim.n_rebuilds = r.u().ok_or_else(e)?;
+        sim.rebuild_every = r.u64()?;
+        sim.since_rebuild = r.u64()?;
+        sim.n_rebuilds = r.u64()?;
         // The arrays read as velocities are the internal u; observers' v follow from them.
         sim.sync_external();
-        if r.pos != ck.data.len() {
-            return Err(bad("trailing data"));
-        }
+        r.finish()?;
         Ok(sim)
     }
 }
 
 const CK_MAGIC: &[u8] = b"granstudy-dem-ck-v4\0";
 
-struct Writer(Vec<u8>);
-impl Writer {
-    fn bytes(&mut self, b: &[u8]) {
-        self.0.extend_from_slice(b);
-    }
-    fn u(&mut self, v: u64) {
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn f(&mut self, v: f64) {
-        self.u(v.to_bits());
-    }
-    fn fs(&mut self, v: &[f64]) {
-        self.u(v.len() as u64);
-        for &x in v {
-            self.f(x);
-        }
-    }
-    fn us(&mut self, v: &[u32]) {
-        self.u(v.len() as u64);
-        for &x in v {
-            self.0.extend_from_slice(&x.to_le_bytes());
-        }
-    }
-}
-
-struct Reader<'a> {
-    d: &'a [u8],
-    pos: usize,
-}
-impl Reader<'_> {
-    fn take(&mut self, n: usize) -> Option<&[u8]> {
-        let s = self.d.get(self.pos..self.pos.checked_add(n)?)?;
-        self.pos += n;
-        Some(s)
-    }
-    fn u(&mut self) -> Option<u64> {
-        Some(u64::from_le_bytes(self.take(8)?.try_into().ok()?))
-    }
-    fn f(&mut self) -> Option<f64> {
-        self.u().map(f64::from_bits)
-    }
-    fn fs(&mut self) -> Option<Vec<f64>> {
-        let n = self.u()? as usize;
-        let b = self.take(n.checked_mul(8)?)?;
-        Some(
-            b.chunks_exact(8)
-                .map(|c| f64::from_bits(u64::from_le_bytes(c.try_into().unwrap())))
-                .collect(),
-        )
-    }
-    fn us(&mut self) -> Option<Vec<u32>> {
-        let n = self.u()? as usize;
-        let b = self.take(n.checked_mul(4)?)?;
-        Some(
-            b.chunks_exact(4)
-                .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
-                .collect(),
-        )
+/// Bytes that do not decode are a checkpoint that cannot be restored.
+impl From<CodecError> for DemError {
+    fn from(e: CodecError) -> Self {
+        DemError::Checkpoint(format!("truncated or corrupt data ({e})"))
     }
 }
