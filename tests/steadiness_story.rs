@@ -74,6 +74,7 @@ fn committed_study(dir: &Path) -> StudyResults {
                 .iter()
                 .map(|(k, v)| (k.clone(), v.as_str().unwrap_or_default().to_string()))
                 .collect(),
+            label_hidden: Vec::new(),
             spec_json: r["spec"].to_string(),
             profile: rows_of(&prof, &key),
             series,

@@ -111,8 +111,9 @@ pub struct RunArgs {
     pub yes: bool,
     /// Threads per simulation (force and integration loops of one scene), 1 to 256; total
     /// threads = jobs × threads. Results are bit-identical for every value, so it is not
-    /// part of any cache key. Not yet faster: on 2 cores, 2 threads ran at 0.34× (N = 1000)
-    /// and 0.49× (N = 16 000) of one thread (benches/README.md); use --jobs for speed.
+    /// part of any cache key. Pays off for large scenes only: on 2 cores, 2 threads ran at
+    /// 1.6× one thread for N = 16 000 and 64 000 disks, but 0.8× for N = 1000
+    /// (benches/README.md); for many small points use --jobs.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
     pub threads: u32,
 }

@@ -78,7 +78,7 @@ pub fn report_study_until(
     report: bool,
     stop: &AtomicBool,
 ) -> Result<(PathBuf, Vec<String>), RunError> {
-    let (runs, missing) = outputs::load_results(plan, cache)?;
+    let (mut runs, missing) = outputs::load_results(plan, cache)?;
     if strict && !missing.is_empty() {
         return Err(RunError::Missing {
             n: missing.len(),
@@ -91,6 +91,7 @@ pub fn report_study_until(
             list: format!("{} (run `granstudy run` first)", missing.join(", ")),
         });
     }
+    crate::report::labels::mark_label_coords(&mut runs);
     let final_dir = reports_dir.join(&plan.manifest.study.name);
     replace_dir(&final_dir, stop, |dir| {
         outputs::write_tables(plan, &runs, &missing, dir)?;

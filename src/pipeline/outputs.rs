@@ -139,6 +139,7 @@ fn load_point(plan: &Plan, p: &Point, cache: &Cache) -> Result<Option<RunResult>
             .iter()
             .map(|(k, v)| (k.clone(), v.to_string()))
             .collect(),
+        label_hidden: Vec::new(),
         spec_json: p.spec.json(),
         profile,
         series,

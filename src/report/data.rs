@@ -11,7 +11,7 @@ use super::RunResult;
 pub const OUTER_NU_MIN: f64 = 0.5;
 
 /// Grid axes that the label always names in its own form (θ, H, BC).
-const LABEL_AXES: [&str; 3] = ["scene.theta_deg", "scene.H", "scene.bc"];
+pub const LABEL_AXES: [&str; 3] = ["scene.theta_deg", "scene.H", "scene.bc"];
 
 /// How a run's transient ended ([`RunView::transient`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,7 +35,8 @@ impl<'a> RunView<'a> {
         RunView { run }
     }
     /// Short label "θ=22° H=50 BC1", followed by every other grid coordinate of the run
-    /// ("θ=22° H=50 BC1 kn=2e5 dt=1e-4"), so that runs of a sweep are told apart.
+    /// ("θ=22° H=50 BC1 kn=2e5 dt=1e-4"), so that runs of a sweep are told apart, except those
+    /// that tell no runs apart (`label_hidden`, see `labels`).
     pub fn label(&self) -> String {
         let mut s = format!(
             "θ={}° H={} {}",
@@ -44,7 +45,7 @@ impl<'a> RunView<'a> {
             self.run.bc
         );
         for (p, v) in &self.run.coords {
-            if !LABEL_AXES.contains(&p.as_str()) {
+            if !LABEL_AXES.contains(&p.as_str()) && !self.run.label_hidden.contains(p) {
                 s += &format!(" {}={v}", p.rsplit('.').next().unwrap_or(p));
             }
         }

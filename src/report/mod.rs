@@ -21,6 +21,7 @@ pub mod figures;
 pub mod flowrule;
 pub mod format;
 pub mod invariants;
+pub mod labels;
 pub mod models;
 pub mod plot;
 pub mod regime;
@@ -92,6 +93,9 @@ pub struct RunResult {
     pub mu: f64,
     /// The grid coordinates of this point: dotted parameter path → value (as text).
     pub coords: Vec<(String, String)>,
+    /// Coordinates the labels leave out because they tell no two runs of the study apart
+    /// ([`labels::mark_label_coords`]); empty: every coordinate is named.
+    pub label_hidden: Vec<String>,
     /// The fully resolved RunSpec as canonical JSON.
     pub spec_json: String,
     /// Profile table (contract columns) and time series table of this run.

@@ -433,6 +433,7 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
             ("scene.H".into(), format!("{depth}")),
             ("scene.bc".into(), bc.to_string()),
         ],
+        label_hidden: Vec::new(),
         spec_json: format!(
             "{{\"theta_deg\":{theta},\"H\":{depth},\"bc\":\"{bc}\",\"synthetic\":true}}"
         ),
