@@ -207,6 +207,7 @@ fn opts(cache: &Path, jobs: usize, point: Option<usize>) -> RunOptions {
         report: false,
         plain: true,
         quiet: true,
+        threads: 1,
     }
 }
 

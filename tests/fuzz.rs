@@ -80,6 +80,7 @@ fn opts(root: &Path) -> RunOptions {
         report: false,
         plain: true,
         quiet: true,
+        threads: 1,
     }
 }
 

@@ -325,13 +325,15 @@ fn a_stop_between_series_samples_checkpoints_there_and_resumes_bit_identically()
             false
         },
         Some(&stop),
+        1,
     );
     assert!(r.is_err());
     let (steps, bytes) = saved.expect("the hook saw the stop");
     assert!(steps > 0 && steps < 50_000, "stopped at step {steps}");
     let state = checkpoint::decode_state(&bytes, &spec).unwrap();
     stop.store(false, Ordering::SeqCst);
-    let resumed = run_sim_until(&spec, Some(state), &mut |_, _| true, Some(&stop)).unwrap();
+    // Resumed on two engine threads: the same bits as the clean one-thread run.
+    let resumed = run_sim_until(&spec, Some(state), &mut |_, _| true, Some(&stop), 2).unwrap();
     assert_tables_bitwise(
         &clean.samples.to_table(),
         &resumed.samples.to_table(),

@@ -161,30 +161,9 @@ fn thread_count_out_of_range_is_refused() {
 /// through the floor is reported at the same step with the same disk.
 #[test]
 fn failing_steps_leave_the_same_state_on_every_thread_count() {
-    // (a) Overlap limit: 0.5 % of a diameter, which the Bagnold start's first hard collisions
-    // exceed (the default 10 % is far from them).
-    let overlap = |threads| {
-        let (scene, parts) = build_chute(&ChuteSpec {
-            theta_deg: 22.0,
-            depth: 30.0,
-            length: 100.0,
-            base: BaseKind::BC1,
-            seed: 7,
-            start: StartState::Bagnold { amplitude: 10.0 },
-            polydispersity: 0.0,
-        })
-        .expect("chute");
-        let controls = Controls {
-            threads,
-            skin: 0.05,
-            max_overlap: 0.005,
-            ..Controls::default()
-        };
-        Simulation::new(scene, law(0.5, 0.0), parts, controls).expect("valid settings")
-    };
-    // (b) Floor 0.02 σ below the lowest flowing disk's centre: the first disk to sink that far
-    // is reported as through the base.
-    let floor = |threads| {
+    // A chute as in `chute`, with its overlap limit and (if given) a floor `below` σ under the
+    // lowest flowing disk's centre.
+    let failing = |threads, max_overlap, below: Option<f64>| {
         let (mut scene, parts) = build_chute(&ChuteSpec {
             theta_deg: 22.0,
             depth: 30.0,
@@ -195,15 +174,25 @@ fn failing_steps_leave_the_same_state_on_every_thread_count() {
             polydispersity: 0.0,
         })
         .expect("chute");
-        let lowest = parts.y.iter().cloned().fold(f64::INFINITY, f64::min);
-        scene.floor = Some(lowest - 0.02);
+        if let Some(d) = below {
+            let lowest = parts.y.iter().cloned().fold(f64::INFINITY, f64::min);
+            scene.floor = Some(lowest - d);
+        }
         let controls = Controls {
             threads,
             skin: 0.05,
+            max_overlap,
             ..Controls::default()
         };
         Simulation::new(scene, law(0.5, 0.0), parts, controls).expect("valid settings")
     };
+    let max_overlap = Controls::default().max_overlap;
+    // (a) Overlap limit: 0.5 % of a diameter, which the Bagnold start's first hard collisions
+    // exceed (the default 10 % is far from them).
+    let overlap = |threads| failing(threads, 0.005, None);
+    // (b) Floor 0.02 σ below the lowest flowing disk's centre: the first disk to sink that far
+    // is reported as through the base.
+    let floor = |threads| failing(threads, max_overlap, Some(0.02));
     for (name, make) in [
         ("overlap", &overlap as &dyn Fn(usize) -> Simulation),
         ("floor", &floor),

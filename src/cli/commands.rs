@@ -62,7 +62,6 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
         yes,
         threads,
     } = a;
-    crate::dem::set_threads_per_run(threads as usize);
     let plan = Plan::load(&manifest)?;
     let opts = RunOptions {
         cache_dir: cli.cache_dir.clone(),
@@ -73,6 +72,7 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
         report: !no_report,
         plain,
         quiet,
+        threads: threads as usize,
     };
     let selected = runner::selection(&plan, &opts).map_err(run_err)?;
     let cost = todo_cost(&plan, cache, Some(&selected));

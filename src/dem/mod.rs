@@ -47,4 +47,4 @@ pub use restart::{Checkpoint, PairHistory};
 pub use scene::{
     build_chute, BaseKind, ChuteSpec, Controls, FixedDisk, Particles, Scene, SplitMix64, StartState,
 };
-pub use simulation::{set_threads_per_run, threads_per_run, CodePath, Simulation, MAX_THREADS};
+pub use simulation::{CodePath, Simulation, MAX_THREADS};

@@ -8,25 +8,10 @@ use super::observe::ContactView;
 use super::parallel::Slots;
 use super::sweep::ContactPath;
 use super::{ContactLaw, Controls, DemError, Particles, Scene};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
 /// Largest thread count a simulation accepts.
 pub const MAX_THREADS: usize = 256;
-
-/// Process-wide thread count for simulations whose caller does not choose one (the command
-/// line's `run --threads`); see [`threads_per_run`].
-static THREADS_PER_RUN: AtomicUsize = AtomicUsize::new(1);
-
-/// Set the thread count [`threads_per_run`] returns (clamped to [1, MAX_THREADS]). Results do
-/// not depend on it.
-pub fn set_threads_per_run(threads: usize) {
-    THREADS_PER_RUN.store(threads.clamp(1, MAX_THREADS), Ordering::Relaxed);
-}
-/// The thread count a driver should put in [`Controls::threads`] (1 unless set).
-pub fn threads_per_run() -> usize {
-    THREADS_PER_RUN.load(Ordering::Relaxed)
-}
 
 /// Code path of the force loop and the drift pass. Every path gives the same bits (the vector
 /// bodies perform the scalar operations in the scalar order); they differ only in speed.

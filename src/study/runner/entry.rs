@@ -57,6 +57,7 @@ fn base_meta(
     fingerprint: String,
     wall_s: f64,
     info: serde_json::Value,
+    threads: usize,
 ) -> Meta {
     Meta {
         stage,
@@ -66,7 +67,7 @@ fn base_meta(
         fingerprint,
         host: cache::host_name(),
         wall_s,
-        threads: 1,
+        threads,
         created_unix: cache::now_unix(),
         files: BTreeMap::new(),
         info,
@@ -99,6 +100,8 @@ pub(super) struct Ctx<'a> {
     pub(super) cache: &'a Cache,
     pub(super) rep: &'a Reporter,
     pub(super) stop: &'a AtomicBool,
+    /// Engine threads per simulation (`RunOptions::threads`).
+    pub(super) threads: usize,
     /// The plan's points (a continuing point's parent is one of them).
     pub(super) points: &'a [Point],
 }
@@ -160,8 +163,11 @@ impl Ctx<'_> {
         }
         let tmp = self.cache.begin(&lock)?;
         let (wall, info, fp) = compute(tmp.path())?;
-        self.cache
-            .commit(tmp, base_meta(stage, key, spec, fp, wall, info))?;
+        self.cache.commit(tmp, {
+            // The engine's thread count for a simulation; the profile stage uses one.
+            let threads = if stage == Stage::Sim { self.threads } else { 1 };
+            base_meta(stage, key, spec, fp, wall, info, threads)
+        })?;
         if stage == Stage::Sim {
             // Only now: a kill before the commit resumes from the checkpoint.
             checkpoint::remove(&checkpoint::path(self.cache, key));

@@ -79,6 +79,9 @@ pub struct RunOptions {
     /// Plain log lines even on a terminal.
     pub plain: bool,
     pub quiet: bool,
+    /// Engine threads per simulation (`run --threads`, 1 to `dem::MAX_THREADS`); in no key:
+    /// every count gives the same bits.
+    pub threads: usize,
 }
 
 /// What a run did.

@@ -313,6 +313,7 @@ fn compute(plan: &Plan, opts: &RunOptions, stop: &AtomicBool) -> Result<RunOutco
         cache: &cache,
         rep: &rep,
         stop,
+        threads: opts.threads,
         points: &plan.points,
     };
     let pool = rayon::ThreadPoolBuilder::new()

@@ -137,6 +137,7 @@ pub(super) fn compute_sim(
             !stopping
         },
         Some(stop),
+        ctx.threads,
     );
     let out = match res {
         Ok(o) => o,

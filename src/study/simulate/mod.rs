@@ -123,7 +123,8 @@ pub fn engine_inputs(spec: &RunSpec) -> (ChuteSpec, Controls) {
         skin: spec.run.skin,
         min_steps_per_collision: spec.run.min_steps_per_collision,
         max_overlap: spec.run.max_overlap,
-        threads: dem::threads_per_run(),
+        // The driver sets the thread count (`run_sim_until`); it is not part of the spec.
+        threads: 1,
     };
     (chute, controls)
 }
@@ -145,25 +146,30 @@ pub fn run_sim(
     resume: Option<SimState>,
     hook: &mut Hook<'_>,
 ) -> Result<SimOutput, SimError> {
-    run_sim_until(spec, resume, hook, None)
+    run_sim_until(spec, resume, hook, None, 1)
 }
 
 /// [`run_sim`] that also stops, within a bounded chunk of steps, once `stop` is set: `hook` is
 /// then called with the state reached (a checkpoint there resumes bit-identically) and the run
-/// ends with [`SimError::Interrupted`].
+/// ends with [`SimError::Interrupted`]. The engine runs on `threads` threads (1 to
+/// [`dem::MAX_THREADS`]), a fresh start, a resumed state and every watchdog restart alike; the
+/// outputs are the same bits for every count.
 pub fn run_sim_until(
     spec: &RunSpec,
     resume: Option<SimState>,
     hook: &mut Hook<'_>,
     stop: Option<&AtomicBool>,
+    threads: usize,
 ) -> Result<SimOutput, SimError> {
     let mut st = match resume {
         Some(s) => s,
         None => SimState::start(spec)?,
     };
+    st.sim.set_threads(threads)?;
     let r = &spec.run;
     let sc = Schedule {
         stop,
+        threads,
         ..Schedule::of(spec)
     };
     let dt = sc.dt;

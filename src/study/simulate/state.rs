@@ -46,6 +46,9 @@ const STOP_CHUNK: u64 = 4_000_000;
 pub(in crate::study) struct Schedule<'a> {
     /// Checked between bounded chunks of steps (see [`STOP_CHUNK`]); set: stop now.
     pub(super) stop: Option<&'a AtomicBool>,
+    /// Threads of the engine (`Simulation::set_threads`); not part of the spec: every count
+    /// gives the same bits.
+    pub(super) threads: usize,
     pub(in crate::study) dt: f64,
     pub(super) n_series: u64,
     pub(super) n_snap: u64,
@@ -62,6 +65,7 @@ impl Schedule<'_> {
         let n_sample = steps_of(r.sample_dt, dt).max(1);
         Schedule {
             stop: None,
+            threads: 1,
             dt,
             n_series: steps_of(r.series_dt, dt).max(1),
             n_snap: steps_of(r.snapshot_dt, dt).max(1),

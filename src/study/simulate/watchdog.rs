@@ -143,6 +143,7 @@ impl SimState {
                 if self.watch_check() {
                     let w = std::mem::take(&mut self.watch);
                     *self = SimState::start_attempt(spec, w)?;
+                    self.sim.set_threads(sc.threads)?;
                     return Ok(true);
                 }
             }
