@@ -16,6 +16,7 @@
 //!   mispredicted on most contacts;
 //! - threads (`parallel.rs`): pairs evaluated in parallel into per-pair slots, then gathered
 //!   per disk in pair order.
+use super::drift::DriftArgs;
 use super::sweep::ContactPath;
 use super::{DemError, Simulation};
 
@@ -209,10 +210,10 @@ impl Simulation {
         self.fy[..np].copy_from_slice(&self.gym[..np]);
         self.tq[..np].fill(0.0);
         match (self.mono, self.fric) {
-            (true, true) => self.forces::<true, true>(0),
-            (true, false) => self.forces::<true, false>(0),
-            (false, true) => self.forces::<false, true>(0),
-            (false, false) => self.forces::<false, false>(0),
+            (true, true) => self.forces::<true, true>(0, None).0,
+            (true, false) => self.forces::<true, false>(0, None).0,
+            (false, true) => self.forces::<false, true>(0, None).0,
+            (false, false) => self.forces::<false, false>(0, None).0,
         }
     }
 
@@ -261,10 +262,16 @@ impl Simulation {
     /// Gravity plus all contact forces at the current positions and (half-step) velocities.
     /// Updates the tangential history. Returns true when an overlap exceeds the safe limit.
     /// Expects fx, fy = m g and tq = 0 on entry (reset fused into the drift pass). `stamp` is
-    /// the step count this evaluation belongs to (for the slip records).
-    pub(super) fn forces<const M: bool, const F: bool>(&mut self, stamp: u64) -> bool {
+    /// the step count this evaluation belongs to (for the slip records). With `next`, the
+    /// threaded path also runs that step's drift pass and returns its (max |e|², bad) (see
+    /// `forces_threads`); one thread always returns `None` and leaves the drift to the caller.
+    pub(super) fn forces<const M: bool, const F: bool>(
+        &mut self,
+        stamp: u64,
+        next: Option<&DriftArgs>,
+    ) -> (bool, Option<(f64, bool)>) {
         if self.pool.is_some() && self.slots_fit() {
-            return self.forces_threads::<M, F>(stamp, None).0;
+            return self.forces_threads::<M, F>(stamp, next);
         }
         let a = self.arrays();
         let k = self.kern;
@@ -342,7 +349,7 @@ impl Simulation {
                     *tq.add(i) -= *a.r.add(i) * ft;
                 }
             }
-            over
+            (over, None)
         }
     }
 

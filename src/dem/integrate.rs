@@ -54,15 +54,7 @@ impl Simulation {
             // the floor without a branch per disk (a NaN/inf force or velocity makes x or y
             // non-finite in this same pass).
             let first = self.steps == 0;
-            let d = DriftArgs {
-                dt,
-                l,
-                floor,
-                c_mono: if first { self.hdt_im[0] } else { self.dt_im[0] },
-                ci_mono: if first { self.hdt_ii[0] } else { self.dt_ii[0] },
-                i_uniform: self.i_uniform,
-                tau: (self.since_rebuild + 1) as f64 * dt,
-            };
+            let d = self.drift_args(first, l, floor);
             let (emax2, bad) = match drifted.take() {
                 Some(r) => r,
                 None => self.kick_drift::<M, F>(first, &d),
@@ -76,20 +68,11 @@ impl Simulation {
             if natural || (self.rebuild_every > 0 && self.since_rebuild >= self.rebuild_every) {
                 self.rebuild::<F>(!natural);
             }
-            let over = if s + 1 < n && self.pool.is_some() && self.slots_fit() {
-                // The next step's drift arguments (never the first step's).
-                let next = DriftArgs {
-                    c_mono: self.dt_im[0],
-                    ci_mono: self.dt_ii[0],
-                    tau: (self.since_rebuild + 1) as f64 * dt,
-                    ..d
-                };
-                let (over, r) = self.forces_threads::<M, F>(self.steps + 1, Some(&next));
-                drifted = r;
-                over
-            } else {
-                self.forces::<M, F>(self.steps + 1)
-            };
+            // The next step's drift, if this call makes one (never the first step's): the
+            // threaded evaluation runs it in its gather; one thread leaves it to the loop.
+            let next = (s + 1 < n).then(|| self.drift_args(false, l, floor));
+            let (over, r) = self.forces::<M, F>(self.steps + 1, next.as_ref());
+            drifted = r;
             self.steps += 1;
             if over {
                 result = Err(self.overlap_error(self.steps as f64 * dt, self.steps));
@@ -98,6 +81,20 @@ impl Simulation {
         }
         self.sync_external();
         result
+    }
+
+    /// The drift pass's constants for the coming step (`first`: the very first step, ½dt kicks).
+    fn drift_args(&self, first: bool, l: f64, floor: f64) -> DriftArgs {
+        let dt = self.controls.dt;
+        DriftArgs {
+            dt,
+            l,
+            floor,
+            c_mono: if first { self.hdt_im[0] } else { self.dt_im[0] },
+            ci_mono: if first { self.hdt_ii[0] } else { self.dt_ii[0] },
+            i_uniform: self.i_uniform,
+            tau: (self.since_rebuild + 1) as f64 * dt,
+        }
     }
 
     /// Kick and drift of every disk (and the spin kick with friction), on the worker threads
