@@ -12,7 +12,7 @@
 //!    them, from the same starting value (gravity, torque 0).
 //!
 //! Every disk's force is therefore the same sequence of IEEE additions whatever the number of
-//! threads or the chunk sizes. Step 2 reads only contacts (about a third of the listed pairs in
+//! threads or the chunk sizes. Step 2 reads only contacts (about a tenth of the listed pairs in
 //! the dense flow), sequentially and without a data-dependent branch per listed pair; which
 //! chunks a disk range needs is known from each chunk's band of disk indices, found once per
 //! neighbour-list build (storage is kept in cell order, so a chunk's band is narrow). The
