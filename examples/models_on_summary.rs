@@ -33,6 +33,7 @@ fn main() {
             diss: val("Sgdot_over_T32"),
             diss_err: err("Sgdot_over_T32"),
             r: val("T_over_gdot2"),
+            chi: Some((val("chi"), err("chi"))).filter(|c| c.0.is_finite()),
             train: false,
         });
     }

@@ -1,5 +1,5 @@
 //! The collisional-temperature measurement (src/measure/correlation.rs) on constructed states.
-use granstudy::measure::correlation::{collisional_temperature, Frame, MeanFlow};
+use granstudy::measure::correlation::{chi_profile, collisional_temperature, Frame, MeanFlow};
 
 fn still(nb: usize) -> MeanFlow {
     MeanFlow {
@@ -134,4 +134,77 @@ fn molecular_chaos_gives_chi_one() {
         c.chi,
         c.chi_err
     );
+    // The profile form on the same frames: its bulk (bins 2–37, i.e. y ∈ [2, 38)) holds the same
+    // disks and pairs as the region [2, 38] (a centre exactly at 38 has probability zero), so the
+    // same χ up to summation order. Per bin (≈ 250 pairs each) χ scatters about 1 with the
+    // jackknife error over 10 groups of 4 frames: z = (χ − 1)/σ is then Student-t with 9 degrees
+    // of freedom, E z² = 9/7, and the mean of z² over 36 bins is 1.29 ± 0.38 (sd of t₉² is 2.3):
+    // RMS z in [0.6, 1.7] is a 3σ band, and fails for errors off by a factor 2 either way.
+    let groups: Vec<usize> = (0..frames.len()).map(|k| k / 4).collect();
+    let bulk: Vec<usize> = (2..38).collect();
+    let p = chi_profile(&frames, &groups, &still(40), l, &bulk, 0.1).unwrap();
+    assert_eq!(p.n_groups, 10);
+    assert_eq!(p.bulk.2, c.pairs);
+    assert!(
+        (p.bulk.0 - c.chi).abs() < 1e-12,
+        "{} vs {}",
+        p.bulk.0,
+        c.chi
+    );
+    let z2: Vec<f64> = bulk
+        .iter()
+        .map(|&b| ((p.chi[b] - 1.0) / p.chi_err[b]).powi(2))
+        .collect();
+    assert!(z2.iter().all(|z| z.is_finite()), "{z2:?}");
+    let rms = (z2.iter().sum::<f64>() / z2.len() as f64).sqrt();
+    assert!((0.6..=1.7).contains(&rms), "RMS z = {rms}");
+}
+
+#[test]
+fn chi_profile_jackknife_by_hand() {
+    // Two frames, one group each; one approaching pair per frame in bin 5 (y = 5.x), no mean flow.
+    // Frame A: v_x = ±1, g_n = −2, Σ|c|² = 2. Frame B: v_x = ±0.5 and v_y = 0.3 for both (the
+    // pair is horizontal, so v_y leaves g_n = −1), Σ|c|² = 2 (0.25 + 0.09) = 0.68.
+    // All: T = 2.68/8 = 0.335, T_c = (8 + 1)/(4 · 3) = 0.75, χ = 0.75/0.335.
+    // Leave A out: T = 0.68/4, T_c = 1/4 → χ = 0.25/0.17; leave B out: T = 0.5, T_c = 1 → χ = 2.
+    // Jackknife: σ² = (1/2) Σ (χ_(k) − χ̄)² = ((2 − 0.25/0.17)/2)².
+    let (x, y, r) = ([10.0, 11.05], [5.2, 5.2], [0.5, 0.5]);
+    let (vxa, vya) = ([1.0, -1.0], [0.0, 0.0]);
+    let (vxb, vyb) = ([0.5, -0.5], [0.3, 0.3]);
+    let fa = Frame {
+        x: &x,
+        y: &y,
+        vx: &vxa,
+        vy: &vya,
+        radius: &r,
+    };
+    let fb = Frame {
+        x: &x,
+        y: &y,
+        vx: &vxb,
+        vy: &vyb,
+        radius: &r,
+    };
+    let c = chi_profile(&[fa, fb], &[0, 1], &still(10), 100.0, &[4, 5, 6], 0.1).unwrap();
+    assert_eq!(c.n_groups, 2);
+    assert_eq!(c.pairs[5], 2);
+    assert!(c.pairs.iter().enumerate().all(|(b, &p)| b == 5 || p == 0));
+    let want = 0.75 / 0.335;
+    assert!((c.chi[5] - want).abs() < 1e-14, "{}", c.chi[5]);
+    let err = (2.0 - 0.25 / 0.17) / 2.0;
+    assert!(
+        (c.chi_err[5] - err).abs() < 1e-14,
+        "{} vs {err}",
+        c.chi_err[5]
+    );
+    // The bulk (bins 4–6) holds the same disks and pairs.
+    assert!((c.bulk.0 - want).abs() < 1e-14 && (c.bulk.1 - err).abs() < 1e-14);
+    assert_eq!(c.bulk.2, 2);
+    // Bins without a pair are NaN, not zero.
+    assert!(c.chi[3].is_nan() && c.chi_err[3].is_nan());
+    // One group: no error.
+    let one = chi_profile(&[fa, fb], &[0, 0], &still(10), 100.0, &[5], 0.1).unwrap();
+    assert!((one.chi[5] - want).abs() < 1e-14 && one.chi_err[5].is_nan());
+    // Tags that do not match the frames are refused.
+    assert!(chi_profile(&[fa, fb], &[0], &still(10), 100.0, &[5], 0.1).is_err());
 }

@@ -1,7 +1,8 @@
 //! The report section on corrected kinetic theories (src/report/models.rs) on synthetic studies
 //! whose answer is known.
 use granstudy::report::models::{
-    analyse, analyse_points, analyse_points_split, ell_scaling, sections, verdict, BulkPoint, Split,
+    analyse, analyse_points, analyse_points_split, chi_check, ell_scaling, sections, verdict,
+    BulkPoint, Split,
 };
 use granstudy::report::synthetic::{synthetic_study, SynthOptions};
 use granstudy::theory::kinetic::KineticParams;
@@ -82,6 +83,7 @@ fn world(truth: Model, t: f64, thetas: &[f64]) -> Vec<BulkPoint> {
                 diss: e.f3,
                 diss_err: 1e-3 * e.f3,
                 r: e.t_over_gdot2(),
+                chi: None,
                 train: false,
             });
         }
@@ -202,4 +204,43 @@ fn dissipation_deficit_scaling_recovers_the_law_of_its_world() {
     // A Table I world has no deficit: ℓ_m = 1 everywhere, no run is used.
     let pts = world(Model::TableI, 0.5, &thetas);
     assert!(ell_scaling(&pts, 0.92).is_none());
+}
+
+#[test]
+fn the_chi_law_is_checked_against_the_measured_chi() {
+    // A world where the collisional temperature holds with b = 0.03: b is recovered from the
+    // dissipation (1e-6 relative, above), so a measured χ equal to the law's at each ν gives
+    // z ≈ 0 (to 1e-6/err); χ measured 10 % above the law gives z = 0.1 χ_law/err and
+    // RMS ln(ratio) = ln 1.1 = 0.0953 (printed to 4 decimals).
+    let truth = Model::CollisionalTemperature {
+        chi: ChiLaw::Rational { b: 0.03 },
+    };
+    let thetas: Vec<f64> = (0..=32).map(|i| 14.0 + 0.5 * i as f64).collect();
+    let law = ChiLaw::Rational { b: 0.03 };
+    for factor in [1.0, 1.1] {
+        let mut pts = world(truth, 0.5, &thetas);
+        for p in &mut pts {
+            let g0 = granstudy::theory::kinetic::g0(p.nu, 0.92).unwrap();
+            p.chi = Some((factor * law.chi(p.nu, g0), 0.01));
+        }
+        let a = analyse_points(pts.clone(), 0.92).unwrap();
+        let (para, head, rows) = chi_check(&a).expect("χ measured and b fitted");
+        assert_eq!(head.len(), rows[0].len());
+        assert_eq!(rows.len(), pts.len());
+        for (r, p) in rows.iter().zip(&pts) {
+            let g0 = granstudy::theory::kinetic::g0(p.nu, 0.92).unwrap();
+            let want = (factor - 1.0) * law.chi(p.nu, g0) / 0.01;
+            let z: f64 = r[4].parse().unwrap();
+            assert!((z - want).abs() < 0.051, "z {z} vs {want:.2} ({para})");
+        }
+        if factor > 1.0 {
+            assert!(para.contains("RMS ln(χ_meas/χ_law) = 0.0953"), "{para}");
+        }
+        // Without a measured χ there is no table.
+        let bare: Vec<BulkPoint> = pts
+            .into_iter()
+            .map(|p| BulkPoint { chi: None, ..p })
+            .collect();
+        assert!(chi_check(&analyse_points(bare, 0.92).unwrap()).is_none());
+    }
 }

@@ -37,6 +37,8 @@ pub struct BulkPoint {
     pub diss_err: f64,
     /// T/γ̇².
     pub r: f64,
+    /// Measured χ = T_c/T in the bulk and its error (profile column `chi`), when measured.
+    pub chi: Option<(f64, f64)>,
     /// Fitted on (true) or tested on.
     pub train: bool,
 }
@@ -99,6 +101,7 @@ pub fn bulk_points(study: &StudyResults) -> Vec<BulkPoint> {
             diss: d.0,
             diss_err: d.1,
             r: rr.0,
+            chi: v.bulk("chi").filter(|c| c.0.is_finite()),
             train: false,
         });
     }
@@ -465,15 +468,17 @@ pub struct Section {
 pub fn sections(study: &StudyResults) -> Vec<Section> {
     let mut out = Vec::new();
     if let Some(a) = analyse(study) {
-        let (paragraphs, h, rows) = section(&a);
+        let (mut paragraphs, h, rows) = section(&a);
+        let mut tables = vec![(h, rows)];
+        if let Some((para, h, rows)) = chi_check(&a) {
+            paragraphs.push(para);
+            tables.push((h, rows));
+        }
+        paragraphs.push("Figure: `models_theories` (below).".into());
         out.push(Section {
             title: "Corrected kinetic theories".into(),
-            paragraphs: [
-                paragraphs,
-                vec!["Figure: `models_theories` (below).".into()],
-            ]
-            .concat(),
-            tables: vec![(h, rows)],
+            paragraphs,
+            tables,
         });
     }
     out.extend(super::flowrule::section(study));
@@ -542,6 +547,79 @@ pub fn section(a: &ModelsAnalysis) -> (Vec<String>, Vec<String>, Vec<Vec<String>
         })
         .collect();
     (paras, head, rows)
+}
+
+/// The collisional-temperature model's χ law against χ measured directly (profile column `chi`,
+/// pre-collisional velocities in the snapshots): per run with a measured χ, the law's χ at the
+/// run's ν with the b fitted to the dissipation, and z = (χ_meas − χ_law)/err. The two are
+/// independent: one from S γ̇/T^{3/2}, the other from pairs about to collide. None without a
+/// fitted b or a run with χ.
+pub fn chi_check(a: &ModelsAnalysis) -> Option<(String, Vec<String>, Vec<Vec<String>>)> {
+    let b = a.models.iter().find_map(|m| match m.model {
+        Model::CollisionalTemperature {
+            chi: ChiLaw::Rational { b },
+        } => Some(b),
+        _ => None,
+    })?;
+    let law = ChiLaw::Rational { b };
+    let mut rows = Vec::new();
+    let mut z = Vec::new();
+    let mut ln_ratio = Vec::new();
+    for p in &a.points {
+        let (Some((chi, err)), Ok(g0)) = (p.chi, kinetic::g0(p.nu, a.e_p)) else {
+            continue;
+        };
+        let want = law.chi(p.nu, g0);
+        let zi = (chi - want) / err;
+        if zi.is_finite() {
+            z.push(zi);
+        }
+        if chi > 0.0 && want > 0.0 {
+            ln_ratio.push((chi / want).ln());
+        }
+        rows.push(vec![
+            p.label.clone(),
+            g(p.nu),
+            format!("{} ± {}", g(chi), g(err)),
+            g(want),
+            if zi.is_finite() {
+                format!("{zi:+.1}")
+            } else {
+                "–".into()
+            },
+            if p.train { "fit" } else { "test" }.into(),
+        ]);
+    }
+    if rows.is_empty() {
+        return None;
+    }
+    let rms = |x: &[f64]| (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
+    let para = format!(
+        "The collisional temperature's χ law against χ measured directly: χ = T_c/T from the \
+         normal relative velocities of approaching near-contact pairs in the snapshots (profile \
+         column `chi`, bulk mean; docs/theory.md), at each run's bulk ν, with b = {} fitted to \
+         the dissipation of the training θ. The two are independent measurements of the same \
+         correlation. {} runs: RMS z = {} ({} of |z| > 2), RMS ln(χ_meas/χ_law) = {} (the law's \
+         χ is off by about that fraction).",
+        g(b),
+        rows.len(),
+        if z.is_empty() {
+            "–".into()
+        } else {
+            g(rms(&z))
+        },
+        z.iter().filter(|v| v.abs() > 2.0).count(),
+        if ln_ratio.is_empty() {
+            "–".into()
+        } else {
+            g(rms(&ln_ratio))
+        },
+    );
+    let head = ["run", "bulk ν", "χ measured", "χ law", "z", "θ used for"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    Some((para, head, rows))
 }
 
 /// The section's figure: (a) tan θ(ν), (b) ν(θ), (c) measured dissipation / F3.

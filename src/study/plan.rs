@@ -617,7 +617,8 @@ impl Plan {
         ]
         .contains(&last)
             || ["max_overlap", "phase"].contains(&last)
-            || crate::measure::profile::COLUMNS.contains(&base);
+            || crate::measure::profile::COLUMNS.contains(&base)
+            || ["chi", "chi_pairs"].contains(&base);
         let clash = data
             || self
                 .points

@@ -57,6 +57,7 @@
 
 mod balance;
 mod bulk;
+mod collisional;
 mod columns;
 mod errors;
 mod estimate;
@@ -65,6 +66,7 @@ mod output;
 mod regions;
 mod window;
 
+pub use collisional::{add_collisional_temperature, COLLISION_GAP};
 pub use window::{averaging_verdict, AVERAGE_DRIFT_FLOOR};
 
 use super::{MeasureError, SampleStore};

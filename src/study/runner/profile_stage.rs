@@ -53,6 +53,30 @@ pub(super) fn compute_profile(
             ))
         }
     };
+    // χ = T_c/T from the snapshots (a run that stored none gets NaN columns, with a note).
+    let snaps_path = sd.join("snapshots.parquet");
+    let snaps = if snaps_path.exists() {
+        Some(store::read_table(&snaps_path)?)
+    } else {
+        None
+    };
+    let mut summary = summary;
+    let note = measure::profile::add_collisional_temperature(
+        &mut prof,
+        &mut summary,
+        snaps.as_ref(),
+        ctx.length,
+        samples.t_first,
+    )
+    .map_err(|e| RunError::Measure {
+        point: label.clone(),
+        source: e,
+    })?;
+    let notes = prof.metadata.entry("profile.notes".into()).or_default();
+    if !notes.is_empty() {
+        notes.push('\n');
+    }
+    notes.push_str(&note);
     let _ = label;
     file_meta(&mut prof, spec, sim_key, "profile");
     prof.metadata.insert("profile_key".into(), key.into());
