@@ -6,10 +6,11 @@
 //! message naming both points.
 //!
 //! CI-sized: N = 200 disks (H = 20, L = 10, BC1), 30 τ of transient and 10 τ of averaging.
+mod common;
+use common::{meta_of, sim_entry};
 use granstudy::dem::{PairHistory, Simulation};
 use granstudy::pipeline::run_study;
 use granstudy::study::keys;
-use granstudy::study::manifest::Manifest;
 use granstudy::study::manifest::Start;
 use granstudy::study::plan::Plan;
 use granstudy::study::runner::RunOptions;
@@ -40,10 +41,10 @@ snapshot_dt = 10.0
 
 /// The manifest with `scene` lines added to [scene] and `rest` (a [grid]) at the end.
 fn parse2(scene: &str, rest: &str) -> Result<Plan, String> {
-    let text = format!("{}{rest}", BASE.replace("@SCENE@", scene));
-    Manifest::parse(Path::new("cont.toml"), text)
-        .map(Plan::from_manifest)
-        .map_err(|e| e.to_string())
+    common::plan_of(
+        "cont.toml",
+        &format!("{}{rest}", BASE.replace("@SCENE@", scene)),
+    )
 }
 
 fn plan2(scene: &str, rest: &str) -> Plan {
@@ -212,12 +213,11 @@ fn opts(cache: &Path, jobs: usize, point: Option<usize>) -> RunOptions {
 }
 
 fn entry(cache: &Path, key: &str) -> std::path::PathBuf {
-    cache.join("cache/sim").join(&key[..2]).join(key)
+    sim_entry(&cache.join("cache"), key)
 }
 
 fn meta(cache: &Path, key: &str) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(entry(cache, key).join("meta.json")).unwrap())
-        .unwrap()
+    meta_of(&entry(cache, key))
 }
 
 #[test]

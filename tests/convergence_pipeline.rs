@@ -3,10 +3,9 @@
 //! The numbers are not physics (the runs are far too short); the test checks that the sweep
 //! coordinates, costs and errors of real runs reach the "Speed against error" section and
 //! summary.json, and that the shipped manifest parses and plans as one base plus 1-D sweeps.
+mod common;
+use common::granstudy_ok as run;
 use std::path::Path;
-use std::process::Command;
-
-const BIN: &str = env!("CARGO_BIN_EXE_granstudy");
 
 const MINI: &str = r#"
 [study]
@@ -46,22 +45,6 @@ include = [
     { "measure.dy" = 0.5 },
 ]
 "#;
-
-fn run(dir: &Path, args: &[&str]) -> String {
-    let o = Command::new(BIN)
-        .current_dir(dir)
-        .args(args)
-        .env_remove("GRANSTUDY_FINGERPRINT_SALT")
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(o.status.success(), "granstudy {args:?} failed:\n{text}");
-    text
-}
 
 #[test]
 fn mini_convergence_study_end_to_end() {

@@ -6,12 +6,12 @@
 //! completed study's Parquet files (cache entries and study outputs, decoded, every value by bit
 //! pattern) equal the uninterrupted run's. Concurrency (several processes, one cache) is tested
 //! in tests/pipeline.rs.
-mod resume_common;
+mod common;
+use common::*;
 use granstudy::cache::Cache;
 use granstudy::study::{checkpoint, Plan};
-use resume_common::*;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 /// Trials (kills). Each costs its random delay (≤ 1 s, mean ≈ 0.5 s) plus a `cache verify`.
@@ -21,15 +21,6 @@ const TRIALS: usize = 40;
 /// land inside a simulation.
 fn manifest() -> String {
     smoke_text().replace("average = 10.0", "average = 20.0")
-}
-
-fn cmd(dir: &Path, args: &[&str], interval: &str) -> Command {
-    let mut c = Command::new(BIN);
-    c.current_dir(dir)
-        .args(args)
-        .env_remove("GRANSTUDY_FINGERPRINT_SALT")
-        .env(checkpoint::INTERVAL_ENV, interval);
-    c
 }
 
 const RUN: &[&str] = &["run", "study.toml", "--jobs", "2", "--no-report", "--plain"];
@@ -48,7 +39,9 @@ fn sigkill_at_random_moments_then_resume_is_bit_identical() {
     let t_start = Instant::now();
     let clean = tempfile::tempdir().unwrap();
     std::fs::write(clean.path().join("study.toml"), manifest()).unwrap();
-    let o = cmd(clean.path(), RUN, "off").output().unwrap();
+    let o = command_with_interval(clean.path(), RUN, "off")
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let clean_sims = entries(&clean.path().join("cache"), "sim");
 
@@ -64,7 +57,7 @@ fn sigkill_at_random_moments_then_resume_is_bit_identical() {
         // Checkpoint intervals from "every series sample" to 0.3 s.
         let interval = ["0", "0.05", "0.1", "0.3"][rng.range(0, 4) as usize];
         let log = dir.join(format!("trial-{trial}.log"));
-        let mut child = cmd(dir, RUN, interval)
+        let mut child = command_with_interval(dir, RUN, interval)
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(&log).unwrap())
             .spawn()
@@ -81,7 +74,9 @@ fn sigkill_at_random_moments_then_resume_is_bit_identical() {
             !text.contains("ignoring unusable checkpoint"),
             "trial {trial}: {text}"
         );
-        let v = cmd(dir, &["cache", "verify"], "off").output().unwrap();
+        let v = command_with_interval(dir, &["cache", "verify"], "off")
+            .output()
+            .unwrap();
         assert!(
             v.status.success(),
             "trial {trial} (kill at {delay} ms): {}",
@@ -118,7 +113,7 @@ fn sigkill_at_random_moments_then_resume_is_bit_identical() {
         }
     }
     // Finish the study without a kill.
-    let o = cmd(dir, RUN, "0.1").output().unwrap();
+    let o = command_with_interval(dir, RUN, "0.1").output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let n = compare_outputs(clean.path(), dir);
     assert!(checkpoints(&dir.join("cache")).is_empty());

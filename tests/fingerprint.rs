@@ -5,6 +5,7 @@
 #[allow(dead_code)]
 mod tokens;
 
+mod common;
 use granstudy::cache::fingerprint::{self, CodeRecord, FileRecord};
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -492,19 +493,6 @@ fn fake_older_entry(entry: &Path, new_key: &str, edit: &dyn Fn(&mut serde_json::
     .unwrap();
 }
 
-fn entry_dirs(stage_dir: &Path) -> Vec<std::path::PathBuf> {
-    let mut out = Vec::new();
-    for sh in std::fs::read_dir(stage_dir).unwrap().flatten() {
-        for e in std::fs::read_dir(sh.path()).unwrap().flatten() {
-            if e.path().is_dir() && !e.file_name().to_string_lossy().contains('.') {
-                out.push(e.path());
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
 /// Replace the hashes of the item labelled `label` in `file` of a meta.json code record.
 fn alter_item(m: &mut serde_json::Value, file: &str, label: &str) {
     let items = m["code"]["files"][file]["items"].as_array_mut().unwrap();
@@ -520,23 +508,9 @@ fn plan_and_run_name_the_changed_file() {
     let dir = tempfile::tempdir().unwrap();
     let manifest = read("studies/smoke.toml").replace("[22.0, 24.0]", "[22.0]");
     std::fs::write(dir.path().join("study.toml"), manifest).unwrap();
-    let gs = |args: &[&str]| {
-        let o = Command::new(env!("CARGO_BIN_EXE_granstudy"))
-            .current_dir(dir.path())
-            .args(args)
-            .env_remove("GRANSTUDY_FINGERPRINT_SALT")
-            .output()
-            .unwrap();
-        let text = format!(
-            "{}{}",
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        );
-        assert!(o.status.success(), "granstudy {args:?}:\n{text}");
-        text
-    };
+    let gs = |args: &[&str]| common::granstudy_ok(dir.path(), args);
     gs(&["run", "study.toml", "--no-report", "--plain"]);
-    let sims = entry_dirs(&dir.path().join("cache/sim"));
+    let sims = common::entries(&dir.path().join("cache"), "sim");
     assert_eq!(sims.len(), 1);
     // The entry records the code that made it: the SIM set (a fixed transient), file by file.
     let meta: granstudy::cache::Meta =
@@ -552,7 +526,7 @@ fn plan_and_run_name_the_changed_file() {
     let run = gs(&["run", "study.toml", "--no-report", "--plain"]);
     assert!(run.contains(why), "{run}");
     // A profile of the (now cached) simulation made by other measurement code.
-    let profs = entry_dirs(&dir.path().join("cache/profile"));
+    let profs = common::entries(&dir.path().join("cache"), "profile");
     assert_eq!(profs.len(), 1, "{profs:?}");
     fake_older_entry(&profs[0], &"cd".repeat(32), &|m| {
         alter_item(m, "src/measure/profile/mod.rs", "fn compute_profiles")
@@ -563,7 +537,7 @@ fn plan_and_run_name_the_changed_file() {
         "{plan}"
     );
     // The newest entry of the same parameters is one from before per-file records.
-    let sims = entry_dirs(&dir.path().join("cache/sim"));
+    let sims = common::entries(&dir.path().join("cache"), "sim");
     let current = sims.iter().find(|p| !p.ends_with("ab".repeat(32))).unwrap();
     fake_older_entry(current, &"ef".repeat(32), &|m| {
         m.as_object_mut().unwrap().remove("code");

@@ -6,7 +6,8 @@
 //! Cases per run (proptest, fixed counts, bounded for CI): 300 Parquet mutations, 48 corrupt
 //! cache entries (each recomputed or reported as missing), 48 bad-content entries with matching
 //! checksums, 200 checkpoint mutations, 300 random tables, 200 edited sample tables.
-mod resume_common;
+mod common;
+use common::*;
 use granstudy::cache::{Cache, Lookup, Meta, Stage};
 use granstudy::measure::{self, SampleStore};
 use granstudy::pipeline;
@@ -15,7 +16,6 @@ use granstudy::study::simulate::run_sim;
 use granstudy::study::{checkpoint, tables, Plan, RunOptions, RunSpec};
 use granstudy::table::{Column, Table};
 use proptest::prelude::*;
-use resume_common::*;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::OnceLock;

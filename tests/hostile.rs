@@ -3,13 +3,13 @@
 //! result — never a panic, a hang, a bad cache entry or a half-written output.
 //! Groups: manifest validation, plan scale, stopping, cache integrity, slurm injection, CLI
 //! messages, outputs all-or-nothing.
-mod resume_common;
+mod common;
+use common::*;
 use granstudy::cache::{self, Cache, Stage};
 use granstudy::pipeline;
 use granstudy::study::manifest::caps;
 use granstudy::study::simulate::{run_sim, run_sim_until, SimState};
 use granstudy::study::{checkpoint, runner, Manifest, ManifestError, Plan, RunSpec};
-use resume_common::*;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -22,12 +22,7 @@ fn parse(body: &str) -> Result<Manifest, ManifestError> {
 }
 
 fn gs(dir: &Path, args: &[&str]) -> Output {
-    Command::new(BIN)
-        .current_dir(dir)
-        .args(args)
-        .env_remove("GRANSTUDY_FINGERPRINT_SALT")
-        .output()
-        .unwrap()
+    command(dir, args).output().unwrap()
 }
 
 fn stderr(o: &Output) -> String {

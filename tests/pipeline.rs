@@ -1,70 +1,10 @@
 //! End-to-end pipeline tests through the `granstudy` binary on the CI-sized smoke study.
 //! Each test works in its own temporary directory (cache + reports).
+mod common;
+use common::{smoke_text, text_of, Env};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
-
-const BIN: &str = env!("CARGO_BIN_EXE_granstudy");
-
-fn smoke_text() -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/smoke.toml"))
-        .unwrap()
-}
-
-struct Env {
-    dir: tempfile::TempDir,
-}
-
-impl Env {
-    fn new(manifest: &str) -> Env {
-        let dir = tempfile::tempdir().unwrap();
-        std::fs::write(dir.path().join("study.toml"), manifest).unwrap();
-        Env { dir }
-    }
-    fn path(&self) -> &Path {
-        self.dir.path()
-    }
-    fn cmd(&self, args: &[&str]) -> Command {
-        let mut c = Command::new(BIN);
-        c.current_dir(self.path())
-            .args(args)
-            .env_remove("GRANSTUDY_FINGERPRINT_SALT");
-        c
-    }
-    fn run(&self, args: &[&str]) -> Output {
-        self.cmd(args).output().unwrap()
-    }
-    fn ok(&self, args: &[&str]) -> String {
-        let o = self.run(args);
-        let text = format!(
-            "{}{}",
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        );
-        assert!(o.status.success(), "granstudy {args:?} failed:\n{text}");
-        text
-    }
-    fn write_manifest(&self, text: &str) {
-        std::fs::write(self.path().join("study.toml"), text).unwrap();
-    }
-    fn sim_entries(&self) -> Vec<PathBuf> {
-        entries(&self.path().join("cache/sim"))
-    }
-}
-
-fn entries(stage_dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    for sh in std::fs::read_dir(stage_dir).into_iter().flatten().flatten() {
-        for e in std::fs::read_dir(sh.path()).into_iter().flatten().flatten() {
-            let n = e.file_name().to_string_lossy().to_string();
-            if e.path().is_dir() && !n.contains('.') {
-                out.push(e.path());
-            }
-        }
-    }
-    out.sort();
-    out
-}
 
 /// (simulated, profiled, reused) from the run's summary line.
 fn counts(out: &str) -> (usize, usize, usize) {
@@ -155,11 +95,7 @@ fn smoke_incremental_runs() {
         .env("GRANSTUDY_FINGERPRINT_SALT", "x")
         .output()
         .unwrap();
-    let out = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let out = text_of(&o);
     assert!(o.status.success(), "{out}");
     assert_eq!(counts(&out), (3, 3, 0), "{out}");
 }
@@ -199,16 +135,8 @@ fn concurrent_runs_compute_each_point_once() {
     };
     let (a, b) = (spawn(), spawn());
     let (oa, ob) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
-    let ta = format!(
-        "{}{}",
-        String::from_utf8_lossy(&oa.stdout),
-        String::from_utf8_lossy(&oa.stderr)
-    );
-    let tb = format!(
-        "{}{}",
-        String::from_utf8_lossy(&ob.stdout),
-        String::from_utf8_lossy(&ob.stderr)
-    );
+    let ta = text_of(&oa);
+    let tb = text_of(&ob);
     assert!(oa.status.success(), "{ta}");
     assert!(ob.status.success(), "{tb}");
     let (sa, pa, _) = counts(&ta);
@@ -231,11 +159,7 @@ fn corrupt_entry_is_detected_and_recomputed() {
     bytes[mid] ^= 0xff;
     std::fs::write(&victim, &bytes).unwrap();
     let o = env.run(&["cache", "verify"]);
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let text = text_of(&o);
     assert!(
         !o.status.success(),
         "verify must fail on a corrupt entry:\n{text}"
@@ -286,11 +210,7 @@ fn interrupted_run_leaves_no_partial_entry() {
         .unwrap();
     assert!(st.success());
     let o = child.wait_with_output().unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let text = text_of(&o);
     assert_eq!(o.status.code(), Some(130), "{text}");
     assert!(text.contains("interrupted"), "{text}");
     assert!(env.sim_entries().is_empty(), "no entry may look complete");

@@ -1,17 +1,14 @@
 //! Replicas as part of a study: validation of `run.replicas`, the plan's expansion (replica 0 is
 //! exactly the point without replicas), incremental runs when R grows, the aggregated Parquet
 //! rows and the report's calibration on the CI-sized smoke scene.
-use granstudy::study::{Manifest, Plan};
+mod common;
+use common::{granstudy_ok, smoke_text};
+use granstudy::study::Plan;
 use std::path::Path;
-use std::process::Command;
-
-const BIN: &str = env!("CARGO_BIN_EXE_granstudy");
 
 fn smoke_with(run_extra: &str, thetas: &str) -> String {
-    let text =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/smoke.toml"))
-            .unwrap();
-    text.replace("[run]\n", &format!("[run]\n{run_extra}"))
+    smoke_text()
+        .replace("[run]\n", &format!("[run]\n{run_extra}"))
         .replace(
             "\"scene.theta_deg\" = [22.0, 24.0]",
             &format!("\"scene.theta_deg\" = [{thetas}]"),
@@ -19,9 +16,7 @@ fn smoke_with(run_extra: &str, thetas: &str) -> String {
 }
 
 fn plan_of(text: &str) -> Result<Plan, String> {
-    Manifest::parse(Path::new("study.toml"), text.to_string())
-        .map(Plan::from_manifest)
-        .map_err(|e| e.to_string())
+    common::plan_of("study.toml", text)
 }
 
 #[test]
@@ -81,19 +76,7 @@ fn replica_zero_is_the_point_itself() {
 }
 
 fn run_study(dir: &Path) -> String {
-    let o = Command::new(BIN)
-        .current_dir(dir)
-        .args(["run", "study.toml", "--jobs", "2", "--plain"])
-        .env_remove("GRANSTUDY_FINGERPRINT_SALT")
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(o.status.success(), "{text}");
-    text
+    granstudy_ok(dir, &["run", "study.toml", "--jobs", "2", "--plain"])
 }
 
 #[test]

@@ -4,11 +4,11 @@
 //! pattern, metadata included), the profile stage's profile.parquet (decoded) and summary.toml
 //! (bytes), and the study's profiles/series.parquet. Not compared: meta.json (wall time, host,
 //! creation time, resume count: run control, not results).
-mod resume_common;
+mod common;
+use common::*;
 use granstudy::study::checkpoint;
 use granstudy::study::simulate::{run_sim, SimOutput, SimState, StageState};
 use granstudy::study::{tables, Plan, RunSpec};
-use resume_common::*;
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -64,25 +64,14 @@ fn run_with_stops(spec: &RunSpec, stops: &[usize], kinds: &mut Vec<&'static str>
                     StageState::Transient { .. } => "transient",
                     StageState::Average { .. } => "average",
                 });
-                let h = checkpoint::Header {
-                    key: "k".into(),
-                    granstudy_version: String::new(),
-                    codec: checkpoint::codec(),
-                    wall_s: 0.0,
-                    resumes: 0,
-                    t: 0.0,
-                    steps: st.sim.steps(),
-                    created_unix: 0,
-                };
-                saved = Some(checkpoint::file_bytes(&h, &checkpoint::encode_state(st)));
+                saved = Some(checkpoint_bytes(st));
                 return false;
             }
             true
         });
         assert!(r.is_err(), "stop {k} was after the end of the run");
         let bytes = saved.expect("stopped with a checkpoint");
-        let (_, payload) = checkpoint::parse_file(&bytes, "k").unwrap();
-        state = Some(checkpoint::decode_state(payload, spec).unwrap());
+        state = Some(from_checkpoint_bytes(&bytes, spec));
     }
     run_sim(spec, state, &mut |_, _| true).unwrap()
 }
@@ -135,38 +124,7 @@ fn resumed_runs_are_bit_identical_fixed_and_auto_transient() {
     );
 }
 
-struct Env {
-    dir: tempfile::TempDir,
-}
-
-impl Env {
-    fn new(manifest: &str) -> Env {
-        let dir = tempfile::tempdir().unwrap();
-        std::fs::write(dir.path().join("study.toml"), manifest).unwrap();
-        Env { dir }
-    }
-    fn path(&self) -> &Path {
-        self.dir.path()
-    }
-    fn cmd(&self, args: &[&str], interval: &str) -> Command {
-        let mut c = Command::new(BIN);
-        c.current_dir(self.path())
-            .args(args)
-            .env_remove("GRANSTUDY_FINGERPRINT_SALT")
-            .env(checkpoint::INTERVAL_ENV, interval);
-        c
-    }
-}
-
 const RUN: &[&str] = &["run", "study.toml", "--jobs", "1", "--no-report", "--plain"];
-
-fn text_of(o: &std::process::Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 #[test]
 fn sigterm_checkpoints_and_the_next_run_resumes_bit_identically() {
@@ -176,13 +134,14 @@ fn sigterm_checkpoints_and_the_next_run_resumes_bit_identically() {
         .replace("average = 10.0", "average = 60.0")
         .replace("[22.0, 24.0]", "[22.0]");
     let clean = Env::new(&manifest);
-    let o = clean.cmd(RUN, "off").output().unwrap();
+    let o = command_with_interval(clean.path(), RUN, "off")
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", text_of(&o));
 
     let env = Env::new(&manifest);
     // Periodic checkpoints off: the one we resume from is the SIGTERM's.
-    let child = env
-        .cmd(RUN, "off")
+    let child = command_with_interval(env.path(), RUN, "off")
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -219,7 +178,9 @@ fn sigterm_checkpoints_and_the_next_run_resumes_bit_identically() {
     );
     assert_eq!(checkpoints(&cache).len(), 1, "{text}");
 
-    let o = env.cmd(RUN, "off").output().unwrap();
+    let o = command_with_interval(env.path(), RUN, "off")
+        .output()
+        .unwrap();
     let text = text_of(&o);
     assert!(o.status.success(), "{text}");
     assert!(text.contains("resuming from checkpoint at t ="), "{text}");
@@ -258,7 +219,9 @@ fn a_corrupt_checkpoint_is_ignored_and_the_run_starts_over() {
     let ck = checkpoint::path(&cache, &key);
     std::fs::create_dir_all(ck.parent().unwrap()).unwrap();
     std::fs::write(&ck, b"granstudy-sim-checkpoint-v1\0 garbage").unwrap();
-    let o = env.cmd(RUN, "off").output().unwrap();
+    let o = command_with_interval(env.path(), RUN, "off")
+        .output()
+        .unwrap();
     let text = text_of(&o);
     assert!(o.status.success(), "{text}");
     assert!(text.contains("ignoring unusable checkpoint"), "{text}");

@@ -2,10 +2,8 @@
 //! the default (`auto`) start, and the watchdog records what it saw.
 //!
 //! CI-sized: N = 200 disks (H = 20, L = 10), 80 τ of transient, no averaging beyond 10 τ.
-use granstudy::study::manifest::Manifest;
-use granstudy::study::plan::Plan;
+mod common;
 use granstudy::study::simulate::{self, FlowState, SimOutput};
-use std::path::Path;
 
 fn run(start: &str, seed: u64) -> SimOutput {
     run_at(22.0, start, seed)
@@ -35,8 +33,7 @@ block = 5.0
 snapshot_dt = 10.0
 "#
     );
-    let m = Manifest::parse(Path::new("starts.toml"), text).expect("manifest");
-    let plan = Plan::from_manifest(m);
+    let plan = common::plan_of("starts.toml", &text).expect("manifest");
     simulate::simulate(&plan.points[0].spec, &mut |_| true).expect("simulation")
 }
 

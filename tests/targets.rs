@@ -3,10 +3,9 @@
 //! quantity, its reached error and the cap), the extension of a cached run to a tighter target
 //! (bit-identical to a run from t = 0, resumed from the cached end), the plan's estimate, and the
 //! refusals of bad input, each naming its key.
+mod common;
+use common::{checkpoint_bytes, from_checkpoint_bytes, granstudy, meta_of, sim_entry};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-const BIN: &str = env!("CARGO_BIN_EXE_granstudy");
 
 /// The smoke scene (H = 10, L = 10) at θ = 22°, with softer contacts (k_n = 4e4, so dt = 5e-4
 /// keeps 20 steps per collision) to make its hundreds of τ cost seconds, with `average` and
@@ -46,21 +45,6 @@ bulk_from_surface = 3.0
     )
 }
 
-fn granstudy(dir: &Path, args: &[&str]) -> (bool, String) {
-    let o = Command::new(BIN)
-        .current_dir(dir)
-        .args(args)
-        .env_remove("GRANSTUDY_FINGERPRINT_SALT")
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    (o.status.success(), text)
-}
-
 /// `granstudy run` of `text` in `dir` with cache `cache`; returns the log.
 fn run(dir: &Path, cache: &str, text: &str) -> String {
     std::fs::write(dir.join("study.toml"), text).unwrap();
@@ -88,15 +72,11 @@ fn summary(dir: &Path) -> serde_json::Value {
 }
 
 fn entry(dir: &Path, cache: &str, key: &str) -> PathBuf {
-    dir.join(cache).join("sim").join(&key[..2]).join(key)
+    sim_entry(&dir.join(cache), key)
 }
 
 fn info(dir: &Path, cache: &str, key: &str) -> serde_json::Value {
-    let m: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(entry(dir, cache, key).join("meta.json")).unwrap(),
-    )
-    .unwrap();
-    m["info"].clone()
+    meta_of(&entry(dir, cache, key))["info"].clone()
 }
 
 /// The one run's key and its entry's `info`.
@@ -418,19 +398,14 @@ fn bad_averaging_keys_are_refused_naming_the_key_and_range() {
 fn a_fixed_average_keeps_its_key() {
     // The new optional fields are absent from a fixed-average spec: its JSON, hence its cache
     // key, is what it was before error targets existed.
-    let plan = granstudy::study::Plan::from_manifest(
-        granstudy::study::Manifest::parse(Path::new("s.toml"), manifest("10.0", "")).unwrap(),
-    );
+    let plan = common::plan_of("s.toml", &manifest("10.0", "")).unwrap();
     let j = plan.points[0].spec.sim_json();
     assert!(j.contains("\"average\":10.0"), "{j}");
     assert!(!j.contains("target") && !j.contains("average_max") && !j.contains("average_check"));
 }
 
 fn spec_of(extra: &str) -> granstudy::study::RunSpec {
-    let plan = granstudy::study::Plan::from_manifest(
-        granstudy::study::Manifest::parse(Path::new("s.toml"), manifest("\"auto\"", extra))
-            .unwrap(),
-    );
+    let plan = common::plan_of("s.toml", &manifest("\"auto\"", extra)).unwrap();
     plan.points[0].spec.clone()
 }
 
@@ -523,7 +498,6 @@ fn extension_needs_every_cached_target_kept_no_larger_and_the_cap_past_the_cache
 
 #[test]
 fn an_interrupted_auto_averaging_resumes_bit_identically_also_at_a_check() {
-    use granstudy::study::checkpoint;
     use granstudy::study::simulate::{run_sim, SimState, StageState};
     // Checks at 10, 20 τ of averaging and the cap at 25 τ; series every 0.1 τ from t = 0, so the
     // series sample at t = 5 + 10 τ stands exactly on the first check.
@@ -537,25 +511,13 @@ fn an_interrupted_auto_averaging_resumes_bit_identically_also_at_a_check() {
         let r = run_sim(&spec, state.take(), &mut |_, st| {
             if st.sim.steps() as f64 * 5e-4 >= k as f64 * 0.1 - 1e-9 && saved.is_none() {
                 seen.push(matches!(st.stage, StageState::Average { .. }));
-                let h = checkpoint::Header {
-                    key: "k".into(),
-                    granstudy_version: String::new(),
-                    codec: checkpoint::codec(),
-                    wall_s: 0.0,
-                    resumes: 0,
-                    t: 0.0,
-                    steps: st.sim.steps(),
-                    created_unix: 0,
-                };
-                saved = Some(checkpoint::file_bytes(&h, &checkpoint::encode_state(st)));
+                saved = Some(checkpoint_bytes(st));
                 return false;
             }
             true
         });
         assert!(r.is_err(), "stop at sample {k} came after the end");
-        let b = saved.unwrap();
-        let (_, payload) = checkpoint::parse_file(&b, "k").unwrap();
-        state = Some(checkpoint::decode_state(payload, &spec).unwrap());
+        state = Some(from_checkpoint_bytes(&saved.unwrap(), &spec));
     }
     assert_eq!(
         seen,

@@ -1,15 +1,8 @@
-//! Helpers shared by the resume, crash and fuzz tests: bitwise comparison of decoded Parquet
-//! tables and cache entries, a seeded RNG, the smoke manifest.
-#![allow(dead_code)]
+//! Bitwise comparison of decoded Parquet tables, cache entries and whole caches, and a seeded RNG
+//! (the resume, crash and fuzz tests).
+use super::entries;
 use granstudy::table::{Column, Table};
 use std::path::{Path, PathBuf};
-
-pub const BIN: &str = env!("CARGO_BIN_EXE_granstudy");
-
-pub fn smoke_text() -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/smoke.toml"))
-        .unwrap()
-}
 
 /// splitmix64: a tiny seeded generator (the kill moments must be reproducible).
 pub struct Rng(pub u64);
@@ -91,43 +84,6 @@ pub fn assert_entry_bitwise(a: &Path, b: &Path) -> usize {
         }
     }
     n
-}
-
-/// Entry directories `<root>/<stage>/<kk>/<key>` of a cache (complete or not).
-pub fn entries(cache: &Path, stage: &str) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    for sh in std::fs::read_dir(cache.join(stage))
-        .into_iter()
-        .flatten()
-        .flatten()
-    {
-        for e in std::fs::read_dir(sh.path()).into_iter().flatten().flatten() {
-            let n = e.file_name().to_string_lossy().to_string();
-            if e.path().is_dir() && !n.contains('.') {
-                out.push(e.path());
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
-/// Checkpoint files `<root>/sim/<kk>/<key>.ckpt`.
-pub fn checkpoints(cache: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    for sh in std::fs::read_dir(cache.join("sim"))
-        .into_iter()
-        .flatten()
-        .flatten()
-    {
-        for e in std::fs::read_dir(sh.path()).into_iter().flatten().flatten() {
-            if e.file_name().to_string_lossy().ends_with(".ckpt") {
-                out.push(e.path());
-            }
-        }
-    }
-    out.sort();
-    out
 }
 
 /// Compare every entry of cache `a` (both stages) with the same key in `b`.
