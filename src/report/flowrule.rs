@@ -18,7 +18,7 @@
 //! h_stop(θ) per base is bracketed by the thickest stopped layer and the thinnest flowing layer
 //! above it: h_stop = midpoint, 1σ = half-width/√3 (uniform in the bracket); open brackets are
 //! reported, not fitted. β, γ: weighted line fit of Fr against x = h/h_stop over the dense
-//! flowing runs at the θ with a closed bracket (x errors by effective variance), errors scaled
+//! flowing runs above the bracket at the θ with a closed one (x errors by effective variance), errors scaled
 //! by √(χ²/dof) when larger.
 //!
 //! Consistency with μ(I): a Bagnold layer without slip (u ∝ h^{3/2} − (h − y)^{3/2}, uniform ν,
@@ -251,6 +251,27 @@ pub fn hstop(layers: &[Layer]) -> Vec<HStop> {
         .collect()
 }
 
+/// The points of Pouliquen's rule on base `bc`: (x = h/h_stop, Fr, its error, error of x) of the
+/// dense flowing layers at a θ with a closed h_stop bracket, thicker than every stopped layer at
+/// that θ. The rule describes flows above h_stop; a layer that flows although a thicker one
+/// stopped at the same θ (a thin, fast, sliding layer, seen on BC2) is another state and is left
+/// out, as the bracket leaves it out.
+fn rule_points(layers: &[Layer], hs: &[HStop], bc: &str) -> Vec<(f64, f64, f64, f64)> {
+    layers
+        .iter()
+        .filter(|l| l.bc == bc && dense_flowing(l))
+        .filter_map(|l| {
+            let s = hs
+                .iter()
+                .find(|s| s.bc == bc && (s.theta - l.theta).abs() < 1e-9)?;
+            (s.value.is_finite() && l.h > s.lo).then(|| {
+                let x = l.h / s.value;
+                (x, l.froude, l.froude_err, x * s.err / s.value)
+            })
+        })
+        .collect()
+}
+
 /// Weighted line fit y = a + b x with errors in y and in x (effective variance, 3 iterations).
 fn fit_xy(pts: &[(f64, f64, f64, f64)]) -> Option<super::stats::LineFit> {
     let x: Vec<f64> = pts.iter().map(|p| p.0).collect();
@@ -282,19 +303,7 @@ pub fn analyse(study: &StudyResults) -> Option<FlowRuleAnalysis> {
     bcs.sort();
     bcs.dedup();
     for bc in &bcs {
-        let pts: Vec<(f64, f64, f64, f64)> = ls
-            .iter()
-            .filter(|l| &l.bc == bc && dense_flowing(l))
-            .filter_map(|l| {
-                let s = hs
-                    .iter()
-                    .find(|s| &s.bc == bc && (s.theta - l.theta).abs() < 1e-9)?;
-                s.value.is_finite().then(|| {
-                    let x = l.h / s.value;
-                    (x, l.froude, l.froude_err, x * s.err / s.value)
-                })
-            })
-            .collect();
+        let pts = rule_points(&ls, &hs, bc);
         let distinct = pts.iter().any(|p| (p.0 - pts[0].0).abs() > 1e-9);
         if pts.len() >= 2 && distinct {
             if let Some(f) = fit_xy(&pts) {
@@ -362,7 +371,7 @@ fn bracket(s: &HStop) -> String {
 pub fn section(study: &StudyResults) -> Option<Section> {
     let a = analyse(study)?;
     let mut paras = vec![format!(
-        "Thin layers scanned in depth H and θ on each base. State at the end of each run: stopped (mean kinetic energy per disk over the averaging window < {KE_STOP} m g σ), crystallised (ordered plug: the solid branch of a 2D monodisperse layer) or flowing (dense when ν ≥ {DENSE_NU}). h = measured surface height, ū = mean v_x of the disks over the averaging window, Fr = ū/√(g h cos θ). h_stop(θ) lies between the thickest stopped layer and the thinnest flowing one; fitted: Pouliquen's Fr = β h/h_stop(θ) − γ over the dense flowing layers at θ with a closed bracket (errors of h_stop enter x by effective variance)."
+        "Thin layers scanned in depth H and θ on each base. State at the end of each run: stopped (mean kinetic energy per disk over the averaging window < {KE_STOP} m g σ), crystallised (ordered plug: the solid branch of a 2D monodisperse layer) or flowing (dense when ν ≥ {DENSE_NU}). h = measured surface height, ū = mean v_x of the disks over the averaging window, Fr = ū/√(g h cos θ). h_stop(θ) lies between the thickest stopped layer and the thinnest flowing one; fitted: Pouliquen's Fr = β h/h_stop(θ) − γ over the dense flowing layers above the thickest stopped one at θ with a closed bracket (a thinner layer that flows is another state, left out like the bracket leaves it out; errors of h_stop enter x by effective variance)."
     )];
     for f in &a.fits {
         paras.push(format!(
@@ -386,7 +395,7 @@ pub fn section(study: &StudyResults) -> Option<Section> {
     for bc in bcs {
         if !a.fits.iter().any(|f| f.bc == bc) {
             paras.push(format!(
-                "{bc}: flow rule not fitted (fewer than 2 dense flowing layers of different h/h_stop at θ with a closed h_stop bracket)."
+                "{bc}: flow rule not fitted (fewer than 2 dense flowing layers of different h/h_stop above a closed h_stop bracket)."
             ));
         }
     }
@@ -498,19 +507,9 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
     bcs.dedup();
     for (k, bc) in bcs.iter().enumerate() {
         let color = PALETTE[k % PALETTE.len()];
-        let pts: Vec<(f64, f64, f64, f64)> = a
-            .layers
-            .iter()
-            .filter(|l| &l.bc == bc && dense_flowing(l))
-            .filter_map(|l| {
-                let s = a
-                    .hstop
-                    .iter()
-                    .find(|s| &s.bc == bc && (s.theta - l.theta).abs() < 1e-9)?;
-                s.value
-                    .is_finite()
-                    .then(|| (l.h / s.value, l.froude, l.froude_err, f64::NAN))
-            })
+        let pts: Vec<(f64, f64, f64, f64)> = rule_points(&a.layers, &a.hstop, bc)
+            .into_iter()
+            .map(|(x, y, ye, _)| (x, y, ye, f64::NAN))
             .collect();
         let xmax = pts.iter().map(|p| p.0).fold(1.0, f64::max);
         pa.series.push(Series {
@@ -600,4 +599,78 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
         "(a) Froude number of the dense flowing layers against h/h_stop(θ) (θ with a closed h_stop bracket), with Pouliquen's line β h/h_stop − γ fitted per base; (b) every layer in the (θ, h) plane: stopped (filled squares), crystallised (open diamonds), flowing (open circles), BC1 shifted left and BC2 right; (c) measured Fr against (2/5)√ν I(θ) h from μ(I).",
         spec,
     )?])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn layer(bc: &str, theta: f64, h: f64, state: LayerState, nu: f64, fr: f64) -> Layer {
+        Layer {
+            label: format!("{bc} {theta} {h}"),
+            bc: bc.into(),
+            theta,
+            depth: h,
+            h,
+            state,
+            ke: if state == LayerState::Stopped {
+                0.0
+            } else {
+                1.0
+            },
+            u_mean: fr,
+            u_err: 0.01,
+            froude: fr,
+            froude_err: 0.01,
+            nu,
+            regime: "steady".into(),
+        }
+    }
+
+    #[test]
+    fn a_thin_layer_flowing_below_a_stopped_one_is_not_a_point_of_the_rule() {
+        use LayerState::*;
+        // The shape of BC2 at 18.5° in reports/flowrule: a fast thin layer (h 4.4, ν 0.52), two
+        // thicker stopped ones, a thick flowing one; at 24° nothing stopped (open bracket).
+        let ls = vec![
+            layer("BC2", 18.5, 4.4, Flowing, 0.52, 0.49),
+            layer("BC2", 18.5, 4.9, Stopped, 0.78, 0.0),
+            layer("BC2", 18.5, 7.3, Stopped, 0.90, 0.0),
+            layer("BC2", 18.5, 13.0, Flowing, 0.75, 0.98),
+            layer("BC2", 24.0, 18.0, Flowing, 0.70, 1.5),
+        ];
+        let hs = hstop(&ls);
+        let at = |th: f64| hs.iter().find(|s| s.theta == th).unwrap();
+        // Bracket: thickest stopped 7.3, thinnest flowing above it 13.0 (not 4.4);
+        // h_stop = midpoint, 1σ = half-width/√3.
+        let s = at(18.5);
+        assert_eq!((s.lo, s.hi), (7.3, 13.0));
+        assert!((s.value - 10.15).abs() < 1e-12);
+        assert!((s.err - 2.85 / 3f64.sqrt()).abs() < 1e-12);
+        assert!(at(24.0).value.is_nan(), "open bracket: no h_stop");
+        // The rule's points: only the layer above the bracket.
+        let pts = rule_points(&ls, &hs, "BC2");
+        assert_eq!(pts.len(), 1, "{pts:?}");
+        let x = 13.0 / 10.15;
+        assert!((pts[0].0 - x).abs() < 1e-12 && pts[0].1 == 0.98);
+        assert!((pts[0].3 - x * s.err / s.value).abs() < 1e-12);
+        assert!(rule_points(&ls, &hs, "BC1").is_empty());
+    }
+
+    #[test]
+    fn the_fit_recovers_an_exact_flow_rule() {
+        // Fr = 0.4 x − 0.2 exactly at five x with equal errors: the fit's slope is β = 0.4 and
+        // its intercept −γ = −0.2 (to round-off), with or without errors in x.
+        for ex in [0.0, 0.05] {
+            let pts: Vec<(f64, f64, f64, f64)> = [1.2, 1.6, 2.0, 2.8, 4.0]
+                .iter()
+                .map(|&x| (x, 0.4 * x - 0.2, 0.01, ex))
+                .collect();
+            let f = fit_xy(&pts).unwrap();
+            assert!(
+                (f.b - 0.4).abs() < 1e-12 && (f.a + 0.2).abs() < 1e-12,
+                "{f:?}"
+            );
+        }
+    }
 }
