@@ -114,10 +114,18 @@ pub fn draw_all(
 }
 
 fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
+    // y up to 5σ above the highest measured surface: a few disks thrown far above a thin fast
+    // layer (the flow-rule study's 24° layers) would otherwise squeeze every profile to the left.
+    let top = views
+        .iter()
+        .map(|v| v.run.summary.surface)
+        .filter(|h| h.is_finite())
+        .fold(f64::NAN, f64::max);
     let mut a = Panel {
         title: "(a) packing fraction".into(),
         xlabel: "y [σ]".into(),
         ylabel: "ν".into(),
+        xrange: top.is_finite().then_some((0.0, top + 5.0)),
         ..Default::default()
     };
     let mut b = Panel {

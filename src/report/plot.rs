@@ -267,6 +267,34 @@ fn draw_panel<DB: DrawingBackend>(
     }
 }
 
+/// Most legend entries a panel shows: more would run out of the panel and over its neighbours
+/// (the flow-rule study's 59 runs did); the first `MAX_LEGEND − 1` labels are kept.
+pub const MAX_LEGEND: usize = 16;
+
+/// The series with labels beyond the first `MAX_LEGEND − 1` cleared, and how many were cleared
+/// (0 when all fit).
+fn legend_cut(series: &[Series]) -> (Vec<Series>, usize) {
+    let labelled = series.iter().filter(|s| !s.label.is_empty()).count();
+    if labelled <= MAX_LEGEND {
+        return (series.to_vec(), 0);
+    }
+    let mut kept = 0;
+    let out = series
+        .iter()
+        .map(|s| {
+            let mut s = s.clone();
+            if !s.label.is_empty() {
+                kept += 1;
+                if kept >= MAX_LEGEND {
+                    s.label.clear();
+                }
+            }
+            s
+        })
+        .collect();
+    (out, labelled - (MAX_LEGEND - 1))
+}
+
 /// Everything drawn inside one panel: the mesh, each series, a note when nothing was drawn, the
 /// legend when a drawn series has a label.
 fn fill_chart<'a, DB, X, Y>(
@@ -281,7 +309,8 @@ where
 {
     draw_mesh(chart, p, yr)?;
     let (mut any_label, mut any_data) = (false, false);
-    for s in &p.series {
+    let (series, cut) = legend_cut(&p.series);
+    for s in &series {
         let drawn = match s.kind {
             Kind::Band => draw_band(chart, s, p.logy, yr)?,
             Kind::Line { dashed, width } => draw_line(chart, s, dashed, width, yr)?,
@@ -291,6 +320,16 @@ where
             any_data = true;
             any_label |= !s.label.is_empty();
         }
+    }
+    if cut > 0 {
+        // A legend-only entry (no points) saying how many labels were left out.
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+            .map_err(|e| e.to_string())?
+            .label(format!(
+                "… and {cut} more (legend cut; the tables name every run)"
+            ))
+            .legend(|(x, y)| Text::new("", (x, y), font(13)));
     }
     if !any_data {
         let note = if p.empty_note.is_empty() {
@@ -613,5 +652,55 @@ fn mid_y(y0: f64, y1: f64, log: bool) -> f64 {
         (y0 * y1).sqrt()
     } else {
         0.5 * (y0 + y1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn labelled(n: usize) -> Vec<Series> {
+        (0..n)
+            .flat_map(|k| {
+                // A run's line (no label) and its marks (labelled), as fig. 1 draws them.
+                let kind = Kind::Marker {
+                    shape: Shape::Circle,
+                    filled: false,
+                };
+                [
+                    Series {
+                        label: String::new(),
+                        color: PALETTE[0],
+                        kind,
+                        pts: vec![],
+                    },
+                    Series {
+                        label: format!("run {k}"),
+                        color: PALETTE[0],
+                        kind,
+                        pts: vec![],
+                    },
+                ]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_long_legend_keeps_its_first_labels_and_counts_the_rest() {
+        let (s, cut) = legend_cut(&labelled(MAX_LEGEND));
+        assert_eq!(cut, 0);
+        assert_eq!(s.iter().filter(|s| !s.label.is_empty()).count(), MAX_LEGEND);
+        let (s, cut) = legend_cut(&labelled(59));
+        // 15 labels kept and one "… and 44 more" entry: 16 lines of legend.
+        assert_eq!(cut, 59 - (MAX_LEGEND - 1));
+        let kept: Vec<&str> = s
+            .iter()
+            .filter(|s| !s.label.is_empty())
+            .map(|s| s.label.as_str())
+            .collect();
+        assert_eq!(kept.len(), MAX_LEGEND - 1);
+        assert_eq!(kept[0], "run 0");
+        assert_eq!(kept[MAX_LEGEND - 2], format!("run {}", MAX_LEGEND - 2));
+        assert_eq!(s.len(), 2 * 59, "every series is still drawn");
     }
 }
