@@ -15,7 +15,9 @@ use crate::table::Table;
 /// A convention, the value of the stand-alone measurement (docs/theory.md): at ν ≈ 0.75 it is a
 /// few mean free paths (λ ≈ 1/(2√2 n σ g0) ≈ 0.03σ with n = 4ν/π, g0 ≈ 15), wide enough for
 /// ≈ 800 pairs per 1σ bin over 100 snapshots (7–9 per bin and snapshot at ν ≈ 0.75, L = 20).
-/// Such a pair may meet another disk first; how χ depends on δ is not measured yet.
+/// Such a pair may meet another disk first, and χ depends on δ: in the 20° BC1 layers of the
+/// flow-rule study it rises from 0.53–0.58 at δ = 0.025 to 0.60–0.70 at 0.1 and 0.71–0.82 at
+/// 0.4 (docs/theory.md), so χ is always quoted with its δ.
 pub const COLLISION_GAP: f64 = 0.1;
 
 /// Add `chi`, `chi_err` and `chi_pairs` (a count, stored as f64 so that a replica mean row holds
