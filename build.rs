@@ -58,8 +58,12 @@ const STAGES: &[(&str, &[&str])] = &[
             "src/study/averaging.rs",
         ],
     ),
-    // Profile stage: everything that turns stored sums into profiles.
-    ("PROFILE", &["src/measure"]),
+    // Profile stage: everything that turns stored sums into profiles, and the stage's glue,
+    // which chooses what the measurement reads (the entry's samples, series and snapshots).
+    (
+        "PROFILE",
+        &["src/measure", "src/study/runner/profile_stage.rs"],
+    ),
 ];
 
 fn collect(path: &Path, out: &mut Vec<PathBuf>) {

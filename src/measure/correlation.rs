@@ -82,6 +82,9 @@ impl MeanFlow {
 
     /// u(y): linear between the centres of the nearest non-empty bins (constant beyond the ends).
     pub fn at(&self, y: f64) -> (f64, f64) {
+        if !y.is_finite() {
+            return (f64::NAN, f64::NAN);
+        }
         let c = |b: usize| (b as f64 + 0.5) * self.dy;
         let filled: Vec<usize> = (0..self.n.len()).filter(|&b| self.n[b] > 0).collect();
         let (Some(&first), Some(&last)) = (filled.first(), filled.last()) else {
@@ -286,15 +289,15 @@ pub fn collisional_temperature(
 /// χ = T_c/T per bin of a profile and over its bulk, with jackknife errors.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChiProfile {
-    /// Per bin (NaN where the bin holds no disk or no approaching near-contact pair, and errors
-    /// NaN with fewer than 2 groups holding one).
+    /// Per bin (NaN where the bin holds no disk or no approaching near-contact pair; errors NaN
+    /// with fewer than 2 groups holding data, or when leaving one group out leaves no pair).
     pub chi: Vec<f64>,
     pub chi_err: Vec<f64>,
     /// Approaching near-contact pairs counted per bin (midpoint in the bin).
     pub pairs: Vec<usize>,
     /// Over the bulk bins together: (χ, error, pairs).
     pub bulk: (f64, f64, usize),
-    /// Groups the errors were made over.
+    /// Groups holding at least one frame (the errors' groups).
     pub n_groups: usize,
 }
 
@@ -303,9 +306,9 @@ pub struct ChiProfile {
 /// error group).
 ///
 /// Each χ is a ratio of sums over all frames; its error is the jackknife over groups (leave one
-/// group out, σ² = (n−1)/n Σ(χ_(k) − χ̄)²), as for the profile's other columns, so that groups as
-/// long as the profile's error groups (≥ 5 τ_int) carry the slow fluctuations of T and T_c
-/// together.
+/// group out, σ² = (n−1)/n Σ(χ_(k) − χ̄)²), the estimator of the profile's other columns, so
+/// that groups as long as the profile's error groups (≥ 5 τ_int) carry the slow fluctuations
+/// of T and T_c together (the caller applies the profile's finite-group factor).
 pub fn chi_profile(
     frames: &[Frame],
     group: &[usize],
@@ -368,6 +371,11 @@ pub fn chi_profile(
         chi_err: (0..n_bins).map(jack).collect(),
         pairs: (0..n_bins).map(|b| total[b].pairs).collect(),
         bulk: (total[n_bins].chi(), jack(n_bins), total[n_bins].pairs),
-        n_groups,
+        n_groups: {
+            let mut g = group.to_vec();
+            g.sort_unstable();
+            g.dedup();
+            g.len()
+        },
     })
 }

@@ -114,8 +114,8 @@ pub fn draw_all(
 }
 
 fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
-    // y up to 5σ above the highest measured surface: a few disks thrown far above a thin fast
-    // layer (the flow-rule study's 24° layers) would otherwise squeeze every profile to the left.
+    // Panel (a): y up to 5σ above the highest measured surface; a few disks thrown far above a
+    // thin fast layer (the flow-rule study's 24° layers) would otherwise squeeze its profiles.
     let top = views
         .iter()
         .map(|v| v.run.summary.surface)

@@ -599,10 +599,11 @@ pub fn chi_check(a: &ModelsAnalysis) -> Option<(String, Vec<String>, Vec<Vec<Str
          normal relative velocities of approaching near-contact pairs in the snapshots (profile \
          column `chi`, bulk mean; docs/theory.md), at each run's bulk ν, with b = {} fitted to \
          the dissipation of the training θ. The two are independent measurements of the same \
-         correlation. {} runs: RMS z = {} ({} of |z| > 2), RMS ln(χ_meas/χ_law) = {} (the law's \
-         χ is off by about that fraction).",
+         correlation. {} runs, {} with an error: RMS z = {} ({} of |z| > 2), RMS \
+         ln(χ_meas/χ_law) = {} (the law's χ is off by about that fraction).",
         g(b),
         rows.len(),
+        z.len(),
         if z.is_empty() {
             "–".into()
         } else {

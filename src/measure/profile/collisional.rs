@@ -25,13 +25,14 @@ pub const COLLISION_GAP: f64 = 0.1;
 /// t ≥ `t_first`) and `chi` (value, error) to `summary.bulk`; with errors by the jackknife over
 /// groups of frames as long as the profile's error groups (`summary.block_tau`). The mean flow
 /// removed is the profile's own v_x, v_y (linear between bin centres). Returns a note for the
-/// profile's notes. Without snapshots (None), without one in the window or with unreadable
-/// ones the columns are NaN and the note says why: χ's data never costs the profile. Errors only
-/// when `prof` is not a profile table.
+/// profile's notes. Without snapshots (`Ok(None)`), with an unreadable file (`Err`, its
+/// message), without one in the window or with bad columns the columns are NaN and the note says
+/// why: χ's data never costs the profile. Errors are scaled by the profile's finite-group factor
+/// (`profile.err_scale`), as every other column's. Fails only when `prof` is not a profile table.
 pub fn add_collisional_temperature(
     prof: &mut Table,
     summary: &mut RunSummary,
-    snapshots: Option<&Table>,
+    snapshots: Result<Option<&Table>, String>,
     length: f64,
     t_first: f64,
 ) -> Result<String, MeasureError> {
@@ -63,14 +64,26 @@ pub fn add_collisional_temperature(
         last_group: summary.n_blocks.saturating_sub(1),
     };
     let nan = || vec![f64::NAN; n_bins];
+    let err_scale = prof
+        .metadata
+        .get("profile.err_scale")
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .unwrap_or(1.0);
     let (chi, chi_err, pairs, note) = match snapshots {
-        None => (
+        Err(e) => (
+            nan(),
+            nan(),
+            vec![0.0; n_bins],
+            format!("χ = T_c/T not measured (columns NaN): snapshots unreadable: {e}"),
+        ),
+        Ok(None) => (
             nan(),
             nan(),
             vec![0.0; n_bins],
             "χ = T_c/T: the run stored no snapshots (columns NaN)".to_string(),
         ),
-        Some(snaps) => match measure(snaps, &flow, length, &bulk, &window) {
+        Ok(Some(snaps)) => match measure(snaps, &flow, length, &bulk, &window) {
             Err(e) => (
                 nan(),
                 nan(),
@@ -79,17 +92,20 @@ pub fn add_collisional_temperature(
             ),
             Ok((c, frames)) => {
                 if !bulk.is_empty() {
-                    summary.bulk.insert("chi".into(), (c.bulk.0, c.bulk.1));
+                    summary
+                        .bulk
+                        .insert("chi".into(), (c.bulk.0, c.bulk.1 * err_scale));
                 }
                 let note = format!(
                     "χ = T_c/T (collisional temperature over T): {frames} snapshots of the \
                      averaging window in {} groups, approaching pairs with a gap in \
                      (0, {COLLISION_GAP}] σ, {} of them in the bulk; errors: jackknife over the \
-                     groups",
+                     groups × {err_scale:?} (profile.err_scale)",
                     c.n_groups, c.bulk.2
                 );
                 let pairs = c.pairs.iter().map(|&p| p as f64).collect();
-                (c.chi, c.chi_err, pairs, note)
+                let err = c.chi_err.iter().map(|e| e * err_scale).collect();
+                (c.chi, err, pairs, note)
             }
         },
     };
@@ -167,4 +183,97 @@ fn measure(
     }
     let c = chi_profile(&frames, &group, flow, length, bulk, COLLISION_GAP)?;
     Ok((c, frames.len()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::SteadyVerdictSummary;
+    use super::*;
+
+    fn profile() -> (Table, RunSummary) {
+        let mut t = Table::new();
+        t.push_f64("y", vec![0.5, 1.5, 2.5]).unwrap();
+        t.push_str(
+            "region",
+            vec!["bottom".into(), "bulk".into(), "surface".into()],
+        )
+        .unwrap();
+        t.push_f64("vx", vec![0.0; 3]).unwrap();
+        t.push_f64("vy", vec![0.0; 3]).unwrap();
+        t.metadata.insert("profile.err_scale".into(), "2.0".into());
+        let s = RunSummary {
+            surface: 3.0,
+            surface_err: 0.0,
+            bulk_lo: 1.0,
+            bulk_hi: 2.0,
+            bottom_hi: 1.0,
+            steady: SteadyVerdictSummary {
+                steady: true,
+                drift: 0.0,
+                drift_err: 0.0,
+                detail: String::new(),
+            },
+            crystallized: false,
+            crystal_band: None,
+            block_tau: 10.0,
+            corr_tau: 1.0,
+            n_blocks: 2,
+            bulk: Default::default(),
+            mass_ratio: 1.0,
+            bulk_drift: Default::default(),
+            error_basis: Default::default(),
+        };
+        (t, s)
+    }
+
+    #[test]
+    fn unreadable_or_missing_snapshots_cost_only_the_chi_columns() {
+        for (input, says) in [
+            (
+                Err("bad parquet".to_string()),
+                "snapshots unreadable: bad parquet",
+            ),
+            (Ok(None), "stored no snapshots"),
+        ] {
+            let (mut t, mut s) = profile();
+            let note = add_collisional_temperature(&mut t, &mut s, input, 20.0, 0.0).unwrap();
+            assert!(note.contains(says), "{note}");
+            for c in ["chi", "chi_err"] {
+                assert!(t.f64(c).unwrap().iter().all(|v| v.is_nan()), "{c}");
+            }
+            assert!(!s.bulk.contains_key("chi"));
+        }
+        // A snapshot table without its columns: NaN columns and the reason, not an error.
+        let (mut t, mut s) = profile();
+        let note = add_collisional_temperature(&mut t, &mut s, Ok(Some(&Table::new())), 20.0, 0.0)
+            .unwrap();
+        assert!(note.contains("snapshot column snapshot missing"), "{note}");
+    }
+
+    #[test]
+    fn errors_carry_the_profiles_finite_group_factor() {
+        // Two frames 10 τ apart (one group each, block_tau = 10): one approaching pair per frame
+        // in the bulk bin, as in tests/theory_correlation.rs (jackknife error (2 − 0.25/0.17)/2);
+        // the column and the bulk error are that × profile.err_scale = 2.
+        let mut snaps = Table::new();
+        snaps.push_i64("snapshot", vec![0, 0, 1, 1]).unwrap();
+        snaps.push_f64("t", vec![0.0, 0.0, 10.0, 10.0]).unwrap();
+        snaps.push_f64("x", vec![10.0, 11.05, 10.0, 11.05]).unwrap();
+        snaps.push_f64("y", vec![1.2; 4]).unwrap();
+        snaps.push_f64("vx", vec![1.0, -1.0, 0.5, -0.5]).unwrap();
+        snaps.push_f64("vy", vec![0.0, 0.0, 0.3, 0.3]).unwrap();
+        snaps.push_f64("radius", vec![0.5; 4]).unwrap();
+        let (mut t, mut s) = profile();
+        let note =
+            add_collisional_temperature(&mut t, &mut s, Ok(Some(&snaps)), 100.0, 0.0).unwrap();
+        let err = 2.0 * (2.0 - 0.25 / 0.17) / 2.0;
+        assert!((t.f64("chi_err").unwrap()[1] - err).abs() < 1e-14, "{note}");
+        assert!((s.bulk["chi"].1 - err).abs() < 1e-14);
+        assert!((s.bulk["chi"].0 - 0.75 / 0.335).abs() < 1e-14);
+        assert_eq!(t.f64("chi_pairs").unwrap()[1], 2.0);
+        assert!(
+            note.contains("2 snapshots") && note.contains("in 2 groups"),
+            "{note}"
+        );
+    }
 }

@@ -53,18 +53,21 @@ pub(super) fn compute_profile(
             ))
         }
     };
-    // χ = T_c/T from the snapshots (a run that stored none gets NaN columns, with a note).
+    // χ = T_c/T from the snapshots (a run that stored none, or whose file cannot be read, gets
+    // NaN columns and a note saying why).
     let snaps_path = sd.join("snapshots.parquet");
     let snaps = if snaps_path.exists() {
-        Some(store::read_table(&snaps_path)?)
+        store::read_table(&snaps_path)
+            .map(Some)
+            .map_err(|e| e.to_string())
     } else {
-        None
+        Ok(None)
     };
     let mut summary = summary;
     let note = measure::profile::add_collisional_temperature(
         &mut prof,
         &mut summary,
-        snaps.as_ref(),
+        snaps.as_ref().map(Option::as_ref).map_err(Clone::clone),
         ctx.length,
         samples.t_first,
     )
@@ -77,7 +80,6 @@ pub(super) fn compute_profile(
         notes.push('\n');
     }
     notes.push_str(&note);
-    let _ = label;
     file_meta(&mut prof, spec, sim_key, "profile");
     prof.metadata.insert("profile_key".into(), key.into());
     store::write_table(&prof, &dir.join("profile.parquet"))?;
