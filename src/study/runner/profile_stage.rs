@@ -39,7 +39,7 @@ pub(super) fn compute_profile(
         tables::series_from_table(&read_series(cache, sim_key)?).map_err(RunError::Data)?;
     // The same inputs as the checks of an "auto" averaging (so they report the same errors).
     let (ctx, settings) = crate::study::averaging::profile_inputs(spec);
-    let (mut prof, summary) = match measure::compute_profiles(&samples, &avg, &ctx, &settings) {
+    let (mut prof, mut summary) = match measure::compute_profiles(&samples, &avg, &ctx, &settings) {
         Ok(x) => x,
         // Valid input (the simulation entry verified), so this fails the same way each time.
         Err(e) => {
@@ -63,7 +63,6 @@ pub(super) fn compute_profile(
     } else {
         Ok(None)
     };
-    let mut summary = summary;
     let note = measure::profile::add_collisional_temperature(
         &mut prof,
         &mut summary,
