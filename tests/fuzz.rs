@@ -53,6 +53,7 @@ fn base() -> &'static Base {
                     t: p.t,
                     steps: p.steps,
                     created_unix: 0,
+                    origin: None,
                 };
                 ckpt = checkpoint::file_bytes(&h, &checkpoint::encode_state(st));
                 return false;

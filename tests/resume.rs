@@ -141,35 +141,7 @@ fn sigterm_checkpoints_and_the_next_run_resumes_bit_identically() {
 
     let env = Env::new(&manifest);
     // Periodic checkpoints off: the one we resume from is the SIGTERM's.
-    let child = command_with_interval(env.path(), RUN, "off")
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Signal 400 ms after the simulation started (its "start" log line).
-    let mut child = child;
-    let mut err = std::io::BufReader::new(child.stderr.take().unwrap());
-    let mut text = String::new();
-    loop {
-        let mut line = String::new();
-        use std::io::BufRead;
-        if err.read_line(&mut line).unwrap() == 0 {
-            panic!("the run ended before it started simulating: {text}");
-        }
-        text.push_str(&line);
-        if line.starts_with("start ") {
-            break;
-        }
-    }
-    std::thread::sleep(Duration::from_millis(400));
-    let st = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(st.success());
-    std::io::Read::read_to_string(&mut err, &mut text).unwrap();
-    let status = child.wait().unwrap();
-    assert_eq!(status.code(), Some(130), "{text}");
+    let text = sigterm_once_simulating(env.path(), RUN, "start ");
     assert!(text.contains("checkpoint written at t ="), "{text}");
     let cache = env.path().join("cache");
     assert!(
@@ -204,6 +176,82 @@ fn sigterm_checkpoints_and_the_next_run_resumes_bit_identically() {
         "SIGTERM + resume: {n} cached values compared bitwise, {:.1} s",
         t0.elapsed().as_secs_f64()
     );
+}
+
+/// Run `granstudy args` in `dir` with periodic checkpoints off, send SIGTERM 400 ms after the
+/// first log line starting with `started`, and return its output once it has exited with 130.
+fn sigterm_once_simulating(dir: &Path, args: &[&str], started: &str) -> String {
+    let mut child = command_with_interval(dir, args, "off")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut text = String::new();
+    loop {
+        let mut line = String::new();
+        use std::io::BufRead;
+        if err.read_line(&mut line).unwrap() == 0 {
+            panic!("the run ended before it started simulating: {text}");
+        }
+        text.push_str(&line);
+        if line.starts_with(started) {
+            break;
+        }
+    }
+    std::thread::sleep(Duration::from_millis(400));
+    let st = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    std::io::Read::read_to_string(&mut err, &mut text).unwrap();
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "{text}");
+    text
+}
+
+#[test]
+fn a_continuation_resumed_from_its_checkpoint_keeps_its_origin() {
+    // Two points, the second continuing from the first's end state; the child (65 τ) is
+    // interrupted by SIGTERM and resumed. Its meta.json must still name the parent: the resumed
+    // segment starts from the checkpoint, and only the checkpoint's header remembers where the
+    // first segment started.
+    let manifest = smoke_text()
+        .replace("average = 10.0", "average = 60.0")
+        .replace(
+            "start = \"bagnold\"\nbagnold_amplitude = 0.07",
+            "start = \"continue\"\ncontinue_along = \"scene.theta_deg\"",
+        );
+    assert!(manifest.contains("continue_along"), "smoke.toml changed");
+    let env = Env::new(&manifest);
+    let parent = command_with_interval(env.path(), &[RUN, &["--point", "0"]].concat(), "off")
+        .output()
+        .unwrap();
+    assert!(parent.status.success(), "{}", text_of(&parent));
+    let child_run = [RUN, &["--point", "1"]].concat();
+    let text = sigterm_once_simulating(env.path(), &child_run, "start theta_deg=24");
+    assert!(text.contains("continuing from the end state"), "{text}");
+    assert!(text.contains("checkpoint written at t ="), "{text}");
+    let o = command_with_interval(env.path(), &child_run, "off")
+        .output()
+        .unwrap();
+    let text = text_of(&o);
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains("resuming from checkpoint at t ="), "{text}");
+    let cache = env.path().join("cache");
+    let metas: Vec<serde_json::Value> = entries(&cache, "sim").iter().map(|e| meta_of(e)).collect();
+    let child = metas
+        .iter()
+        .find(|m| m["info"]["resumes"] == 1)
+        .unwrap_or_else(|| panic!("no resumed entry: {metas:?}"));
+    let from = &child["info"]["continued_from"];
+    assert_eq!(
+        from["point"], "theta_deg=22 H=10 bc=BC1",
+        "info of the resumed child: {}",
+        child["info"]
+    );
+    assert!(from["contact_histories"].is_string(), "{from}");
 }
 
 #[test]

@@ -65,6 +65,12 @@ pub struct Header {
     pub t: f64,
     pub steps: u64,
     pub created_unix: u64,
+    /// Where the run's first segment started, when not at t = 0 of its own: `continued_from`
+    /// (the parent's end state) and `extended_from` (a cached run of its family), the records
+    /// `meta.json` `info` keeps. A resumed segment starts from this checkpoint, so without them
+    /// the entry would forget its origin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin: Option<serde_json::Value>,
 }
 
 /// Hash of this file's and the byte codec's source: checkpoints are read only by the code that

@@ -154,6 +154,7 @@ pub fn checkpoint_bytes(st: &SimState) -> Vec<u8> {
         t: 0.0,
         steps: st.sim.steps(),
         created_unix: 0,
+        origin: None,
     };
     checkpoint::file_bytes(&h, &checkpoint::encode_state(st))
 }

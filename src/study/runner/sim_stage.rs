@@ -44,7 +44,7 @@ fn start_of(point: &Point, key: &str, ck_path: &Path, ctx: &Ctx<'_>) -> Result<S
                 h.steps,
                 h.resumes + 1
             ));
-            (Some(st), h.wall_s, h.resumes + 1)
+            (Some((st, h.origin)), h.wall_s, h.resumes + 1)
         }
         Ok(None) => (None, 0.0, 0),
         Err(e) => {
@@ -55,19 +55,25 @@ fn start_of(point: &Point, key: &str, ck_path: &Path, ctx: &Ctx<'_>) -> Result<S
             (None, 0.0, 0)
         }
     };
+    // A resumed segment keeps the origin its first segment recorded in the checkpoint.
+    if let Some((st, origin)) = resume {
+        let field = |name: &str| origin.as_ref().and_then(|o| o.get(name)).cloned();
+        return Ok(Start {
+            extended_from: field("extended_from"),
+            continued: field("continued_from"),
+            resume: Some(st),
+            wall_before,
+            resumes,
+        });
+    }
     // No checkpoint: an "auto" averaging may continue a cached run of its family.
-    let (resume, extended_from) = match resume {
-        Some(st) => (Some(st), None),
-        None => {
-            let (found, log) = targets::resume_from_family(ctx.cache, spec, key, &label);
-            for l in log {
-                ctx.rep.log(&l);
-            }
-            match found {
-                Some((st, info)) => (Some(st), Some(info)),
-                None => (None, None),
-            }
-        }
+    let (found, log) = targets::resume_from_family(ctx.cache, spec, key, &label);
+    for l in log {
+        ctx.rep.log(&l);
+    }
+    let (resume, extended_from) = match found {
+        Some((st, info)) => (Some(st), Some(info)),
+        None => (None, None),
     };
     // A continuation without a checkpoint or a cached run to extend starts from its parent's end state.
     let (resume, continued) = continuation_start(point, spec, resume, ctx)?;
@@ -78,6 +84,18 @@ fn start_of(point: &Point, key: &str, ck_path: &Path, ctx: &Ctx<'_>) -> Result<S
         extended_from,
         continued,
     })
+}
+
+/// The origin a checkpoint carries for the segments that resume from it (`None`: t = 0).
+fn origin_record(start: &Start) -> Option<serde_json::Value> {
+    let mut o = serde_json::Map::new();
+    if let Some(c) = &start.continued {
+        o.insert("continued_from".into(), c.clone());
+    }
+    if let Some(x) = &start.extended_from {
+        o.insert("extended_from".into(), x.clone());
+    }
+    (!o.is_empty()).then_some(serde_json::Value::Object(o))
 }
 
 /// Compute the simulation stage into `dir` (the caller holds the entry's lock), resuming from the
@@ -97,6 +115,7 @@ pub(super) fn compute_sim(
     let start = start_of(point, key, &ck_path, ctx)?;
     let (wall_before, resumes) = (start.wall_before, start.resumes);
     let steps_start = start.resume.as_ref().map_or(0, |st| st.sim.steps());
+    let origin = origin_record(&start);
     let mut pp = ctx.rep.start(&label);
     let stop = ctx.stop;
     let every = checkpoint::interval();
@@ -119,6 +138,7 @@ pub(super) fn compute_sim(
                     t: p.t,
                     steps: p.steps,
                     created_unix: cache::now_unix(),
+                    origin: origin.clone(),
                 };
                 match checkpoint::save(&ck_path, &h, st) {
                     Ok(bytes) => {
@@ -174,6 +194,7 @@ pub(super) fn compute_sim(
             t: out.steps as f64 * spec.run.dt,
             steps: out.steps,
             created_unix: cache::now_unix(),
+            origin: origin.clone(),
         };
         let p = dir.join(targets::RESUME_STATE_FILE);
         std::fs::write(&p, checkpoint::file_bytes(&h, b)).map_err(|e| cache::CacheError::Io {
