@@ -157,7 +157,34 @@ fn assert_one_story(out: &Path) -> Vec<(String, String, String)> {
         }
     }
     assert_eq!(cells.len(), js["runs"].as_array().unwrap().len());
+    assert_layer_states_follow_the_regime(&md);
     cells
+}
+
+/// The flow-rule section's layer table (thin-layer studies only): each layer's `state` is the
+/// one its `regime` implies (a stopped layer is stopped in both, and so on).
+fn assert_layer_states_follow_the_regime(md: &str) {
+    let Some(table) = md.split("| layer | h [σ] | state | regime |").nth(1) else {
+        return;
+    };
+    let mut n = 0;
+    for line in table.lines().skip(2) {
+        if !line.starts_with('|') {
+            break;
+        }
+        let c: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
+        let (state, regime) = (c[2], c[3]);
+        let implied = match regime {
+            "stopped" | "crystallised" | "creeping" => regime,
+            "steady" | "slowly drifting" | "accelerating" | "decelerating" | "not judged" => {
+                "flowing"
+            }
+            other => panic!("unknown regime `{other}` in {line}"),
+        };
+        assert_eq!(state, implied, "layer {}: state against regime", c[0]);
+        n += 1;
+    }
+    assert!(n > 0, "empty layer table");
 }
 
 /// Every committed report (re-rendered from its files) tells one story, not only the paper's.

@@ -9,10 +9,15 @@
 //!
 //! Per run: ū = mean of the series' `vx_mean` (mass-weighted mean velocity of the flowing disks,
 //! = the depth average for a uniform density) over the averaging window; h = the measured surface
-//! height; the state is
-//! - *stopped*: mean kinetic energy per disk over the averaging window below [`KE_STOP`];
+//! height; the state is the run's one steadiness classification ([`super::regime`]), so that the
+//! layer table cannot contradict the Runs table:
+//! - *stopped*: RMS disk speed over the last tenth of the averaging window below
+//!   [`super::regime::V_STOP`] (kinetic energy per disk ≲ 5e-7 m g σ): a layer that comes to
+//!   rest inside the window has stopped, whatever its mean over the window;
 //! - *crystallised*: the measurement's order flag (a sliding or creeping hexagonal plug, the
 //!   solid branch of a 2D monodisperse layer; neither flowing fluid nor at rest);
+//! - *creeping*: still moving at the end, below [`super::regime::V_CREEP`] (neither end of a
+//!   bracket, not fitted);
 //! - *flowing*: every other run; *dense* when its bulk (or, for a thin layer, mean) ν ≥ 0.5.
 //!
 //! h_stop(θ) per base is bracketed by the thickest stopped layer and the thinnest flowing layer
@@ -29,13 +34,10 @@ use super::data::RunView;
 use super::format::{fmt_num, g};
 use super::models::Section;
 use super::plot::{self as figures, FigSpec, Figure, Kind, Panel, Series, Shape, PALETTE};
+use super::regime::{Regime, V_STOP};
 use super::{ReportError, StudyResults};
 use serde::Serialize;
 
-/// Mean kinetic energy per disk [m g σ] below which a layer counts as stopped: a speed of
-/// √(2·1e-4) ≈ 0.014 √(gσ), against ≥ 0.3 √(gσ) for every layer that still flows after the
-/// transient (measured in reports/flowrule: stopped layers reach 1e-12–1e-6).
-pub const KE_STOP: f64 = 1e-4;
 /// Lowest packing fraction of a "dense" flowing layer (below: a saltating, gas-like layer).
 pub const DENSE_NU: f64 = 0.5;
 
@@ -45,7 +47,24 @@ pub const DENSE_NU: f64 = 0.5;
 pub enum LayerState {
     Stopped,
     Crystallised,
+    Creeping,
     Flowing,
+}
+
+impl LayerState {
+    /// The state a run's regime implies (the only source of it).
+    pub fn of(regime: Regime) -> LayerState {
+        match regime {
+            Regime::Stopped => LayerState::Stopped,
+            Regime::Crystallised => LayerState::Crystallised,
+            Regime::Creeping => LayerState::Creeping,
+            Regime::Steady
+            | Regime::SlowlyDrifting
+            | Regime::Accelerating
+            | Regime::Decelerating
+            | Regime::NotJudged => LayerState::Flowing,
+        }
+    }
 }
 
 /// One layer.
@@ -177,13 +196,8 @@ pub fn layers(study: &StudyResults) -> Vec<Layer> {
                 (!sel.is_empty()).then(|| sel.iter().sum::<f64>() / sel.len() as f64)
             })
             .unwrap_or(f64::NAN);
-        let state = if ke_m < KE_STOP {
-            LayerState::Stopped
-        } else if r.summary.crystallized {
-            LayerState::Crystallised
-        } else {
-            LayerState::Flowing
-        };
+        let regime = v.regime().regime;
+        let state = LayerState::of(regime);
         let scale = (h * r.theta_deg.to_radians().cos()).sqrt();
         out.push(Layer {
             label: v.label(),
@@ -198,7 +212,7 @@ pub fn layers(study: &StudyResults) -> Vec<Layer> {
             froude: u / scale,
             froude_err: ue / scale,
             nu,
-            regime: v.regime().regime.as_str().to_string(),
+            regime: regime.as_str().to_string(),
         });
     }
     out.sort_by(|a, b| {
@@ -371,7 +385,7 @@ fn bracket(s: &HStop) -> String {
 pub fn section(study: &StudyResults) -> Option<Section> {
     let a = analyse(study)?;
     let mut paras = vec![format!(
-        "Thin layers scanned in depth H and θ on each base. State at the end of each run: stopped (mean kinetic energy per disk over the averaging window < {KE_STOP} m g σ), crystallised (ordered plug: the solid branch of a 2D monodisperse layer) or flowing (dense when ν ≥ {DENSE_NU}). h = measured surface height, ū = mean v_x of the disks over the averaging window, Fr = ū/√(g h cos θ). h_stop(θ) lies between the thickest stopped layer and the thinnest flowing one; fitted: Pouliquen's Fr = β h/h_stop(θ) − γ over the dense flowing layers above the thickest stopped one at θ with a closed bracket (a thinner layer that flows is another state, left out like the bracket leaves it out; errors of h_stop enter x by effective variance)."
+        "Thin layers scanned in depth H and θ on each base. State at the end of each run, the run's regime (one classification with the Runs table): stopped (RMS disk speed over the last tenth of the averaging window < {V_STOP} √(gσ), i.e. kinetic energy per disk ≲ 5e-7 m g σ; KE/disk below is the mean over the whole window), crystallised (ordered plug: the solid branch of a 2D monodisperse layer), creeping (still moving at the end, slower than 0.1 √(gσ)) or flowing (dense when ν ≥ {DENSE_NU}). h = measured surface height, ū = mean v_x of the disks over the averaging window, Fr = ū/√(g h cos θ). h_stop(θ) lies between the thickest stopped layer and the thinnest flowing one; fitted: Pouliquen's Fr = β h/h_stop(θ) − γ over the dense flowing layers above the thickest stopped one at θ with a closed bracket (a thinner layer that flows is another state, left out like the bracket leaves it out; errors of h_stop enter x by effective variance)."
     )];
     for f in &a.fits {
         paras.push(format!(
@@ -538,6 +552,7 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
         for (state, shape, filled) in [
             (LayerState::Stopped, Shape::Square, true),
             (LayerState::Crystallised, Shape::Diamond, false),
+            (LayerState::Creeping, Shape::Triangle, false),
             (LayerState::Flowing, Shape::Circle, false),
         ] {
             let off = if k == 0 { -0.12 } else { 0.12 };
@@ -596,7 +611,7 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
     Ok(vec![figures::make_figure(
         "flowrule",
         "h_stop(θ) and the flow rule",
-        "(a) Froude number of the dense flowing layers against h/h_stop(θ) (θ with a closed h_stop bracket), with Pouliquen's line β h/h_stop − γ fitted per base; (b) every layer in the (θ, h) plane: stopped (filled squares), crystallised (open diamonds), flowing (open circles), BC1 shifted left and BC2 right; (c) measured Fr against (2/5)√ν I(θ) h from μ(I).",
+        "(a) Froude number of the dense flowing layers against h/h_stop(θ) (θ with a closed h_stop bracket), with Pouliquen's line β h/h_stop − γ fitted per base; (b) every layer in the (θ, h) plane: stopped (filled squares), crystallised (open diamonds), creeping (open triangles), flowing (open circles), BC1 shifted left and BC2 right; (c) measured Fr against (2/5)√ν I(θ) h from μ(I).",
         spec,
     )?])
 }
@@ -655,6 +670,73 @@ mod tests {
         assert!((pts[0].0 - x).abs() < 1e-12 && pts[0].1 == 0.98);
         assert!((pts[0].3 - x * s.err / s.value).abs() < 1e-12);
         assert!(rule_points(&ls, &hs, "BC1").is_empty());
+    }
+
+    /// `t` with its `ke` column replaced by `f(i, n)` (sample i of n; the synthetic series is
+    /// all averaging window).
+    fn with_ke(t: &crate::table::Table, f: &dyn Fn(usize, usize) -> f64) -> crate::table::Table {
+        use crate::table::{Column, Table};
+        assert!(
+            t.get("phase").is_none(),
+            "the synthetic series changed: add a phase filter"
+        );
+        let n = t.n_rows();
+        let mut out = Table::new();
+        for (name, c) in t.columns() {
+            let c = if name == "ke" {
+                Column::F64((0..n).map(|i| f(i, n)).collect())
+            } else {
+                c.clone()
+            };
+            out.push(name, c).unwrap();
+        }
+        out
+    }
+
+    #[test]
+    fn a_layer_that_comes_to_rest_inside_the_window_is_stopped_as_its_regime_says() {
+        use crate::report::synthetic::{synthetic_study, SynthOptions};
+        let mut st = synthetic_study(&SynthOptions::paper_like());
+        assert!(st.runs.len() >= 3);
+        // Run 0: flowing in the first half of the averaging window (ke = 0.05 m g σ per disk),
+        // at rest in the second: its window mean (0.025) is far above any "mean KE" threshold,
+        // but it has stopped. Run 1: still moving at the end at √(2·1e-3) ≈ 0.045 √(gσ),
+        // creeping. Run 2: as synthesised (a steady flow).
+        st.runs[0].series = with_ke(&st.runs[0].series, &|i, n| {
+            if i < n / 2 {
+                0.05
+            } else {
+                0.0
+            }
+        });
+        st.runs[1].series = with_ke(&st.runs[1].series, &|_, _| 1e-3);
+        let ls = layers(&st);
+        let state_of = |key: &str| {
+            let r = st.runs.iter().find(|r| r.key == key).unwrap();
+            let l = ls
+                .iter()
+                .find(|l| l.label == RunView::new(r).label())
+                .unwrap();
+            (l.state, l.regime.clone(), l.ke)
+        };
+        let (s0, g0, ke0) = state_of(&st.runs[0].key);
+        assert_eq!((s0, g0.as_str()), (LayerState::Stopped, "stopped"));
+        assert!(
+            ke0 > 0.02,
+            "window-mean KE {ke0}: the old mean-KE rule would say flowing"
+        );
+        let (s1, g1, _) = state_of(&st.runs[1].key);
+        assert_eq!((s1, g1.as_str()), (LayerState::Creeping, "creeping"));
+        let (s2, g2, _) = state_of(&st.runs[2].key);
+        assert_eq!(s2, LayerState::Flowing, "regime {g2}");
+        // Every layer's state is the one its regime implies.
+        for r in &st.runs {
+            let l = ls
+                .iter()
+                .find(|l| l.label == RunView::new(r).label())
+                .unwrap();
+            assert_eq!(l.state, LayerState::of(RunView::new(r).regime().regime));
+        }
     }
 
     #[test]
