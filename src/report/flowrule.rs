@@ -108,6 +108,9 @@ pub struct FlowRuleFit {
     pub gamma_err: f64,
     pub n: usize,
     pub chi2_dof: f64,
+    /// Regimes of the fitted layers and how many of each: a non-steady layer's ū is the mean
+    /// over a window in which it speeds up or slows down.
+    pub regimes: std::collections::BTreeMap<String, usize>,
 }
 
 /// The section's analysis.
@@ -271,6 +274,17 @@ pub fn hstop(layers: &[Layer]) -> Vec<HStop> {
 /// stopped at the same θ (a thin, fast, sliding layer, seen on BC2) is another state and is left
 /// out, as the bracket leaves it out.
 fn rule_points(layers: &[Layer], hs: &[HStop], bc: &str) -> Vec<(f64, f64, f64, f64)> {
+    rule_layers(layers, hs, bc)
+        .into_iter()
+        .map(|(l, s)| {
+            let x = l.h / s.value;
+            (x, l.froude, l.froude_err, x * s.err / s.value)
+        })
+        .collect()
+}
+
+/// The layers behind [`rule_points`], each with its θ's bracket.
+fn rule_layers<'a>(layers: &'a [Layer], hs: &'a [HStop], bc: &str) -> Vec<(&'a Layer, &'a HStop)> {
     layers
         .iter()
         .filter(|l| l.bc == bc && dense_flowing(l))
@@ -278,10 +292,7 @@ fn rule_points(layers: &[Layer], hs: &[HStop], bc: &str) -> Vec<(f64, f64, f64, 
             let s = hs
                 .iter()
                 .find(|s| s.bc == bc && (s.theta - l.theta).abs() < 1e-9)?;
-            (s.value.is_finite() && l.h > s.lo).then(|| {
-                let x = l.h / s.value;
-                (x, l.froude, l.froude_err, x * s.err / s.value)
-            })
+            (s.value.is_finite() && l.h > s.lo).then_some((l, s))
         })
         .collect()
 }
@@ -329,6 +340,13 @@ pub fn analyse(study: &StudyResults) -> Option<FlowRuleAnalysis> {
                     gamma_err: f.sa,
                     n: f.n,
                     chi2_dof: f.chi2_dof,
+                    regimes: rule_layers(&ls, &hs, bc).iter().fold(
+                        std::collections::BTreeMap::new(),
+                        |mut m, (l, _)| {
+                            *m.entry(l.regime.clone()).or_insert(0) += 1;
+                            m
+                        },
+                    ),
                 });
             }
         }
@@ -389,7 +407,7 @@ pub fn section(study: &StudyResults) -> Option<Section> {
     )];
     for f in &a.fits {
         paras.push(format!(
-            "{}: β = {} ± {}, γ = {} ± {} ({} layers{}, χ²/dof {}).",
+            "{}: β = {} ± {}, γ = {} ± {} ({} layers{}, χ²/dof {}; regimes of the fitted layers: {}{}).",
             f.bc,
             g(f.beta),
             g(f.beta_err),
@@ -401,7 +419,17 @@ pub fn section(study: &StudyResults) -> Option<Section> {
             } else {
                 ""
             },
-            g(f.chi2_dof)
+            g(f.chi2_dof),
+            f.regimes
+                .iter()
+                .map(|(r, n)| format!("{n} {r}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            if f.regimes.keys().any(|r| r != "steady" && r != "slowly drifting") {
+                ": a non-steady layer's ū is its mean over a window in which it speeds up or slows down, so the fit carries those drifts; longer runs would settle them"
+            } else {
+                ""
+            }
         ));
     }
     let mut bcs: Vec<&str> = a.layers.iter().map(|l| l.bc.as_str()).collect();
@@ -664,6 +692,9 @@ mod tests {
         assert!((s.err - 2.85 / 3f64.sqrt()).abs() < 1e-12);
         assert!(at(24.0).value.is_nan(), "open bracket: no h_stop");
         // The rule's points: only the layer above the bracket.
+        let rl = rule_layers(&ls, &hs, "BC2");
+        assert_eq!(rl.len(), 1);
+        assert_eq!((rl[0].0.h, rl[0].1.theta), (13.0, 18.5));
         let pts = rule_points(&ls, &hs, "BC2");
         assert_eq!(pts.len(), 1, "{pts:?}");
         let x = 13.0 / 10.15;
