@@ -534,7 +534,7 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
         ..Default::default()
     };
     let mut pb = Panel {
-        title: "(b) layers: stopped, crystallised, flowing".into(),
+        title: "(b) layers: stopped, crystallised, creeping, flowing".into(),
         xlabel: "θ [°]".into(),
         ylabel: "h [σ]".into(),
         ..Default::default()
@@ -583,7 +583,9 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
             (LayerState::Creeping, Shape::Triangle, false),
             (LayerState::Flowing, Shape::Circle, false),
         ] {
-            let off = if k == 0 { -0.12 } else { 0.12 };
+            // Small against the finest θ step of the scans (0.25°), so a base's markers stay
+            // nearer their own θ than the other base's markers at the next θ.
+            let off = if k == 0 { -0.05 } else { 0.05 };
             let pts: Vec<(f64, f64, f64, f64)> = a
                 .layers
                 .iter()
@@ -639,7 +641,7 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
     Ok(vec![figures::make_figure(
         "flowrule",
         "h_stop(θ) and the flow rule",
-        "(a) Froude number of the dense flowing layers against h/h_stop(θ) (θ with a closed h_stop bracket), with Pouliquen's line β h/h_stop − γ fitted per base; (b) every layer in the (θ, h) plane: stopped (filled squares), crystallised (open diamonds), creeping (open triangles), flowing (open circles), BC1 shifted left and BC2 right; (c) measured Fr against (2/5)√ν I(θ) h from μ(I).",
+        "(a) Froude number of the dense flowing layers against h/h_stop(θ) (θ with a closed h_stop bracket), with Pouliquen's line β h/h_stop − γ fitted per base; (b) every layer in the (θ, h) plane: stopped (filled squares), crystallised (open diamonds), creeping (open triangles), flowing (open circles), BC1 shifted 0.05° left and BC2 0.05° right; (c) measured Fr against (2/5)√ν I(θ) h from μ(I).",
         spec,
     )?])
 }
