@@ -271,7 +271,7 @@ fn the_child_starts_from_the_parents_end_state_with_its_own_angle() {
     let child_spec = &p.points[1].spec;
     // Without its parent's state a continuation does not start (it never starts from scratch).
     assert!(simulate::simulate(child_spec, &mut |_| true).is_err());
-    let st = SimState::from_parent(child_spec, &parent.end_state).expect("start");
+    let (st, _) = SimState::from_parent(child_spec, &parent.end_state).expect("start");
     let g = st.sim.scene().gravity;
     let t = 23f64.to_radians();
     assert_eq!(g, [t.sin(), -t.cos()]);
@@ -302,7 +302,8 @@ fn a_continuation_with_the_parents_law_keeps_its_contact_histories() {
     // A flowing pile of 200 disks has a few tens of contacts at a time.
     assert!(old.len() >= 10, "{} contacts with history", old.len());
     let child_spec = &p.points[1].spec;
-    let st = SimState::from_parent(child_spec, &parent.end_state).expect("start");
+    let (st, carried) = SimState::from_parent(child_spec, &parent.end_state).expect("start");
+    assert!(carried);
     assert_eq!(st.sim.time(), 0.0);
     let new = st.sim.tangential_history();
     let pairs = |h: &[PairHistory]| h.iter().map(|x| (x.base, x.i, x.j)).collect::<Vec<_>>();
@@ -325,10 +326,52 @@ fn a_continuation_with_the_parents_law_keeps_its_contact_histories() {
     // Another μ: not carried.
     let mut other = child_spec.clone();
     other.model.mu = 0.4;
-    let st = SimState::from_parent(&other, &parent.end_state).expect("start");
+    let (st, carried) = SimState::from_parent(&other, &parent.end_state).expect("start");
+    assert!(!carried);
     let fresh = st.sim.tangential_history();
     assert!(!fresh.is_empty());
     assert!(fresh.iter().all(|h| !old.contains(h)), "{fresh:?}");
+}
+
+/// The child's meta.json says whether its contact histories were carried from its parent (the
+/// parent's k_t and μ) or reset to zero (another μ), and why; a point that continues nothing has
+/// no such record.
+#[test]
+fn meta_json_records_whether_the_contact_histories_were_carried() {
+    let p = plan(
+        "[grid]\ninclude = [\n  \
+         { \"scene.theta_deg\" = 23.0, \"scene.start\" = \"continue\", \
+         \"scene.parent\" = { \"scene.theta_deg\" = 22.0 } },\n  \
+         { \"scene.theta_deg\" = 23.0, \"model.mu\" = 0.4, \"scene.start\" = \"continue\", \
+         \"scene.parent\" = { \"scene.theta_deg\" = 22.0, \"model.mu\" = 0.5 } },\n]",
+    );
+    assert_eq!(p.points.len(), 3);
+    let child = |mu: f64| {
+        p.points
+            .iter()
+            .find(|q| q.parent.is_some() && q.spec.model.mu == mu)
+            .expect("child")
+    };
+    let (same, other) = (child(0.5), child(0.4));
+    assert_eq!(same.parent, other.parent);
+    let d = tempfile::tempdir().unwrap();
+    let stop = AtomicBool::new(false);
+    let o = run_study(&p, &opts(d.path(), 2, None), &stop).expect("run");
+    assert_eq!(o.sim_computed, 3, "{o:?}");
+    let rec = |q: &granstudy::study::plan::Point| {
+        meta(d.path(), &keys::sim_key(&q.spec))["info"]["continued_from"].clone()
+    };
+    let r = rec(same);
+    assert_eq!(r["contact_histories"], "carried", "{r}");
+    assert_eq!(r["contact_histories_reason"], "k_t and μ are the parent's");
+    let r = rec(other);
+    assert_eq!(r["contact_histories"], "reset", "{r}");
+    assert_eq!(
+        r["contact_histories_reason"],
+        "another tangential law: μ = 0.4 (the parent's 0.5)"
+    );
+    let parent = &p.points[same.parent.unwrap()];
+    assert!(rec(parent).is_null(), "{}", rec(parent));
 }
 
 #[test]

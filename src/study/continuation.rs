@@ -15,7 +15,7 @@ use super::manifest::{
     copy_field, set_path, value_text, values_eq, Axis, ManifestError, PointSections, RawPoint,
     Start,
 };
-use super::plan::{Plan, Point};
+use super::plan::{Plan, Point, RunSpec};
 use super::simulate::{self, FlowState, SimOutput};
 use crate::cache::{Cache, Lookup, Stage};
 use crate::dem::{Checkpoint, SeriesSample};
@@ -675,6 +675,33 @@ pub fn parent_state(
         "end_flow": { "state": state, "check": c },
     });
     Ok((ck, rec))
+}
+
+/// How a continuation's tangential contact histories started, for `info.continued_from`:
+/// `"carried"` from the parent or `"reset"` to zero, and why. `carried` is the engine's answer
+/// ([`crate::dem::Simulation::carry_tangential_history`]); the reason names what the rule saw.
+pub fn contact_histories(
+    carried: bool,
+    child: &RunSpec,
+    parent: &RunSpec,
+) -> (&'static str, String) {
+    let (c, p) = (child.contact_law(), parent.contact_law());
+    if carried {
+        return ("carried", "k_t and μ are the parent's".into());
+    }
+    let mut differ = Vec::new();
+    if c.kt.to_bits() != p.kt.to_bits() {
+        differ.push(format!("k_t = {} (the parent's {})", c.kt, p.kt));
+    }
+    if c.mu.to_bits() != p.mu.to_bits() {
+        differ.push(format!("μ = {} (the parent's {})", c.mu, p.mu));
+    }
+    let why = if differ.is_empty() {
+        "no tangential spring to carry (μ = 0, or k_t = γ_t = 0)".to_string()
+    } else {
+        format!("another tangential law: {}", differ.join(", "))
+    };
+    ("reset", why)
 }
 
 /// The end state of a finished run, for its entry's [`END_STATE_FILE`].

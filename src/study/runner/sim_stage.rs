@@ -372,20 +372,23 @@ fn continuation_start(
         return Ok((resume, None));
     };
     let parent = &ctx.points[pj];
-    let (ck, rec) = continuation::parent_state(ctx.cache, point, parent)?;
+    let (ck, mut rec) = continuation::parent_state(ctx.cache, point, parent)?;
     ctx.rep.log(&format!(
         "{}: continuing from the end state of point {} (t = {} τ)",
         point.label(),
         parent.label(),
         rec["t_end"]
     ));
-    let st = SimState::from_parent(spec, &ck).map_err(|e| RunError::Sim {
+    let (st, carried) = SimState::from_parent(spec, &ck).map_err(|e| RunError::Sim {
         point: point.label(),
         source: match e {
             SimError::Dem(d) | SimError::Stopped { source: d, .. } => d,
             SimError::Interrupted => crate::dem::DemError::Checkpoint("interrupted".into()),
         },
     })?;
+    let (histories, why) = continuation::contact_histories(carried, spec, &parent.spec);
+    rec["contact_histories"] = histories.into();
+    rec["contact_histories_reason"] = why.into();
     Ok((Some(st), Some(rec)))
 }
 

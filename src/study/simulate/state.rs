@@ -176,7 +176,8 @@ impl SimState {
     /// spec's Coulomb limit). Otherwise they start at zero, as in a fresh start: under another k_t
     /// the same ξ is another force, under another μ it may exceed the cap (they rebuild within
     /// one collision time). The watchdog records only: a restart would not be a continuation.
-    pub fn from_parent(spec: &RunSpec, parent: &dem::Checkpoint) -> Result<Self, SimError> {
+    /// Also returns whether the histories were carried, for the caller to record.
+    pub fn from_parent(spec: &RunSpec, parent: &dem::Checkpoint) -> Result<(Self, bool), SimError> {
         let p = Simulation::restore(parent)?;
         let (_, controls) = engine_inputs(spec);
         let mut particles = p.particles().clone();
@@ -206,8 +207,8 @@ impl SimState {
         };
         set_inertia(&mut particles, spec);
         let mut sim = Simulation::new(scene, spec.contact_law(), particles, controls)?;
-        sim.carry_tangential_history(&p)?;
-        Ok(Self::at_start(sim, WatchdogRecord::default()))
+        let carried = sim.carry_tangential_history(&p)?;
+        Ok((Self::at_start(sim, WatchdogRecord::default()), carried))
     }
 
     /// Current phase.
