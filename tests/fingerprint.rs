@@ -1,6 +1,7 @@
 //! Token fingerprints of the stage code sets: comments, formatting, unit tests and moves inside a
 //! set change no key; any code token does; a move that can change what a name means, or one out
-//! of the set, is a change and is named. Exercises the same tokeniser build.rs uses.
+//! of the set, is a change and is named; the rule's output on a fixed set is pinned. Exercises the
+//! same tokeniser build.rs uses.
 #[path = "../src/cache/tokens.rs"]
 #[allow(dead_code)]
 mod tokens;
@@ -549,5 +550,90 @@ fn plan_and_run_name_the_changed_file() {
             "must run: engine fingerprint changed: the entry predates per-file code records"
         ),
         "{plan}"
+    );
+}
+
+/// The set rule's output on a fixed set that takes every branch of it: a name with two meanings
+/// and a prelude name, a glob import from outside the set, globs of opaque set modules (two
+/// steps) and of a plain one, a set macro whose mention binds its caller, free, `_` and set-item
+/// imports, a module attribute, an inherent impl and a file that does not parse. Every cache key
+/// hashes this rule's output, so a change here re-keys every entry: it must come with a new
+/// `SCHEME` and new pinned values, never silently.
+#[test]
+fn the_set_rule_is_pinned() {
+    let files = [
+        (
+            "src/pinned/mod.rs",
+            "mod a;\nmod b;\nmod c;\nmod d;\nmod e;\nmod f;\npub use a::fa;\nuse self::f::*;\n\
+             use std::sync::Arc;\nuse std::io::Read as _;\npub fn top() -> Arc<u8> { Arc::new(plain()) }\n\
+             pub fn maybe() -> Option<u8> { None }\n",
+        ),
+        (
+            "src/pinned/a.rs",
+            "#![allow(dead_code)]\nuse std::fmt::Write;\nuse super::b::Law;\npub struct Vec3(pub f64);\n\
+             macro_rules! twice { ($x:expr) => { Law::k() * $x }; }\n\
+             pub fn fa(x: f64) -> f64 { twice!(x) }\n",
+        ),
+        (
+            "src/pinned/b.rs",
+            "use std::io::Write;\nuse std::collections::*;\npub struct Law;\n\
+             impl Law {\n    pub fn k() -> f64 { 2.0 }\n    pub fn m(&self) -> u8 { 1 }\n}\n\
+             pub fn put(w: &mut Vec<u8>) { w.write_all(b\"x\").unwrap() }\n",
+        ),
+        (
+            "src/pinned/c.rs",
+            "use super::b::*;\npub fn g() -> f64 { Law::k() }\npub struct Option;\n",
+        ),
+        ("src/pinned/d.rs", "fn f( {\n"),
+        (
+            "src/pinned/e.rs",
+            "use super::c::*;\nuse super::a::Vec3;\npub fn h() -> Vec3 { Vec3(g()) }\n",
+        ),
+        (
+            "src/pinned/f.rs",
+            "macro_rules! opt { () => { Option::<u8>::None }; }\npub fn plain() -> u8 { 3 }\n\
+             pub fn via() -> u8 { let _ = opt!(); 0 }\n",
+        ),
+    ];
+    let sp = set(&files.map(|(p, t)| (p, t.to_string())));
+    let ambiguous: Vec<String> = sp
+        .ambiguous
+        .iter()
+        .map(|(n, why)| format!("{n}: {why}"))
+        .collect();
+    let contributions: Vec<String> = sp
+        .files
+        .iter()
+        .map(|(p, c)| format!("{p} {} {}", c.tokens_hash(), c.imports.join(" ")))
+        .collect();
+    assert_eq!(
+        ambiguous,
+        [
+            "Option: also a prelude name",
+            "Write: path std::fmt::Write, path std::io::Write",
+            "module crate::pinned::a: imports `Write`, ambiguous in the set",
+            "module crate::pinned::b: glob import of std::collections",
+            "module crate::pinned::c: glob import of crate::pinned::b",
+            "module crate::pinned::e: glob import of crate::pinned::c",
+        ]
+    );
+    assert_eq!(
+        contributions,
+        [
+            "src/pinned/a.rs ef08fd9a7b626548 crate::pinned::a|Law=crate::pinned::b::Law \
+             crate::pinned::a|Write=std::fmt::Write",
+            "src/pinned/b.rs 00cd9b7e5f220386 crate::pinned::b|*=std::collections \
+             crate::pinned::b|Write=std::io::Write",
+            "src/pinned/c.rs 08af8ec34f39d57c crate::pinned::c|*=crate::pinned::b",
+            "src/pinned/d.rs 4ca14469658866fd ",
+            "src/pinned/e.rs f574d50d6556170e crate::pinned::e|*=crate::pinned::c \
+             crate::pinned::e|Vec3=crate::pinned::a::Vec3",
+            "src/pinned/f.rs 8a838abc3ea2cda1 ",
+            "src/pinned/mod.rs dffc29bd6bb6fed1 Arc=std::sync::Arc _=std::io::Read",
+        ]
+    );
+    assert_eq!(
+        sp.fingerprint,
+        "fc6e10dbdfcc533ca818eb57164f3dbdd2d109a778e58f4bddc75d59589f4985"
     );
 }
