@@ -119,32 +119,71 @@ pub fn raw_label(s: &PointSections, paths: &[String]) -> String {
         .join(" ")
 }
 
-/// The parent of every point of a manifest (index into `points`), checked: the keys are
-/// consistent, the parent is a point of the study, it differs only in parameters that may
-/// differ, and there is no cycle. `key_line(point, key)` locates a key for messages.
-pub fn resolve(
-    file: &str,
-    axes: &[Axis],
-    paths: &[String],
-    points: &[RawPoint],
-    key_line: &dyn Fn(&RawPoint, &str) -> usize,
-) -> Result<Vec<Option<usize>>, ManifestError> {
-    let continues = |p: &RawPoint| {
-        let s = &p.sections.scene;
-        s.start == Start::Continue || s.parent.is_some() || s.continue_along.is_some()
-    };
-    if !points.iter().any(continues) {
-        return Ok(vec![None; points.len()]);
+/// Points by the digest of their sections (some keys blanked): those that share all the rest.
+type ByDigest = HashMap<[u8; 16], Vec<usize>>;
+/// A resolution step's answer, or the manifest refusal it found first.
+type Checked<T> = Result<T, ManifestError>;
+/// Per axis continued along, the points grouped by everything but that axis.
+type Groups = HashMap<String, ByDigest>;
+
+/// Whether a point uses any continuation key (only then is there anything to resolve).
+fn continues(p: &RawPoint) -> bool {
+    let s = &p.sections.scene;
+    s.start == Start::Continue || s.parent.is_some() || s.continue_along.is_some()
+}
+
+/// The place of a point along a grid axis: its value's index in the axis's `[grid]` list, if any.
+fn position(q: &RawPoint, axis: &Axis) -> Option<usize> {
+    let v = q
+        .set
+        .iter()
+        .find(|(p, _, _)| p == &axis.path)
+        .map(|(_, v, _)| v.clone())
+        .or_else(|| value_at(&q.sections, &axis.path))?;
+    axis.values.iter().position(|x| values_eq(x, &v))
+}
+
+/// Every point by its parameters (start keys blanked), if some point names a `scene.parent`.
+fn by_parameters(points: &[RawPoint]) -> ByDigest {
+    let mut all: ByDigest = HashMap::new();
+    if points.iter().any(|p| p.sections.scene.parent.is_some()) {
+        for (i, p) in points.iter().enumerate() {
+            all.entry(digest(&normalized(&p.sections)))
+                .or_default()
+                .push(i);
+        }
     }
-    let label = |p: &RawPoint| raw_label(&p.sections, paths);
-    let err = |p: &RawPoint, key: &str, msg: String| ManifestError::At {
-        file: file.into(),
-        line: key_line(p, key),
-        key: key.into(),
-        msg,
-    };
-    // Key consistency, point by point.
-    for p in points.iter().filter(|p| continues(p)) {
+    all
+}
+
+/// The manifest's points as [`resolve`] sees them, with what a refusal needs to be located.
+struct StudyPoints<'a> {
+    file: &'a str,
+    axes: &'a [Axis],
+    paths: &'a [String],
+    points: &'a [RawPoint],
+    key_line: &'a dyn Fn(&RawPoint, &str) -> usize,
+}
+
+impl StudyPoints<'_> {
+    /// A refusal located at `key` of point `p`.
+    fn err(&self, p: &RawPoint, key: &str, msg: String) -> ManifestError {
+        ManifestError::At {
+            file: self.file.into(),
+            line: (self.key_line)(p, key),
+            key: key.into(),
+            msg,
+        }
+    }
+
+    fn label(&self, p: &RawPoint) -> String {
+        raw_label(&p.sections, self.paths)
+    }
+
+    /// A point's continuation keys fit together: `scene.parent` or `scene.continue_along` (one,
+    /// not both) exactly when `scene.start = "continue"`; the axis continued along is a `[grid]`
+    /// axis whose neighbours share the disks, base and realisation, not a key of how one starts.
+    fn check_keys(&self, p: &RawPoint) -> Checked<()> {
         let s = &p.sections.scene;
         match (s.start == Start::Continue, &s.parent, &s.continue_along) {
             (false, Some(_), _) | (false, None, Some(_)) => {
@@ -153,18 +192,18 @@ pub fn resolve(
                 } else {
                     "scene.continue_along"
                 };
-                return Err(err(
+                return Err(self.err(
                     p,
                     k,
                     format!(
                         "point {}: has no effect unless scene.start = \"continue\" (it is {:?})",
-                        label(p),
+                        self.label(p),
                         s.start
                     ),
                 ));
             }
             (true, None, None) => {
-                return Err(err(
+                return Err(self.err(
                     p,
                     "scene.start",
                     format!(
@@ -172,96 +211,86 @@ pub fn resolve(
                          (each point starts from the one before it along that axis) or \
                          `scene.parent = {{ \"scene.theta_deg\" = 22.0 }}` (this point's parameters \
                          with these substitutions)",
-                        label(p)
+                        self.label(p)
                     ),
                 ))
             }
             (true, Some(_), Some(_)) => {
-                return Err(err(
+                return Err(self.err(
                     p,
                     "scene.parent",
                     format!(
                         "point {}: give either scene.parent or scene.continue_along, not both",
-                        label(p)
+                        self.label(p)
                     ),
                 ))
             }
             _ => {}
         }
-        if let Some(a) = &s.continue_along {
-            if !axes.iter().any(|x| &x.path == a) {
-                return Err(err(
-                    p,
-                    "scene.continue_along",
-                    format!(
-                        "\"{a}\" is not a [grid] axis (axes: {})",
-                        axes.iter()
-                            .map(|x| x.path.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    ),
-                ));
-            }
-            if let Some(r) = fixed_reason(a) {
-                return Err(err(
-                    p,
-                    "scene.continue_along",
-                    format!("cannot continue along \"{a}\": neighbours along it have {r}"),
-                ));
-            }
-            if START_KEYS.contains(&a.as_str()) {
-                return Err(err(
-                    p,
-                    "scene.continue_along",
-                    format!("\"{a}\" says how a point starts; continue along a parameter such as \"scene.theta_deg\""),
-                ));
-            }
+        let Some(a) = &s.continue_along else {
+            return Ok(());
+        };
+        if !self.axes.iter().any(|x| &x.path == a) {
+            return Err(self.err(
+                p,
+                "scene.continue_along",
+                format!(
+                    "\"{a}\" is not a [grid] axis (axes: {})",
+                    self.axes
+                        .iter()
+                        .map(|x| x.path.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
         }
-    }
-    let needs_all = points.iter().any(|p| p.sections.scene.parent.is_some());
-    let mut all: HashMap<[u8; 16], Vec<usize>> = HashMap::new();
-    if needs_all {
-        for (i, p) in points.iter().enumerate() {
-            all.entry(digest(&normalized(&p.sections)))
-                .or_default()
-                .push(i);
+        if let Some(r) = fixed_reason(a) {
+            return Err(self.err(
+                p,
+                "scene.continue_along",
+                format!("cannot continue along \"{a}\": neighbours along it have {r}"),
+            ));
         }
+        if START_KEYS.contains(&a.as_str()) {
+            return Err(self.err(
+                p,
+                "scene.continue_along",
+                format!("\"{a}\" says how a point starts; continue along a parameter such as \"scene.theta_deg\""),
+            ));
+        }
+        Ok(())
     }
-    // Per axis continued along: the points grouped by everything but that axis.
-    let mut groups: HashMap<String, HashMap<[u8; 16], Vec<usize>>> = HashMap::new();
-    for p in points {
-        if let Some(a) = &p.sections.scene.continue_along {
-            if groups.contains_key(a) {
-                continue;
-            }
-            let blank = PointSections::default();
-            let mut g: HashMap<[u8; 16], Vec<usize>> = HashMap::new();
-            for (i, q) in points.iter().enumerate() {
-                let mut n = normalized(&q.sections);
-                if !copy_field(&mut n, &blank, a) {
-                    return Err(err(
-                        p,
-                        "scene.continue_along",
-                        format!("cannot continue along \"{a}\""),
-                    ));
+
+    /// The [`Groups`] of every axis a point continues along (its neighbours are in its group).
+    fn groups_along_axes(&self) -> Checked<Groups> {
+        let mut groups: Groups = HashMap::new();
+        for p in self.points {
+            if let Some(a) = &p.sections.scene.continue_along {
+                if groups.contains_key(a) {
+                    continue;
                 }
-                g.entry(digest(&n)).or_default().push(i);
+                let blank = PointSections::default();
+                let mut g: ByDigest = HashMap::new();
+                for (i, q) in self.points.iter().enumerate() {
+                    let mut n = normalized(&q.sections);
+                    if !copy_field(&mut n, &blank, a) {
+                        return Err(self.err(
+                            p,
+                            "scene.continue_along",
+                            format!("cannot continue along \"{a}\""),
+                        ));
+                    }
+                    g.entry(digest(&n)).or_default().push(i);
+                }
+                groups.insert(a.clone(), g);
             }
-            groups.insert(a.clone(), g);
         }
+        Ok(groups)
     }
-    let position = |q: &RawPoint, axis: &Axis| -> Option<usize> {
-        let v = q
-            .set
-            .iter()
-            .find(|(p, _, _)| p == &axis.path)
-            .map(|(_, v, _)| v.clone())
-            .or_else(|| value_at(&q.sections, &axis.path))?;
-        axis.values.iter().position(|x| values_eq(x, &v))
-    };
-    // Among candidates that differ only in how they start: those that start like the child,
-    // then those with all of its start keys.
-    let pick = |p: &RawPoint, key: &str, mut c: Vec<usize>| -> Result<usize, ManifestError> {
+
+    /// Among candidates that differ only in how they start: those that start like the child,
+    /// then those with all of its start keys. More than one left is an ambiguous parent.
+    fn pick(&self, p: &RawPoint, key: &str, mut c: Vec<usize>) -> Checked<usize> {
         let tests: [&dyn Fn(&PointSections) -> bool; 2] = [
             &|q: &PointSections| q.scene.start == p.sections.scene.start,
             &|q: &PointSections| same_start(q, &p.sections),
@@ -271,7 +300,7 @@ pub fn resolve(
                 let same: Vec<usize> = c
                     .iter()
                     .copied()
-                    .filter(|&j| t(&points[j].sections))
+                    .filter(|&j| t(&self.points[j].sections))
                     .collect();
                 if !same.is_empty() {
                     c = same;
@@ -280,105 +309,94 @@ pub fn resolve(
         }
         match c.as_slice() {
             [j] => Ok(*j),
-            _ => Err(err(
+            _ => Err(self.err(
                 p,
                 key,
                 format!(
                     "point {}: the parent is ambiguous: {} points differ from it only in how they start ({}); \
                      name the parent's start with \"scene.start\" in scene.parent",
-                    label(p),
+                    self.label(p),
                     c.len(),
                     c.iter()
-                        .map(|&j| format!("{:?}", points[j].sections.scene.start))
+                        .map(|&j| format!("{:?}", self.points[j].sections.scene.start))
                         .collect::<Vec<_>>()
                         .join(", ")
                 ),
             )),
         }
-    };
-    let mut parent = vec![None; points.len()];
-    for (i, p) in points.iter().enumerate() {
-        let s = &p.sections.scene;
-        if s.start != Start::Continue {
-            continue;
-        }
-        if let Some(a) = &s.continue_along {
-            let axis = axes.iter().find(|x| &x.path == a).expect("checked above");
-            let Some(mine) = position(p, axis) else {
-                return Err(err(
-                    p,
-                    "scene.continue_along",
-                    format!(
-                        "point {}: its {a} is not a value of the [grid] list, so it has no place \
-                         along the axis; add the value to the list or give the point an explicit scene.parent",
-                        label(p)
-                    ),
-                ));
-            };
-            let blank = PointSections::default();
-            let mut n = normalized(&p.sections);
-            copy_field(&mut n, &blank, a);
-            let members = &groups[a][&digest(&n)];
-            let best = members
-                .iter()
-                .filter_map(|&j| position(&points[j], axis).map(|k| (k, j)))
-                .filter(|&(k, _)| k < mine)
-                .map(|(k, _)| k)
-                .max();
-            if let Some(k) = best {
-                let c: Vec<usize> = members
-                    .iter()
-                    .copied()
-                    .filter(|&j| position(&points[j], axis) == Some(k))
-                    .collect();
-                parent[i] = Some(pick(p, "scene.continue_along", c)?);
+    }
+
+    /// The parent of every continuing point, in point order (the first refusal is the first's).
+    fn parents(&self, all: &ByDigest, groups: &Groups) -> Checked<Vec<Option<usize>>> {
+        let mut parent = vec![None; self.points.len()];
+        for (i, p) in self.points.iter().enumerate() {
+            let s = &p.sections.scene;
+            if s.start != Start::Continue {
+                continue;
             }
-            continue;
+            if let Some(a) = &s.continue_along {
+                parent[i] = self.neighbour_before(p, a, groups)?;
+                continue;
+            }
+            let Some(subs) = &s.parent else { continue };
+            parent[i] = Some(self.named_parent(p, subs, all)?);
         }
-        let Some(subs) = &s.parent else { continue };
-        let mut root = match toml::Value::try_from(&p.sections) {
-            Ok(toml::Value::Table(t)) => t,
-            _ => unreachable!("sections serialize to a table"),
+        Ok(parent)
+    }
+
+    /// The grid rule: the nearest point before `p` along `a`, all else equal (none if first).
+    fn neighbour_before(&self, p: &RawPoint, a: &str, groups: &Groups) -> Checked<Option<usize>> {
+        let axis = self
+            .axes
+            .iter()
+            .find(|x| x.path == a)
+            .expect("checked above");
+        let Some(mine) = position(p, axis) else {
+            return Err(self.err(
+                p,
+                "scene.continue_along",
+                format!(
+                    "point {}: its {a} is not a value of the [grid] list, so it has no place \
+                     along the axis; add the value to the list or give the point an explicit scene.parent",
+                    self.label(p)
+                ),
+            ));
         };
-        for (k, v) in subs {
-            let ok = k.split_once('.').is_some_and(|(sec, key)| {
-                ["model", "scene", "run", "measure"].contains(&sec)
-                    && !key.is_empty()
-                    && !key.contains('.')
-            });
-            if !ok || k == "scene.parent" || k == "scene.continue_along" {
-                return Err(err(
-                    p,
-                    "scene.parent",
-                    format!("`{k}`: a substitution must be a parameter `section.key` (not scene.parent or scene.continue_along)"),
-                ));
-            }
-            set_path(&mut root, k, v.clone());
+        let blank = PointSections::default();
+        let mut n = normalized(&p.sections);
+        copy_field(&mut n, &blank, a);
+        let members = &groups[a][&digest(&n)];
+        let best = members
+            .iter()
+            .filter_map(|&j| position(&self.points[j], axis).map(|k| (k, j)))
+            .filter(|&(k, _)| k < mine)
+            .map(|(k, _)| k)
+            .max();
+        if let Some(k) = best {
+            let c: Vec<usize> = members
+                .iter()
+                .copied()
+                .filter(|&j| position(&self.points[j], axis) == Some(k))
+                .collect();
+            return Ok(Some(self.pick(p, "scene.continue_along", c)?));
         }
-        let target: PointSections =
-            toml::Value::Table(root)
-                .try_into()
-                .map_err(|e: toml::de::Error| {
-                    err(
-                        p,
-                        "scene.parent",
-                        format!(
-                            "point {}: the substitutions do not give a valid point: {}",
-                            label(p),
-                            e.message().trim()
-                        ),
-                    )
-                })?;
-        let plabel = raw_label(&target, paths);
+        Ok(None)
+    }
+
+    /// The point an explicit `scene.parent` names: `p`'s parameters with the substitutions
+    /// `subs`, which may not change a [`FIXED`] parameter and must be a point of the study.
+    fn named_parent(&self, p: &RawPoint, subs: &toml::Table, all: &ByDigest) -> Checked<usize> {
+        let target = self.substituted(p, subs)?;
+        let plabel = raw_label(&target, self.paths);
         for k in subs.keys() {
             if let Some(r) = fixed_reason(k) {
                 if value_at(&target, k) != value_at(&p.sections, k) {
-                    return Err(err(
+                    return Err(self.err(
                         p,
                         "scene.parent",
                         format!(
                             "point {} cannot continue from point {plabel}: {r}",
-                            label(p)
+                            self.label(p)
                         ),
                     ));
                 }
@@ -390,17 +408,17 @@ pub fn resolve(
             .unwrap_or_default();
         for key in ["scene.start", "scene.bagnold_amplitude"] {
             if subs.contains_key(key) {
-                c.retain(|&j| value_at(&points[j].sections, key) == value_at(&target, key));
+                c.retain(|&j| value_at(&self.points[j].sections, key) == value_at(&target, key));
             }
         }
         if c.is_empty() {
-            return Err(err(
+            return Err(self.err(
                 p,
                 "scene.parent",
                 format!(
                     "point {}: its parent {plabel} (substitutions {}) is not a point of the study; \
                      add it to the grid (or an include entry) so it is computed first",
-                    label(p),
+                    self.label(p),
                     subs.iter()
                         .map(|(k, v)| format!("{k} = {}", value_text(v)))
                         .collect::<Vec<_>>()
@@ -408,49 +426,120 @@ pub fn resolve(
                 ),
             ));
         }
-        parent[i] = Some(pick(p, "scene.parent", c)?);
+        self.pick(p, "scene.parent", c)
     }
-    // Cycles (each point has at most one parent: follow the chains).
-    let mut state = vec![0u8; points.len()]; // 0 new, 1 on the current chain, 2 done
-    for i in 0..points.len() {
-        let mut chain = Vec::new();
-        let mut j = Some(i);
-        while let Some(k) = j {
-            match state[k] {
-                2 => break,
-                1 => {
-                    let at = chain.iter().position(|&x| x == k).unwrap_or(0);
-                    let cyc: Vec<String> = chain[at..]
-                        .iter()
-                        .chain(std::iter::once(&k))
-                        .map(|&x| label(&points[x]))
-                        .collect();
-                    let key = if points[k].sections.scene.parent.is_some() {
-                        "scene.parent"
-                    } else {
-                        "scene.continue_along"
-                    };
-                    return Err(err(
-                        &points[k],
-                        key,
-                        format!(
-                            "the parents form a cycle: {} (point {} would start from its own end state)",
-                            cyc.join(" → "),
-                            cyc[0]
-                        ),
-                    ));
-                }
-                _ => {
-                    state[k] = 1;
-                    chain.push(k);
-                    j = parent[k];
+
+    /// `p`'s sections with its `scene.parent` substitutions, each a parameter `section.key`.
+    fn substituted(&self, p: &RawPoint, subs: &toml::Table) -> Checked<PointSections> {
+        let mut root = match toml::Value::try_from(&p.sections) {
+            Ok(toml::Value::Table(t)) => t,
+            _ => unreachable!("sections serialize to a table"),
+        };
+        for (k, v) in subs {
+            let ok = k.split_once('.').is_some_and(|(sec, key)| {
+                ["model", "scene", "run", "measure"].contains(&sec)
+                    && !key.is_empty()
+                    && !key.contains('.')
+            });
+            if !ok || k == "scene.parent" || k == "scene.continue_along" {
+                return Err(self.err(
+                    p,
+                    "scene.parent",
+                    format!("`{k}`: a substitution must be a parameter `section.key` (not scene.parent or scene.continue_along)"),
+                ));
+            }
+            set_path(&mut root, k, v.clone());
+        }
+        toml::Value::Table(root)
+            .try_into()
+            .map_err(|e: toml::de::Error| {
+                self.err(
+                    p,
+                    "scene.parent",
+                    format!(
+                        "point {}: the substitutions do not give a valid point: {}",
+                        self.label(p),
+                        e.message().trim()
+                    ),
+                )
+            })
+    }
+
+    /// No point starts from its own end state: follow each chain of parents (one per point).
+    fn check_cycles(&self, parent: &[Option<usize>]) -> Checked<()> {
+        let points = self.points;
+        let mut state = vec![0u8; points.len()]; // 0 new, 1 on the current chain, 2 done
+        for i in 0..points.len() {
+            let mut chain = Vec::new();
+            let mut j = Some(i);
+            while let Some(k) = j {
+                match state[k] {
+                    2 => break,
+                    1 => {
+                        let at = chain.iter().position(|&x| x == k).unwrap_or(0);
+                        let cyc: Vec<String> = chain[at..]
+                            .iter()
+                            .chain(std::iter::once(&k))
+                            .map(|&x| self.label(&points[x]))
+                            .collect();
+                        let key = if points[k].sections.scene.parent.is_some() {
+                            "scene.parent"
+                        } else {
+                            "scene.continue_along"
+                        };
+                        return Err(self.err(
+                            &points[k],
+                            key,
+                            format!(
+                                "the parents form a cycle: {} (point {} would start from its own end state)",
+                                cyc.join(" → "),
+                                cyc[0]
+                            ),
+                        ));
+                    }
+                    _ => {
+                        state[k] = 1;
+                        chain.push(k);
+                        j = parent[k];
+                    }
                 }
             }
+            for k in chain {
+                state[k] = 2;
+            }
         }
-        for k in chain {
-            state[k] = 2;
-        }
+        Ok(())
     }
+}
+
+/// The parent of every point of a manifest (index into `points`), checked: the keys are
+/// consistent, the parent is a point of the study, it differs only in parameters that may
+/// differ, and there is no cycle. `key_line(point, key)` locates a key for messages.
+pub fn resolve(
+    file: &str,
+    axes: &[Axis],
+    paths: &[String],
+    points: &[RawPoint],
+    key_line: &dyn Fn(&RawPoint, &str) -> usize,
+) -> Result<Vec<Option<usize>>, ManifestError> {
+    if !points.iter().any(continues) {
+        return Ok(vec![None; points.len()]);
+    }
+    let study = StudyPoints {
+        file,
+        axes,
+        paths,
+        points,
+        key_line,
+    };
+    // Key consistency, point by point.
+    for p in points.iter().filter(|p| continues(p)) {
+        study.check_keys(p)?;
+    }
+    let all = by_parameters(points);
+    let groups = study.groups_along_axes()?;
+    let parent = study.parents(&all, &groups)?;
+    study.check_cycles(&parent)?;
     Ok(parent)
 }
 
