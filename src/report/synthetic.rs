@@ -151,78 +151,178 @@ pub fn synthetic_study(o: &SynthOptions) -> StudyResults {
     }
 }
 
-fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> RunResult {
-    let p = KineticParams {
-        e_p: if o.restitutions.is_empty() {
-            0.92
-        } else {
-            o.restitutions[idx % o.restitutions.len()]
-        },
-        ..KineticParams::default()
-    };
-    let mut rng = Rng(o
-        .seed
-        .wrapping_mul(0x9E3779B97F4A7C15)
-        .wrapping_add(idx as u64 * 7919 + 1));
-    let trot = o
-        .trot
-        .or(o.kt_world_t)
-        .unwrap_or_else(|| super::invariants::paper_factor(theta).unwrap_or(0.55));
-    let nu_b = match o.kt_world_t {
+/// Top of the bottom layer (σ): the region boundary the summary reports.
+const BOTTOM_HI: f64 = 10.0;
+/// Step (σ) of the fine grid the surface and N(y) are integrated on.
+const FINE: f64 = 0.01;
+
+/// The density profile of a run: a bulk plateau ν_b with a dip at the base, an optional
+/// gradient across the bulk (a `break_nu_gradient`) and a tanh free surface.
+struct DensityShape {
+    nu_b: f64,
+    gradient: f64,
+}
+
+impl DensityShape {
+    /// ν(y) for a surface at `hs`.
+    fn nu(&self, y: f64, hs: f64) -> f64 {
+        let bulk_mid = 0.5 * (15.0 + hs - 15.0);
+        let base = self.nu_b * (1.0 - 0.12 * (-y / 3.0).exp()) + self.gradient * (y - bulk_mid);
+        (base * 0.5 * (1.0 - ((y - hs) / 1.5).tanh())).clamp(1e-6, kinetic::NU_C - 1e-3)
+    }
+
+    /// The surface Hs that holds the run's disks: it solves ∫ν dy = πH/4 (N = H·L disks of area
+    /// π/4 per length L), by fixed-point iteration on the fine grid.
+    fn surface(&self, depth: f64) -> f64 {
+        let mut hs = depth * std::f64::consts::PI / 4.0 / self.nu_b;
+        for _ in 0..30 {
+            let mass: f64 = (0..((hs + 20.0) / FINE) as usize)
+                .map(|k| self.nu((k as f64 + 0.5) * FINE, hs) * FINE)
+                .sum();
+            hs *= depth * std::f64::consts::PI / 4.0 / mass;
+        }
+        hs
+    }
+
+    /// N(y0) = cos θ ∫_y0^∞ (4ν/π) dy′ on the fine grid (`cos` = cos θ): the weight above y0.
+    fn normal_stress(&self, y0: f64, hs: f64, cos: f64) -> f64 {
+        let top = hs + 20.0;
+        let k = ((top - y0) / FINE) as usize;
+        (0..k)
+            .map(|j| self.nu(y0 + (j as f64 + 0.5) * FINE, hs) * 4.0 / std::f64::consts::PI * FINE)
+            .sum::<f64>()
+            * cos
+    }
+}
+
+/// Bulk ν_b of a run: the densest root of the kinetic theory in a kinetic-theory world, else the
+/// options' linear law in θ; plus `break_nu_depth` for every depth but the first.
+fn bulk_density(o: &SynthOptions, p: &KineticParams, theta: f64, depth: f64) -> f64 {
+    (match o.kt_world_t {
         Some(t) => kinetic::nu_of_theta(theta, &p.with_t(t))
             .ok()
             .and_then(|r| r.last().copied())
             .unwrap_or(o.nu20),
         None => o.nu20 + o.dnu_dtheta * (theta - 20.0),
-    } + if depth != o.depths[0] {
+    }) + if depth != o.depths[0] {
         o.break_nu_depth
     } else {
         0.0
-    };
-    let bottom_hi = 10.0;
-    // Profile shape; the surface Hs solves ∫ν dy = πH/4 (N = H·L disks of area π/4 per length L).
-    let shape = |y: f64, hs: f64| {
-        let bulk_mid = 0.5 * (15.0 + hs - 15.0);
-        let base = nu_b * (1.0 - 0.12 * (-y / 3.0).exp()) + o.break_nu_gradient * (y - bulk_mid);
-        (base * 0.5 * (1.0 - ((y - hs) / 1.5).tanh())).clamp(1e-6, kinetic::NU_C - 1e-3)
-    };
-    let fine = 0.01;
-    let mut hs = depth * std::f64::consts::PI / 4.0 / nu_b;
-    for _ in 0..30 {
-        let mass: f64 = (0..((hs + 20.0) / fine) as usize)
-            .map(|k| shape((k as f64 + 0.5) * fine, hs) * fine)
-            .sum();
-        hs *= depth * std::f64::consts::PI / 4.0 / mass;
     }
-    let bulk_lo = 15.0;
-    let bulk_hi = hs - 15.0;
-    let n_bins = (hs + 3.0).ceil() as usize;
-    let y: Vec<f64> = (0..n_bins).map(|i| i as f64 + 0.5).collect();
-    let c = theta.to_radians().cos();
-    let tan = theta.to_radians().tan();
-    // N(y) = cos θ ∫_y^∞ (4ν/π) dy′ on the fine grid.
-    let n_of = |y0: f64| {
-        let top = hs + 20.0;
-        let k = ((top - y0) / fine) as usize;
-        (0..k)
-            .map(|j| shape(y0 + (j as f64 + 0.5) * fine, hs) * 4.0 / std::f64::consts::PI * fine)
-            .sum::<f64>()
-            * c
-    };
-    let nu: Vec<f64> = y.iter().map(|&y| shape(y, hs)).collect();
-    let n: Vec<f64> = y.iter().map(|&y| n_of(y)).collect();
-    let mut s: Vec<f64> = n.iter().map(|n| n * tan).collect();
-    let f1: Vec<f64> = nu.iter().map(|&v| kinetic::f1(v, &p).unwrap()).collect();
-    let f2: Vec<f64> = nu.iter().map(|&v| kinetic::f2(v, &p).unwrap()).collect();
-    let mut t: Vec<f64> = (0..n_bins)
+}
+
+/// The noise-free profiles of one run on bins of 1σ, and where its regions lie.
+struct Profiles {
+    hs: f64,
+    bulk_lo: f64,
+    bulk_hi: f64,
+    crystal: bool,
+    y: Vec<f64>,
+    nu: Vec<f64>,
+    n: Vec<f64>,
+    s: Vec<f64>,
+    t: Vec<f64>,
+    gd: Vec<f64>,
+    q: Vec<f64>,
+    dq: Vec<f64>,
+    diss: Vec<f64>,
+    trot: Vec<f64>,
+    spin: Vec<f64>,
+    vx: Vec<f64>,
+    psi6: Vec<f64>,
+}
+
+impl Profiles {
+    /// The profiles from the momentum balance and the theory's f1, f2, f4 (the module doc has
+    /// the construction), with the options' `break_*` knobs applied. `trot` is T̃/T.
+    fn build(
+        o: &SynthOptions,
+        p: &KineticParams,
+        shape: &DensityShape,
+        idx: usize,
+        (theta, depth): (f64, f64),
+        trot: f64,
+    ) -> Profiles {
+        let hs = shape.surface(depth);
+        let bulk_lo = 15.0;
+        let bulk_hi = hs - 15.0;
+        let n_bins = (hs + 3.0).ceil() as usize;
+        let y: Vec<f64> = (0..n_bins).map(|i| i as f64 + 0.5).collect();
+        let c = theta.to_radians().cos();
+        let tan = theta.to_radians().tan();
+        let nu: Vec<f64> = y.iter().map(|&y| shape.nu(y, hs)).collect();
+        let n: Vec<f64> = y.iter().map(|&y| shape.normal_stress(y, hs, c)).collect();
+        let mut s: Vec<f64> = n.iter().map(|n| n * tan).collect();
+        let ymid = 0.5 * (bulk_lo + bulk_hi);
+        let crystal = o.crystallize == Some(idx);
+        let (t, gd) = temperature_and_shear(o, p, (depth, ymid, crystal), &y, &nu, &n, &s);
+        for v in s.iter_mut() {
+            *v *= o.stress_factor;
+        }
+        // Heat flux from the f4 constitutive relation (consistent world), energy balance closes Γ.
+        let dtdy = super::stats::derivative(&y, &t);
+        let q: Vec<f64> = (0..n_bins)
+            .map(|i| -kinetic::f4(nu[i], p).unwrap() * t[i].sqrt() * dtdy[i])
+            .collect();
+        let mut dq = super::stats::derivative(&y, &q);
+        if o.dq_ratio.is_finite() {
+            dq = (0..n_bins).map(|i| o.dq_ratio * s[i] * gd[i]).collect();
+        }
+        let diss: Vec<f64> = (0..n_bins)
+            .map(|i| (s[i] * gd[i] - dq[i]) * o.dissipation_factor)
+            .collect();
+        let trot_v: Vec<f64> = t.iter().map(|t| trot * t).collect();
+        let spin: Vec<f64> = (0..n_bins)
+            .map(|i| -0.5 * gd[i] * o.spin_factor * (1.0 - 0.5 * (-y[i] / 2.0).exp()))
+            .collect();
+        let vx = velocity(o, &y, &gd);
+        let psi6: Vec<f64> = y
+            .iter()
+            .map(|&y| if crystal && y > ymid { 0.95 } else { 0.3 })
+            .collect();
+        Profiles {
+            hs,
+            bulk_lo,
+            bulk_hi,
+            crystal,
+            y,
+            nu,
+            n,
+            s,
+            t,
+            gd,
+            q,
+            dq,
+            diss,
+            trot: trot_v,
+            spin,
+            vx,
+            psi6,
+        }
+    }
+}
+
+/// T = N/f1 and γ̇ = S/(f2 √T), so N/T and S/(√Tγ̇) are f1, f2 (times the break factors); the
+/// `break_*` knobs on T and γ̇, and the plug of a crystallised run above `ymid`.
+fn temperature_and_shear(
+    o: &SynthOptions,
+    p: &KineticParams,
+    (depth, ymid, crystal): (f64, f64, bool),
+    y: &[f64],
+    nu: &[f64],
+    n: &[f64],
+    s: &[f64],
+) -> (Vec<f64>, Vec<f64>) {
+    let n_bins = y.len();
+    let f1: Vec<f64> = nu.iter().map(|&v| kinetic::f1(v, p).unwrap()).collect();
+    let f2: Vec<f64> = nu.iter().map(|&v| kinetic::f2(v, p).unwrap()).collect();
+    let t: Vec<f64> = (0..n_bins)
         .map(|i| {
             n[i] / (f1[i] * o.f1_factor)
                 * (1.0 + o.t_wiggle * (2.0 * std::f64::consts::PI * y[i] / 8.0).sin())
         })
         .collect();
-    let ymid = 0.5 * (bulk_lo + bulk_hi);
-    let crystal = o.crystallize == Some(idx);
-    let mut gd: Vec<f64> = (0..n_bins)
+    let gd: Vec<f64> = (0..n_bins)
         .map(|i| {
             let mut g = s[i] / (f2[i] * o.f2_factor * t[i].sqrt())
                 * (1.0 + o.break_gdot_gradient * (y[i] - ymid) / 20.0);
@@ -235,25 +335,12 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
             g
         })
         .collect();
-    for v in s.iter_mut() {
-        *v *= o.stress_factor;
-    }
-    // Heat flux from the f4 constitutive relation (consistent world), energy balance closes Γ.
-    let dtdy = super::stats::derivative(&y, &t);
-    let q: Vec<f64> = (0..n_bins)
-        .map(|i| -kinetic::f4(nu[i], &p).unwrap() * t[i].sqrt() * dtdy[i])
-        .collect();
-    let mut dq = super::stats::derivative(&y, &q);
-    if o.dq_ratio.is_finite() {
-        dq = (0..n_bins).map(|i| o.dq_ratio * s[i] * gd[i]).collect();
-    }
-    let diss: Vec<f64> = (0..n_bins)
-        .map(|i| (s[i] * gd[i] - dq[i]) * o.dissipation_factor)
-        .collect();
-    let trot_v: Vec<f64> = t.iter().map(|t| trot * t).collect();
-    let spin: Vec<f64> = (0..n_bins)
-        .map(|i| -0.5 * gd[i] * o.spin_factor * (1.0 - 0.5 * (-y[i] / 2.0).exp()))
-        .collect();
+    (t, gd)
+}
+
+/// v_x = u_slip + ∫γ̇ dy (midpoint per bin), times the `vx_wiggle` of the options.
+fn velocity(o: &SynthOptions, y: &[f64], gd: &[f64]) -> Vec<f64> {
+    let n_bins = y.len();
     let mut vx = Vec::with_capacity(n_bins);
     let mut u = 0.5;
     for i in 0..n_bins {
@@ -261,93 +348,95 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
         vx.push(u * (1.0 + o.vx_wiggle * (2.0 * std::f64::consts::PI * y[i] / 12.0).sin()));
         u += gd[i] * 0.5;
     }
-    let psi6: Vec<f64> = y
-        .iter()
-        .map(|&y| if crystal && y > ymid { 0.95 } else { 0.3 })
-        .collect();
-    // Noise: each base quantity gets relative noise ε and err = ε |value|.
-    let eps = o.noise;
-    let mut noisy = |v: &mut Vec<f64>| -> Vec<f64> {
-        let e: Vec<f64> = v.iter().map(|x| eps * x.abs()).collect();
-        for (x, e) in v.iter_mut().zip(&e) {
-            *x += e * rng.gauss();
-        }
-        e
-    };
-    let mut nu_n = nu.clone();
-    let nu_e = noisy(&mut nu_n);
-    let mut n_n = n.clone();
-    let n_e = noisy(&mut n_n);
-    let s_e = noisy(&mut s);
-    let t_e = noisy(&mut t);
-    let mut trot_n = trot_v.clone();
-    let trot_e = noisy(&mut trot_n);
-    let gd_e = noisy(&mut gd);
-    let mut spin_n = spin.clone();
-    let spin_e = noisy(&mut spin_n);
-    let mut vx_n = vx.clone();
-    let vx_e = noisy(&mut vx_n);
-    let mut diss_n = diss.clone();
-    let diss_e = noisy(&mut diss_n);
-    let q_e: Vec<f64> = q.iter().map(|x| eps * x.abs()).collect();
-    let dq_e: Vec<f64> = (0..n_bins).map(|i| eps * (s[i] * gd[i]).abs()).collect();
-    let r2 = 2f64.sqrt() * eps;
-    let ratio = |a: &[f64], f: &dyn Fn(usize) -> f64, k: f64| -> (Vec<f64>, Vec<f64>) {
-        let v: Vec<f64> = (0..a.len()).map(f).collect();
-        let e = v.iter().map(|x| k * x.abs()).collect();
-        (v, e)
-    };
-    let rho_p = 4.0 / std::f64::consts::PI;
-    let (not, not_e) = ratio(&n_n, &|i| n_n[i] / t[i], r2);
-    let (sst, sst_e) = ratio(&s, &|i| s[i] / (t[i].sqrt() * gd[i]), 1.5f64.sqrt() * r2);
-    let (sgt, sgt_e) = ratio(&s, &|i| s[i] * gd[i] / t[i].powf(1.5), 1.8 * r2);
-    let (tg2, tg2_e) = ratio(&t, &|i| t[i] / (gd[i] * gd[i]), 1.6 * r2);
-    let (dqr, dqr_e) = ratio(&dq, &|i| dq[i] / (s[i] * gd[i]), 0.0);
-    let dqr_e: Vec<f64> = dqr_e.iter().zip(&dqr).map(|(_, _)| eps).collect();
-    let (trt, trt_e) = ratio(&t, &|i| trot_n[i] / t[i], r2);
-    let (inum, inum_e) = ratio(&gd, &|i| gd[i] / (n_n[i] / rho_p).abs().sqrt(), 1.2 * eps);
-    let (mu, mu_e) = ratio(&s, &|i| s[i] / n_n[i], r2);
-    let hv: Vec<f64> = gd.iter().map(|g| -0.5 * g).collect();
-    let hv_e: Vec<f64> = gd_e.iter().map(|e| 0.5 * e).collect();
-    let rho: Vec<f64> = nu_n.iter().map(|v| v * rho_p).collect();
-    let rho_e: Vec<f64> = nu_e.iter().map(|e| e * rho_p).collect();
-    let region: Vec<String> = y
-        .iter()
-        .map(|&y| {
-            if y <= bottom_hi {
-                "bottom"
-            } else if y > bulk_lo && y < bulk_hi {
-                "bulk"
-            } else if y >= bulk_hi {
-                "surface"
-            } else {
-                "other"
-            }
-            .to_string()
-        })
-        .collect();
-    let mut tb = Table::new();
-    let cols: Vec<(&str, Vec<f64>, Vec<f64>)> = vec![
-        ("nu", nu_n.clone(), nu_e),
-        ("vx", vx_n, vx_e),
-        ("spin", spin_n, spin_e),
-        ("shear_rate", gd.clone(), gd_e),
-        ("T", t.clone(), t_e),
-        ("T_rot", trot_n, trot_e),
-        ("S", s.clone(), s_e),
-        ("N", n_n, n_e),
-        ("dissipation", diss_n, diss_e),
-        ("q_y", q, q_e),
-        ("dq_dy", dq, dq_e),
-        ("psi6", psi6, vec![0.01; n_bins]),
-    ];
-    tb.push_f64("y", y.clone()).unwrap();
-    for (name, v, e) in cols {
-        tb.push_f64(name, v).unwrap();
-        tb.push_f64(format!("{name}_err"), e).unwrap();
+    vx
+}
+
+/// A quantity as measured: the values with relative noise ε and their errors ε |value|.
+struct Measured {
+    v: Vec<f64>,
+    e: Vec<f64>,
+}
+
+/// Measure `v` (the error from the noise-free value, then the noise: one draw per bin).
+fn measure(v: &[f64], eps: f64, rng: &mut Rng) -> Measured {
+    let mut v = v.to_vec();
+    let e: Vec<f64> = v.iter().map(|x| eps * x.abs()).collect();
+    for (x, e) in v.iter_mut().zip(&e) {
+        *x += e * rng.gauss();
     }
-    tb.push_str("region", region).unwrap();
-    let derived: Vec<(&str, Vec<f64>, Vec<f64>)> = vec![
+    Measured { v, e }
+}
+
+/// The base quantities with noise; the draws are in this order, so the noise is the seed's.
+struct MeasuredProfiles {
+    nu: Measured,
+    n: Measured,
+    s: Measured,
+    t: Measured,
+    trot: Measured,
+    gd: Measured,
+    spin: Measured,
+    vx: Measured,
+    diss: Measured,
+}
+
+impl MeasuredProfiles {
+    fn draw(pr: &Profiles, eps: f64, rng: &mut Rng) -> MeasuredProfiles {
+        let nu = measure(&pr.nu, eps, rng);
+        let n = measure(&pr.n, eps, rng);
+        let s = measure(&pr.s, eps, rng);
+        let t = measure(&pr.t, eps, rng);
+        let trot = measure(&pr.trot, eps, rng);
+        let gd = measure(&pr.gd, eps, rng);
+        let spin = measure(&pr.spin, eps, rng);
+        let vx = measure(&pr.vx, eps, rng);
+        let diss = measure(&pr.diss, eps, rng);
+        MeasuredProfiles {
+            nu,
+            n,
+            s,
+            t,
+            trot,
+            gd,
+            spin,
+            vx,
+            diss,
+        }
+    }
+}
+
+/// A derived column `f(i)` over the rows of `a`, with the error `k |value|`.
+fn ratio(a: &[f64], f: &dyn Fn(usize) -> f64, k: f64) -> (Vec<f64>, Vec<f64>) {
+    let v: Vec<f64> = (0..a.len()).map(f).collect();
+    let e = v.iter().map(|x| k * x.abs()).collect();
+    (v, e)
+}
+
+/// The derived columns the invariants read (N/T, S/(√Tγ̇), …), from the measured quantities,
+/// with errors propagated from the relative noise ε.
+fn derived_columns(
+    eps: f64,
+    m: &MeasuredProfiles,
+    dq: &[f64],
+) -> Vec<(&'static str, Vec<f64>, Vec<f64>)> {
+    let (n_n, s, t, gd, trot_n) = (&m.n.v, &m.s.v, &m.t.v, &m.gd.v, &m.trot.v);
+    let n_bins = t.len();
+    let r2 = 2f64.sqrt() * eps;
+    let rho_p = 4.0 / std::f64::consts::PI;
+    let (not, not_e) = ratio(n_n, &|i| n_n[i] / t[i], r2);
+    let (sst, sst_e) = ratio(s, &|i| s[i] / (t[i].sqrt() * gd[i]), 1.5f64.sqrt() * r2);
+    let (sgt, sgt_e) = ratio(s, &|i| s[i] * gd[i] / t[i].powf(1.5), 1.8 * r2);
+    let (tg2, tg2_e) = ratio(t, &|i| t[i] / (gd[i] * gd[i]), 1.6 * r2);
+    let (dqr, dqr_e) = ratio(dq, &|i| dq[i] / (s[i] * gd[i]), 0.0);
+    let dqr_e: Vec<f64> = dqr_e.iter().zip(&dqr).map(|(_, _)| eps).collect();
+    let (trt, trt_e) = ratio(t, &|i| trot_n[i] / t[i], r2);
+    let (inum, inum_e) = ratio(gd, &|i| gd[i] / (n_n[i] / rho_p).abs().sqrt(), 1.2 * eps);
+    let (mu, mu_e) = ratio(s, &|i| s[i] / n_n[i], r2);
+    let hv: Vec<f64> = gd.iter().map(|g| -0.5 * g).collect();
+    let hv_e: Vec<f64> = m.gd.e.iter().map(|e| 0.5 * e).collect();
+    let rho: Vec<f64> = m.nu.v.iter().map(|v| v * rho_p).collect();
+    let rho_e: Vec<f64> = m.nu.e.iter().map(|e| e * rho_p).collect();
+    vec![
         ("N_over_T", not, not_e),
         ("S_over_sqrtT_gdot", sst, sst_e),
         ("Sgdot_over_T32", sgt, sgt_e),
@@ -359,13 +448,68 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
         ("half_vorticity", hv, hv_e),
         ("rho", rho, rho_e),
         ("vy", vec![0.0; n_bins], vec![eps; n_bins]),
+    ]
+}
+
+/// The region a bin at height `y` belongs to, as the profile table's `region` column names it.
+fn region_of(y: f64, bulk_lo: f64, bulk_hi: f64) -> &'static str {
+    if y <= BOTTOM_HI {
+        "bottom"
+    } else if y > bulk_lo && y < bulk_hi {
+        "bulk"
+    } else if y >= bulk_hi {
+        "surface"
+    } else {
+        "other"
+    }
+}
+
+/// The run's profile table as the measurement writes it: `y`, each base quantity and its
+/// `_err` (measured with relative noise `eps`), `region`, then the derived columns.
+fn profile_table(pr: &Profiles, eps: f64, rng: &mut Rng) -> Table {
+    let n_bins = pr.y.len();
+    let m = MeasuredProfiles::draw(pr, eps, rng);
+    let q_e: Vec<f64> = pr.q.iter().map(|x| eps * x.abs()).collect();
+    let dq_e: Vec<f64> = (0..n_bins)
+        .map(|i| eps * (m.s.v[i] * m.gd.v[i]).abs())
+        .collect();
+    let derived = derived_columns(eps, &m, &pr.dq);
+    let region: Vec<String> =
+        pr.y.iter()
+            .map(|&y| region_of(y, pr.bulk_lo, pr.bulk_hi).to_string())
+            .collect();
+    let mut tb = Table::new();
+    let cols: Vec<(&str, Vec<f64>, Vec<f64>)> = vec![
+        ("nu", m.nu.v, m.nu.e),
+        ("vx", m.vx.v, m.vx.e),
+        ("spin", m.spin.v, m.spin.e),
+        ("shear_rate", m.gd.v, m.gd.e),
+        ("T", m.t.v, m.t.e),
+        ("T_rot", m.trot.v, m.trot.e),
+        ("S", m.s.v, m.s.e),
+        ("N", m.n.v, m.n.e),
+        ("dissipation", m.diss.v, m.diss.e),
+        ("q_y", pr.q.clone(), q_e),
+        ("dq_dy", pr.dq.clone(), dq_e),
+        ("psi6", pr.psi6.clone(), vec![0.01; n_bins]),
     ];
+    tb.push_f64("y", pr.y.clone()).unwrap();
+    for (name, v, e) in cols {
+        tb.push_f64(name, v).unwrap();
+        tb.push_f64(format!("{name}_err"), e).unwrap();
+    }
+    tb.push_str("region", region).unwrap();
     for (name, v, e) in derived {
         tb.push_f64(name, v).unwrap();
         tb.push_f64(format!("{name}_err"), e).unwrap();
     }
-    let view_rows: Vec<usize> = (0..n_bins)
-        .filter(|&i| y[i] > bulk_lo && y[i] < bulk_hi)
+    tb
+}
+
+/// The summary's bulk means: error-weighted means of table columns over the bulk rows.
+fn bulk_means(tb: &Table, pr: &Profiles) -> BTreeMap<String, (f64, f64)> {
+    let view_rows: Vec<usize> = (0..pr.y.len())
+        .filter(|&i| pr.y[i] > pr.bulk_lo && pr.y[i] < pr.bulk_hi)
         .collect();
     let mean_of = |name: &str| {
         let v: Vec<f64> = view_rows
@@ -383,13 +527,20 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
         bulk.insert(k.to_string(), mean_of(k));
     }
     bulk.insert("S_over_N".to_string(), mean_of("mu"));
+    bulk
+}
+
+/// The run's summary as the measurement would give it: its regions, the bulk means of `tb`,
+/// the steadiness verdict (unsteady for the options' `unsteady` run) and fixed diagnostics.
+fn run_summary(o: &SynthOptions, idx: usize, pr: &Profiles, tb: &Table) -> RunSummary {
+    let bulk = bulk_means(tb, pr);
     let steady = o.unsteady != Some(idx);
-    let summary = RunSummary {
-        surface: hs,
+    RunSummary {
+        surface: pr.hs,
         surface_err: 0.1,
-        bulk_lo,
-        bulk_hi,
-        bottom_hi,
+        bulk_lo: pr.bulk_lo,
+        bulk_hi: pr.bulk_hi,
+        bottom_hi: BOTTOM_HI,
         steady: SteadyVerdictSummary {
             steady,
             drift: if steady { 0.001 } else { 0.2 },
@@ -400,7 +551,7 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
                 "kinetic energy still rising".into()
             },
         },
-        crystallized: crystal,
+        crystallized: pr.crystal,
         crystal_band: None,
         block_tau: 50.0,
         corr_tau: 5.0,
@@ -409,7 +560,11 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
         mass_ratio: 1.0,
         bulk_drift: Default::default(),
         error_basis: Default::default(),
-    };
+    }
+}
+
+/// A flat time series (steady kinetic energy, velocity and surface `hs`) of ten samples.
+fn run_series(hs: f64) -> Table {
     let mut series = Table::new();
     let ts: Vec<f64> = (0..10).map(|k| k as f64 * 100.0).collect();
     series.push_f64("t", ts).unwrap();
@@ -417,6 +572,35 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
     series.push_f64("ke_rot", vec![10.0; 10]).unwrap();
     series.push_f64("vx_mean", vec![10.0; 10]).unwrap();
     series.push_f64("surface", vec![hs; 10]).unwrap();
+    series
+}
+
+/// One run of the synthetic study at (θ, H, BC), the `idx`-th of the grid (its restitution,
+/// noise seed, and whether it is the crystallised or unsteady one).
+fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> RunResult {
+    let p = KineticParams {
+        e_p: if o.restitutions.is_empty() {
+            0.92
+        } else {
+            o.restitutions[idx % o.restitutions.len()]
+        },
+        ..KineticParams::default()
+    };
+    let mut rng = Rng(o
+        .seed
+        .wrapping_mul(0x9E3779B97F4A7C15)
+        .wrapping_add(idx as u64 * 7919 + 1));
+    let trot = o
+        .trot
+        .or(o.kt_world_t)
+        .unwrap_or_else(|| super::invariants::paper_factor(theta).unwrap_or(0.55));
+    let shape = DensityShape {
+        nu_b: bulk_density(o, &p, theta, depth),
+        gradient: o.break_nu_gradient,
+    };
+    let pr = Profiles::build(o, &p, &shape, idx, (theta, depth), trot);
+    let tb = profile_table(&pr, o.noise, &mut rng);
+    let summary = run_summary(o, idx, &pr, &tb);
     RunResult {
         key: format!(
             "{:016x}{:016x}",
@@ -438,7 +622,7 @@ fn synth_run(o: &SynthOptions, idx: usize, theta: f64, depth: f64, bc: &str) -> 
             "{{\"theta_deg\":{theta},\"H\":{depth},\"bc\":\"{bc}\",\"synthetic\":true}}"
         ),
         profile: tb,
-        series,
+        series: run_series(pr.hs),
         summary,
         snapshot: None,
         wall_s: 1.0 + idx as f64,
