@@ -480,72 +480,15 @@ pub fn tokenize(path: &str, text: &str, modules: &BTreeSet<String>) -> FileToken
 /// Names every Rust module sees without importing them (the std prelude, primitive types,
 /// built-in crates): a set name equal to one of them means different things in a module that
 /// imports it and one that does not.
+#[rustfmt::skip]
 const PRELUDE: &[&str] = &[
-    "Copy",
-    "Send",
-    "Sized",
-    "Sync",
-    "Unpin",
-    "Drop",
-    "Fn",
-    "FnMut",
-    "FnOnce",
-    "drop",
-    "Box",
-    "ToOwned",
-    "Clone",
-    "PartialEq",
-    "PartialOrd",
-    "Eq",
-    "Ord",
-    "AsRef",
-    "AsMut",
-    "Into",
-    "From",
-    "Default",
-    "Iterator",
-    "Extend",
-    "IntoIterator",
-    "DoubleEndedIterator",
-    "ExactSizeIterator",
-    "Option",
-    "Some",
-    "None",
-    "Result",
-    "Ok",
-    "Err",
-    "String",
-    "ToString",
-    "Vec",
-    "TryFrom",
-    "TryInto",
-    "FromIterator",
-    "Debug",
-    "Hash",
-    "bool",
-    "char",
-    "str",
-    "f32",
-    "f64",
-    "i8",
-    "i16",
-    "i32",
-    "i64",
-    "i128",
-    "isize",
-    "u8",
-    "u16",
-    "u32",
-    "u64",
-    "u128",
-    "usize",
-    "std",
-    "core",
-    "alloc",
-    "Self",
-    "self",
-    "super",
-    "crate",
+    "Copy", "Send", "Sized", "Sync", "Unpin", "Drop", "Fn", "FnMut", "FnOnce", "drop", "Box",
+    "ToOwned", "Clone", "PartialEq", "PartialOrd", "Eq", "Ord", "AsRef", "AsMut", "Into", "From",
+    "Default", "Iterator", "Extend", "IntoIterator", "DoubleEndedIterator", "ExactSizeIterator",
+    "Option", "Some", "None", "Result", "Ok", "Err", "String", "ToString", "Vec", "TryFrom",
+    "TryInto", "FromIterator", "Debug", "Hash", "bool", "char", "str", "f32", "f64", "i8", "i16",
+    "i32", "i64", "i128", "isize", "u8", "u16", "u32", "u64", "u128", "usize", "std", "core",
+    "alloc", "Self", "self", "super", "crate",
 ];
 
 /// What one file contributes to a set fingerprint (the lines hashed, with labels for messages).
@@ -586,52 +529,75 @@ pub struct SetPrint {
     pub ambiguous: BTreeMap<String, String>,
 }
 
-/// Fingerprint of a set of tokenised files (see the module doc for the rule).
-pub fn set_fingerprint(files: &[&FileTokens]) -> SetPrint {
-    let set_modules: BTreeSet<&str> = files.iter().map(|f| f.module.as_str()).collect();
-    // Definitions: name → modules defining it (file modules define their own name in the parent).
-    let mut defs: BTreeMap<&str, BTreeSet<String>> = BTreeMap::new();
-    for f in files {
-        for it in &f.items {
-            if let Some(n) = &it.defines {
-                defs.entry(n).or_default().insert(f.module.clone());
+/// What the names of a set mean: the modules defining each name, and what each member imports.
+struct SetNames<'a> {
+    set_modules: BTreeSet<&'a str>,
+    /// Name → modules defining it (file modules define their own name in the parent).
+    defs: BTreeMap<&'a str, BTreeSet<String>>,
+    imports_of: BTreeMap<&'a str, &'a Vec<Import>>,
+}
+
+impl<'a> SetNames<'a> {
+    fn new(files: &[&'a FileTokens]) -> Self {
+        let mut defs: BTreeMap<&str, BTreeSet<String>> = BTreeMap::new();
+        for f in files {
+            for it in &f.items {
+                if let Some(n) = &it.defines {
+                    defs.entry(n).or_default().insert(f.module.clone());
+                }
+            }
+            if let Some((p, n)) = f.module.rsplit_once("::") {
+                defs.entry(n).or_default().insert(p.to_string());
             }
         }
-        if let Some((p, n)) = f.module.rsplit_once("::") {
-            defs.entry(n).or_default().insert(p.to_string());
+        SetNames {
+            set_modules: files.iter().map(|f| f.module.as_str()).collect(),
+            defs,
+            imports_of: files
+                .iter()
+                .map(|f| (f.module.as_str(), &f.imports))
+                .collect(),
         }
     }
-    let def_in = |module: &str, name: &str| defs.get(name).is_some_and(|m| m.contains(module));
-    // Meaning of an import target: the set item it names (through re-exports of set modules),
-    // else the path itself.
-    let imports_of: BTreeMap<&str, &Vec<Import>> = files
-        .iter()
-        .map(|f| (f.module.as_str(), &f.imports))
-        .collect();
-    let meaning = |target: &str| -> String {
+
+    fn def_in(&self, module: &str, name: &str) -> bool {
+        self.defs.get(name).is_some_and(|m| m.contains(module))
+    }
+
+    /// Meaning of an import target: the set item it names (through re-exports of set modules),
+    /// else the path itself.
+    fn meaning(&self, target: &str) -> String {
         let mut t = target.to_string();
         for _ in 0..8 {
             let Some((p, n)) = t.rsplit_once("::") else {
                 break;
             };
-            if set_modules.contains(p) {
-                if def_in(p, n) {
+            if self.set_modules.contains(p) {
+                if self.def_in(p, n) {
                     return format!("def {p}::{n}");
                 }
-                if let Some(i) = imports_of[p].iter().find(|i| i.binding == n) {
+                if let Some(i) = self.imports_of[p].iter().find(|i| i.binding == n) {
                     t = i.target.clone();
                     continue;
                 }
-            } else if def_in(p, n) {
+            } else if self.def_in(p, n) {
                 // A file module of the set (its parent file is not a member).
                 return format!("def {p}::{n}");
             }
             break;
         }
         format!("path {t}")
-    };
+    }
+}
+
+/// (ambiguous names: name → why, opaque modules: module → why): what binds items to their files.
+type Ambiguity = (BTreeMap<String, String>, BTreeMap<String, String>);
+
+/// The names with two meanings in the set or also a prelude name, and the modules made opaque by
+/// a glob import from outside the set.
+fn ambiguity(files: &[&FileTokens], names: &SetNames) -> Ambiguity {
     let mut meanings: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
-    for (n, ms) in &defs {
+    for (n, ms) in &names.defs {
         for m in ms {
             meanings
                 .entry(n.to_string())
@@ -643,14 +609,14 @@ pub fn set_fingerprint(files: &[&FileTokens]) -> SetPrint {
     for f in files {
         for i in &f.imports {
             if i.binding == "*" {
-                if !set_modules.contains(i.target.as_str()) {
+                if !names.set_modules.contains(i.target.as_str()) {
                     opaque.insert(f.module.clone(), format!("glob import of {}", i.target));
                 }
             } else if i.binding != "_" {
                 meanings
                     .entry(i.binding.clone())
                     .or_default()
-                    .insert(meaning(&i.target));
+                    .insert(names.meaning(&i.target));
             }
         }
     }
@@ -663,8 +629,17 @@ pub fn set_fingerprint(files: &[&FileTokens]) -> SetPrint {
             ambiguous.insert(n.clone(), "also a prelude name".into());
         }
     }
-    // A file importing a name that means something else elsewhere in the set is opaque: the
-    // import may be a trait, whose methods its items call without naming it.
+    (ambiguous, opaque)
+}
+
+/// Widens the opaque modules: a file importing a name that means something else elsewhere in
+/// the set (the import may be a trait, whose methods its items call without naming it), then,
+/// until none is added, a file with a glob import of an opaque set module.
+fn spread_opacity(
+    files: &[&FileTokens],
+    ambiguous: &BTreeMap<String, String>,
+    opaque: &mut BTreeMap<String, String>,
+) {
     for f in files {
         if let Some(i) = f
             .imports
@@ -676,7 +651,6 @@ pub fn set_fingerprint(files: &[&FileTokens]) -> SetPrint {
                 .or_insert_with(|| format!("imports `{}`, ambiguous in the set", i.binding));
         }
     }
-    // A glob of an opaque set module makes the importer opaque too.
     loop {
         let mut grew = false;
         for f in files {
@@ -696,6 +670,16 @@ pub fn set_fingerprint(files: &[&FileTokens]) -> SetPrint {
             break;
         }
     }
+}
+
+/// What each member contributes, and the lines the fingerprint hashes (unsorted): an item is
+/// bound to its module if the module is opaque, it is a module attribute or it touches an
+/// ambiguous name (also through the set macros it invokes); an import counts once per set.
+fn contributions(
+    files: &[&FileTokens],
+    names: &SetNames,
+    (ambiguous, opaque): (&BTreeMap<String, String>, &BTreeMap<String, String>),
+) -> (Vec<String>, BTreeMap<String, Contribution>) {
     // Mentions through set macros: an item invoking `m!` mentions what `m` mentions.
     let macro_mentions: BTreeMap<&str, &BTreeSet<String>> = files
         .iter()
@@ -758,7 +742,7 @@ pub fn set_fingerprint(files: &[&FileTokens]) -> SetPrint {
                 let line = format!("{}|{text}", f.module);
                 lines.push(format!("import-bound {line}"));
                 c.imports.push(line);
-            } else if i.binding == "_" || !meaning(&i.target).starts_with("def ") {
+            } else if i.binding == "_" || !names.meaning(&i.target).starts_with("def ") {
                 free_imports.insert(text.clone());
                 c.imports.push(text);
             }
@@ -768,6 +752,15 @@ pub fn set_fingerprint(files: &[&FileTokens]) -> SetPrint {
     for i in free_imports {
         lines.push(format!("import {i}"));
     }
+    (lines, out)
+}
+
+/// Fingerprint of a set of tokenised files (see the module doc for the rule).
+pub fn set_fingerprint(files: &[&FileTokens]) -> SetPrint {
+    let names = SetNames::new(files);
+    let (mut ambiguous, mut opaque) = ambiguity(files, &names);
+    spread_opacity(files, &ambiguous, &mut opaque);
+    let (mut lines, out) = contributions(files, &names, (&ambiguous, &opaque));
     lines.sort();
     let mut h = Sha256::new();
     h.update(SCHEME.as_bytes());
