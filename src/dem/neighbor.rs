@@ -53,6 +53,28 @@ struct Grid {
 }
 
 impl Grid {
+    /// The grid for the disks `p` on a strip of period `l` with cells of edge at least `c`:
+    /// whole columns across the period, rows from the lowest disk up, their count capped (a few
+    /// disks thrown far above the pile must not blow up the cell count).
+    #[inline]
+    fn fit(p: &Particles, l: f64, c: f64) -> Grid {
+        let n = p.len();
+        let ncx = ((l / c).floor() as usize).max(1);
+        let (mut ymin, mut ymax) = (f64::INFINITY, f64::NEG_INFINITY);
+        for &y in &p.y {
+            ymin = ymin.min(y);
+            ymax = ymax.max(y);
+        }
+        let max_rows = 4 * n / ncx + 4;
+        let ncy = ((((ymax - ymin) / c).floor() as usize).saturating_add(1)).min(max_rows);
+        Grid {
+            ncx,
+            ncy,
+            cw: l / ncx as f64,
+            ch: c,
+            ymin,
+        }
+    }
     #[inline]
     fn col(&self, x: f64) -> usize {
         // x ∈ [0, L]; the clamp catches x == L after rounding.
@@ -88,29 +110,30 @@ impl NeighborList {
         keep_history: bool,
     ) {
         let n = p.len();
-        let l = scene.length;
-        let hl = 0.5 * l;
         if keep_history {
             self.save_history(n);
         }
-        let c = Self::cell_size(rmax, skin);
-        let ncx = ((l / c).floor() as usize).max(1);
-        let (mut ymin, mut ymax) = (f64::INFINITY, f64::NEG_INFINITY);
-        for &y in &p.y {
-            ymin = ymin.min(y);
-            ymax = ymax.max(y);
+        let g = Grid::fit(p, scene.length, Self::cell_size(rmax, skin));
+        self.bin_into_cells(p, &g);
+        self.list_pairs(p, &g, scene.length, skin);
+        self.list_base_pairs(p, scene, &g, skin, rmax);
+        self.hist.clear();
+        self.hist.resize(self.pj.len(), 0.0);
+        self.bhist.clear();
+        self.bhist.resize(self.bi.len(), 0.0);
+        if keep_history && !self.old_other.is_empty() {
+            self.restore_history(n);
         }
-        let max_rows = 4 * n / ncx + 4;
-        let ncy = ((((ymax - ymin) / c).floor() as usize).saturating_add(1)).min(max_rows);
-        let g = Grid {
-            ncx,
-            ncy,
-            cw: l / ncx as f64,
-            ch: c,
-            ymin,
-        };
-        let ncell = ncx * ncy;
-        // Counting sort into cells (ids ascending within a cell).
+    }
+
+    /// Counting sort of the disks into the cells of `g` (ids ascending within a cell), so that
+    /// a rebuild allocates nothing once the buffers have grown: `cell_items` holds the ids in
+    /// cell order, `cell_start` the offset of each cell.
+    #[inline]
+    fn bin_into_cells(&mut self, p: &Particles, g: &Grid) {
+        let n = p.len();
+        let ncx = g.ncx;
+        let ncell = ncx * g.ncy;
         self.cell_start.clear();
         self.cell_start.resize(ncell + 1, 0);
         self.pcell.clear();
@@ -135,7 +158,16 @@ impl NeighborList {
             self.cell_start[k] = self.cell_start[k - 1];
         }
         self.cell_start[0] = 0;
+    }
 
+    /// The disk–disk half list (CSR rows in cell order, `pi` expanded alongside): each cell is
+    /// paired with itself and with its east, north-west, north and north-east cells (x wraps), so
+    /// every pair of neighbouring cells is visited once (the strip is at least 3 cells long,
+    /// `Simulation::assemble`).
+    #[inline]
+    fn list_pairs(&mut self, p: &Particles, g: &Grid, l: f64, skin: f64) {
+        let hl = 0.5 * l;
+        let (ncx, ncy) = (g.ncx, g.ncy);
         self.rows.clear();
         self.start.clear();
         self.pj.clear();
@@ -211,7 +243,15 @@ impl NeighborList {
                 }
             }
         }
-        // Base pairs.
+    }
+
+    /// The disk–base pairs: each base disk scans only the cells within its reach (every column
+    /// once, even when the reach wraps the strip); listed by base disk, column, row, then id.
+    #[inline]
+    fn list_base_pairs(&mut self, p: &Particles, scene: &Scene, g: &Grid, skin: f64, rmax: f64) {
+        let (x, y, r) = (&p.x, &p.y, &p.radius);
+        let l = scene.length;
+        let ncx = g.ncx;
         self.bi.clear();
         self.bk.clear();
         for (k, b) in scene.base.iter().enumerate() {
@@ -225,7 +265,7 @@ impl NeighborList {
                 (2 * mx + 1, bc + ncx - mx)
             };
             let cols = (0..ncols).map(move |o| (c0 + o) % ncx);
-            if b.y + reach < ymin {
+            if b.y + reach < g.ymin {
                 continue;
             }
             let (r0, r1) = (g.row(b.y - reach), g.row(b.y + reach));
@@ -245,13 +285,6 @@ impl NeighborList {
                     }
                 }
             }
-        }
-        self.hist.clear();
-        self.hist.resize(self.pj.len(), 0.0);
-        self.bhist.clear();
-        self.bhist.resize(self.bi.len(), 0.0);
-        if keep_history && !self.old_other.is_empty() {
-            self.restore_history(n);
         }
     }
 
