@@ -171,6 +171,24 @@ impl BaseKind {
 /// v_x = A·[H^{3/2} − (H − y′)^{3/2}]/H^{3/2}, where y′ ∈ [0, H] is the height the disk will have
 /// after the loose box has settled to ν ≈ 0.8 (y′ = (y − y_0)·0.45/0.8, clipped).
 pub fn build_chute(spec: &ChuteSpec) -> Result<(Scene, Particles), crate::dem::DemError> {
+    let (n_base, n, amp) = check_chute(spec)?;
+    let d_base = spec.base.diameter();
+    let (l, h, p) = (spec.length, spec.depth, spec.polydispersity);
+    let rb = 0.5 * d_base;
+    let scene = chute_scene(spec, n_base);
+    let mut rng = SplitMix64::new(spec.seed ^ 0x6772_616E_7374_7564);
+    let diam = draw_diameters(&mut rng, n, p);
+    let rmax = 0.5 * (1.0 + p);
+    let y0 = rb + rmax + 0.01;
+    let (xs, ys) = deposit(&mut rng, &diam, l, y0, rmax);
+    let parts = sorted_disks(&mut rng, &diam, &xs, &ys, y0, h, amp);
+    Ok((scene, parts))
+}
+
+/// Check a chute spec before anything is built, in a fixed order (so one bad spec always names
+/// the same field). Returns the number of base disks, the number N of flowing disks and the
+/// Bagnold amplitude (0 for a `Random` start).
+fn check_chute(spec: &ChuteSpec) -> Result<(usize, usize, f64), crate::dem::DemError> {
     let th = spec.theta_deg;
     if !(th.is_finite() && th > 0.0 && th < 90.0) {
         return Err(invalid(
@@ -229,25 +247,34 @@ pub fn build_chute(spec: &ChuteSpec) -> Result<(Scene, Particles), crate::dem::D
         }
         amp = amplitude;
     }
+    Ok((n_base as usize, n, amp))
+}
 
+/// The strip of a checked spec: `n_base` touching base disks centred on y = 0, gravity
+/// (sin θ, −cos θ), and the floor at the base centres.
+fn chute_scene(spec: &ChuteSpec, n_base: usize) -> Scene {
+    let d_base = spec.base.diameter();
     let rb = 0.5 * d_base;
-    let base: Vec<FixedDisk> = (0..n_base as usize)
+    let base: Vec<FixedDisk> = (0..n_base)
         .map(|k| FixedDisk {
             x: (k as f64 + 0.5) * d_base,
             y: 0.0,
             radius: rb,
         })
         .collect();
-    let t = th.to_radians();
-    let scene = Scene {
-        length: l,
+    let t = spec.theta_deg.to_radians();
+    Scene {
+        length: spec.length,
         gravity: [t.sin(), -t.cos()],
         base,
         floor: Some(0.0),
-    };
+    }
+}
 
-    let mut rng = SplitMix64::new(spec.seed ^ 0x6772_616E_7374_7564);
-    let diam: Vec<f64> = (0..n)
+/// The diameters of the `n` disks, uniform in [1 − p, 1 + p]σ, drawn first from the seeded
+/// generator; a monodisperse spec (p = 0) draws nothing.
+fn draw_diameters(rng: &mut SplitMix64, n: usize, p: f64) -> Vec<f64> {
+    (0..n)
         .map(|_| {
             if p > 0.0 {
                 rng.range(1.0 - p, 1.0 + p)
@@ -255,15 +282,20 @@ pub fn build_chute(spec: &ChuteSpec) -> Result<(Scene, Particles), crate::dem::D
                 1.0
             }
         })
-        .collect();
+        .collect()
+}
+
+/// Random sequential addition: each disk, in order, is tried at uniform positions in a box of
+/// the start area fraction above `y0` until it overlaps no disk placed before (the box grows by
+/// 10 % after 2000 failed tries, so a crowded box never fails); a cell grid (edge ≥ the largest
+/// diameter 2 `rmax`) keeps the overlap test local. Returns the centres.
+fn deposit(rng: &mut SplitMix64, diam: &[f64], l: f64, y0: f64, rmax: f64) -> (Vec<f64>, Vec<f64>) {
+    let n = diam.len();
     let area: f64 = diam
         .iter()
         .map(|d| 0.25 * std::f64::consts::PI * d * d)
         .sum();
-    let rmax = 0.5 * (1.0 + p);
-    let y0 = rb + rmax + 0.01;
     let mut height = area / (START_AREA_FRACTION * l);
-    // Random sequential addition with a cell grid (cell ≥ largest diameter) for overlap tests.
     let cell = 2.0 * rmax;
     let ncx = ((l / cell).floor() as usize).max(1);
     let cw = l / ncx as f64;
@@ -318,7 +350,22 @@ pub fn build_chute(spec: &ChuteSpec) -> Result<(Scene, Particles), crate::dem::D
             break;
         }
     }
-    // Sort ids by height: neighbours then have nearby ids, which keeps the force loop in cache.
+    (xs, ys)
+}
+
+/// The flowing disks with ids sorted by height (then x): neighbours then have nearby ids, which
+/// keeps the force loop in cache. Velocities are drawn in that id order: uniform ±0.1 σ/τ plus
+/// the Bagnold profile of amplitude `amp` at the settled height; spins zero.
+fn sorted_disks(
+    rng: &mut SplitMix64,
+    diam: &[f64],
+    xs: &[f64],
+    ys: &[f64],
+    y0: f64,
+    h: f64,
+    amp: f64,
+) -> Particles {
+    let n = diam.len();
     let mut idx: Vec<usize> = (0..n).collect();
     idx.sort_by(|&a, &b| ys[a].total_cmp(&ys[b]).then(xs[a].total_cmp(&xs[b])));
     let mut parts = Particles::default();
@@ -339,5 +386,5 @@ pub fn build_chute(spec: &ChuteSpec) -> Result<(Scene, Particles), crate::dem::D
         parts.mass.push(m);
         parts.inertia.push(0.1 * m * d * d);
     }
-    Ok((scene, parts))
+    parts
 }
