@@ -191,55 +191,33 @@ impl Simulation {
 
     /// Rebuild a simulation from [`Simulation::checkpoint`]; continuing it is bit-identical.
     pub fn restore(ck: &Checkpoint) -> Result<Self, DemError> {
-        let bad = |m: &str| DemError::Checkpoint(m.to_string());
         let mut r = Reader::new(&ck.data);
         if r.raw(CK_MAGIC.len())? != CK_MAGIC {
-            return Err(bad(
+            return Err(corrupt(
                 "not a granstudy engine checkpoint (wrong magic or version)",
             ));
         }
-        let length = r.f64()?;
-        let gravity = [r.f64()?, r.f64()?];
-        // Three f64 per base disk.
-        let nb = r.count(24)?;
-        let mut base = Vec::with_capacity(nb);
-        for _ in 0..nb {
-            base.push(super::FixedDisk {
-                x: r.f64()?,
-                y: r.f64()?,
-                radius: r.f64()?,
-            });
-        }
-        let has_floor = r.flag()?;
-        let fl = r.f64()?;
-        let scene = Scene {
-            length,
-            gravity,
-            base,
-            floor: has_floor.then_some(fl),
-        };
-        let mut lv = [0.0; 5];
-        for v in &mut lv {
-            *v = r.f64()?;
-        }
-        let law = ContactLaw {
-            kn: lv[0],
-            kt: lv[1],
-            gamma_n: lv[2],
-            gamma_t: lv[3],
-            mu: lv[4],
-        };
-        let mut cv = [0.0; 4];
-        for v in &mut cv {
-            *v = r.f64()?;
-        }
-        let controls = Controls {
-            dt: cv[0],
-            skin: cv[1],
-            min_steps_per_collision: cv[2],
-            max_overlap: cv[3],
-            threads: 1,
-        };
+        let scene = read_scene(&mut r)?;
+        let law = read_law(&mut r)?;
+        let controls = read_controls(&mut r)?;
+        let mut sim = Self::restore_disks(&mut r, scene, law, controls)?;
+        sim.restore_neighbors(&mut r)?;
+        sim.restore_slips(&mut r)?;
+        sim.restore_references(&mut r)?;
+        // The arrays read as velocities are the internal u; observers' v follow from them.
+        sim.sync_external();
+        r.finish()?;
+        Ok(sim)
+    }
+
+    /// The disks and their forces, assembled into a simulation (`assemble` checks them as for a
+    /// new run); a checkpoint's positions must come through its wrap into [0, L) unchanged.
+    fn restore_disks(
+        r: &mut Reader,
+        scene: Scene,
+        law: ContactLaw,
+        controls: Controls,
+    ) -> Result<Self, DemError> {
         let mut arrs: Vec<Vec<f64>> = Vec::new();
         for _ in 0..11 {
             arrs.push(r.f64s()?);
@@ -265,87 +243,163 @@ impl Simulation {
             .zip(&p.x)
             .any(|(a, b)| a.to_bits() != b.to_bits())
         {
-            return Err(bad("positions outside the periodic strip"));
+            return Err(corrupt("positions outside the periodic strip"));
         }
         let n = p.len();
         if fx.len() != n || fy.len() != n || tq.len() != n {
-            return Err(bad("force arrays do not match the particles"));
+            return Err(corrupt("force arrays do not match the particles"));
         }
         sim.p = p;
         sim.fx = fx;
         sim.fy = fy;
         sim.tq = tq;
+        Ok(sim)
+    }
+
+    /// The neighbour list, the id permutation and the tangential histories, checked before they
+    /// are used as indices; then the structures derived from the list.
+    fn restore_neighbors(&mut self, r: &mut Reader) -> Result<(), DemError> {
+        let n = self.p.len();
         let mut nl = NeighborList::default();
         nl.rows = r.u32s()?;
         nl.start = r.u32s()?;
         nl.pj = r.u32s()?;
         nl.bi = r.u32s()?;
         nl.bk = r.u32s()?;
-        sim.perm = r.u32s()?;
-        sim.rebuilds_since_reorder = r.u64()?;
+        self.perm = r.u32s()?;
+        self.rebuilds_since_reorder = r.u64()?;
         let mut seen = vec![false; n];
-        if sim.perm.len() != n
-            || sim
+        if self.perm.len() != n
+            || self
                 .perm
                 .iter()
                 .any(|&i| (i as usize) >= n || std::mem::replace(&mut seen[i as usize], true))
         {
-            return Err(bad("particle permutation is not a permutation"));
+            return Err(corrupt("particle permutation is not a permutation"));
         }
         nl.hist = r.f64s()?;
         nl.bhist = r.f64s()?;
-        nl.validate(n, sim.base_x.len())
+        nl.validate(n, self.base_x.len())
             .map_err(DemError::Checkpoint)?;
         nl.expand_rows();
-        sim.nl = nl;
-        sim.reset_slip();
-        sim.build_incidence();
+        self.nl = nl;
+        self.reset_slip();
+        self.build_incidence();
+        Ok(())
+    }
+
+    /// The sparse slip records of the checkpointed step, then the step count itself, which
+    /// stamps them as current.
+    fn restore_slips(&mut self, r: &mut Reader) -> Result<(), DemError> {
         let mut slips: Vec<(usize, f64)> = Vec::new();
         let mut bslips: Vec<(usize, f64)> = Vec::new();
         for (list, len) in [
-            (&mut slips, sim.slip_e.len()),
-            (&mut bslips, sim.bslip_e.len()),
+            (&mut slips, self.slip_e.len()),
+            (&mut bslips, self.bslip_e.len()),
         ] {
             let c = r.count(16)?;
             if c > len {
-                return Err(bad("slip records do not match the neighbour list"));
+                return Err(corrupt("slip records do not match the neighbour list"));
             }
             for _ in 0..c {
                 let k = r.u64()? as usize;
                 if k >= len {
-                    return Err(bad("slip record refers to a pair that does not exist"));
+                    return Err(corrupt("slip record refers to a pair that does not exist"));
                 }
                 list.push((k, r.f64()?));
             }
         }
-        sim.steps = r.u64()?;
+        self.steps = r.u64()?;
         for (k, v) in slips {
-            sim.slip_e[k] = v;
-            sim.slip_at[k] = sim.steps;
+            self.slip_e[k] = v;
+            self.slip_at[k] = self.steps;
         }
         for (k, v) in bslips {
-            sim.bslip_e[k] = v;
-            sim.bslip_at[k] = sim.steps;
+            self.bslip_e[k] = v;
+            self.bslip_at[k] = self.steps;
         }
-        // f32 values round-trip exactly through f64.
-        sim.x0 = r.f64s()?.iter().map(|&a| a as f32).collect();
-        sim.y0 = r.f64s()?.iter().map(|&a| a as f32).collect();
-        sim.u0 = r.f64s()?.iter().map(|&a| a as f32).collect();
-        sim.ref_eps = r.f64()?;
-        sim.ref_g = r.f64()?;
-        sim.ref_umax = r.f64()?;
-        sim.ref_ulow = r.f64()?;
-        if sim.x0.len() != n || sim.y0.len() != n || sim.u0.len() != n {
-            return Err(bad("reference arrays do not match the particles"));
-        }
-        sim.rebuild_every = r.u64()?;
-        sim.since_rebuild = r.u64()?;
-        sim.n_rebuilds = r.u64()?;
-        // The arrays read as velocities are the internal u; observers' v follow from them.
-        sim.sync_external();
-        r.finish()?;
-        Ok(sim)
+        Ok(())
     }
+
+    /// The reference state of the drift check and the rebuild schedule.
+    fn restore_references(&mut self, r: &mut Reader) -> Result<(), DemError> {
+        let n = self.p.len();
+        // f32 values round-trip exactly through f64.
+        self.x0 = r.f64s()?.iter().map(|&a| a as f32).collect();
+        self.y0 = r.f64s()?.iter().map(|&a| a as f32).collect();
+        self.u0 = r.f64s()?.iter().map(|&a| a as f32).collect();
+        self.ref_eps = r.f64()?;
+        self.ref_g = r.f64()?;
+        self.ref_umax = r.f64()?;
+        self.ref_ulow = r.f64()?;
+        if self.x0.len() != n || self.y0.len() != n || self.u0.len() != n {
+            return Err(corrupt("reference arrays do not match the particles"));
+        }
+        self.rebuild_every = r.u64()?;
+        self.since_rebuild = r.u64()?;
+        self.n_rebuilds = r.u64()?;
+        Ok(())
+    }
+}
+
+/// A checkpoint whose bytes decode but do not describe a valid engine state.
+fn corrupt(m: &str) -> DemError {
+    DemError::Checkpoint(m.to_string())
+}
+
+/// The scene: period, gravity, base disks (three f64 each) and the optional floor.
+fn read_scene(r: &mut Reader) -> Result<Scene, DemError> {
+    let length = r.f64()?;
+    let gravity = [r.f64()?, r.f64()?];
+    // Three f64 per base disk.
+    let nb = r.count(24)?;
+    let mut base = Vec::with_capacity(nb);
+    for _ in 0..nb {
+        base.push(super::FixedDisk {
+            x: r.f64()?,
+            y: r.f64()?,
+            radius: r.f64()?,
+        });
+    }
+    let has_floor = r.flag()?;
+    let fl = r.f64()?;
+    Ok(Scene {
+        length,
+        gravity,
+        base,
+        floor: has_floor.then_some(fl),
+    })
+}
+
+/// The contact law, in the order [`Simulation::checkpoint`] writes it.
+fn read_law(r: &mut Reader) -> Result<ContactLaw, DemError> {
+    let mut lv = [0.0; 5];
+    for v in &mut lv {
+        *v = r.f64()?;
+    }
+    Ok(ContactLaw {
+        kn: lv[0],
+        kt: lv[1],
+        gamma_n: lv[2],
+        gamma_t: lv[3],
+        mu: lv[4],
+    })
+}
+
+/// The run controls; the thread count is not state (every count gives the same bits), so a
+/// restored run starts with one.
+fn read_controls(r: &mut Reader) -> Result<Controls, DemError> {
+    let mut cv = [0.0; 4];
+    for v in &mut cv {
+        *v = r.f64()?;
+    }
+    Ok(Controls {
+        dt: cv[0],
+        skin: cv[1],
+        min_steps_per_collision: cv[2],
+        max_overlap: cv[3],
+        threads: 1,
+    })
 }
 
 const CK_MAGIC: &[u8] = b"granstudy-dem-ck-v4\0";
