@@ -299,21 +299,7 @@ fn rule_layers<'a>(layers: &'a [Layer], hs: &'a [HStop], bc: &str) -> Vec<(&'a L
 
 /// Weighted line fit y = a + b x with errors in y and in x (effective variance, 3 iterations).
 fn fit_xy(pts: &[(f64, f64, f64, f64)]) -> Option<super::stats::LineFit> {
-    let x: Vec<f64> = pts.iter().map(|p| p.0).collect();
-    let y: Vec<f64> = pts.iter().map(|p| p.1).collect();
-    let mut b = 0.0;
-    let mut fit = None;
-    for _ in 0..3 {
-        let s: Vec<f64> = pts
-            .iter()
-            .map(|p| (p.2 * p.2 + (b * p.3).powi(2)).sqrt().max(1e-9))
-            .collect();
-        fit = super::stats::line_fit(&x, &y, Some(&s));
-        if let Some(f) = fit {
-            b = f.b;
-        }
-    }
-    fit
+    super::stats::line_fit_xy(pts, |b| b, 1e-9)
 }
 
 /// The section's analysis, when the study scans depths.

@@ -17,6 +17,31 @@ fn finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
+/// Weighted line fit y = a + b x of points (x, y, σ_y, σ_x) with the x errors carried by
+/// effective variance (Orear 1982): σ² = σ_y² + (dy/dx · σ_x)², dy/dx = `slope(b)` at the previous
+/// iteration's slope (b = 0 first, 3 iterations), each σ floored at `floor`.
+pub fn line_fit_xy(
+    pts: &[(f64, f64, f64, f64)],
+    slope: impl Fn(f64) -> f64,
+    floor: f64,
+) -> Option<LineFit> {
+    let x: Vec<f64> = pts.iter().map(|p| p.0).collect();
+    let y: Vec<f64> = pts.iter().map(|p| p.1).collect();
+    let mut b = 0.0;
+    let mut fit = None;
+    for _ in 0..3 {
+        let s: Vec<f64> = pts
+            .iter()
+            .map(|p| (p.2 * p.2 + (slope(b) * p.3).powi(2)).sqrt().max(floor))
+            .collect();
+        fit = line_fit(&x, &y, Some(&s));
+        if let Some(f) = fit {
+            b = f.b;
+        }
+    }
+    fit
+}
+
 /// Weighted least-squares line through (x, y ± s). Points with a non-finite coordinate are
 /// skipped; zero or missing errors fall back to an unweighted fit. The parameter errors are scaled
 /// by √(χ²/dof) when that exceeds 1 (the scatter, not the error bars, then sets the uncertainty),

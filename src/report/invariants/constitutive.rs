@@ -192,21 +192,8 @@ pub(super) fn check_f3_divergence(runs: &[RunView], tp: &TheoryParams) -> Invari
             ),
         );
     }
-    let x: Vec<f64> = pts.iter().map(|p| p.0).collect();
-    let y: Vec<f64> = pts.iter().map(|p| p.1).collect();
-    let mut b = 0.0;
-    let mut fit = None;
-    for _ in 0..3 {
-        let s: Vec<f64> = pts
-            .iter()
-            .map(|p| (p.2 * p.2 + ((1.0 + b) * p.3).powi(2)).sqrt().max(1e-12))
-            .collect();
-        fit = stats::line_fit(&x, &y, Some(&s));
-        if let Some(f) = fit {
-            b = f.b;
-        }
-    }
-    match fit {
+    // y = ln data − ln f3 with f3 ∝ g0: dy/d ln g0 of the data term is 1 + b.
+    match stats::line_fit_xy(&pts, |b| 1.0 + b, 1e-12) {
         None => na(name, 0.0, "the fit of ln(data/f3) against ln g0 is degenerate"),
         Some(f) => inv(
             name,
