@@ -276,11 +276,14 @@ pub fn hstop(layers: &[Layer]) -> Vec<HStop> {
 fn rule_points(layers: &[Layer], hs: &[HStop], bc: &str) -> Vec<(f64, f64, f64, f64)> {
     rule_layers(layers, hs, bc)
         .into_iter()
-        .map(|(l, s)| {
-            let x = l.h / s.value;
-            (x, l.froude, l.froude_err, x * s.err / s.value)
-        })
+        .map(|(l, s)| rule_point(l, s))
         .collect()
+}
+
+/// One layer's point of the rule: (x = h/h_stop, Fr, its error, error of x).
+fn rule_point(l: &Layer, s: &HStop) -> (f64, f64, f64, f64) {
+    let x = l.h / s.value;
+    (x, l.froude, l.froude_err, x * s.err / s.value)
 }
 
 /// The layers behind [`rule_points`], each with its θ's bracket.
@@ -295,6 +298,15 @@ fn rule_layers<'a>(layers: &'a [Layer], hs: &'a [HStop], bc: &str) -> Vec<(&'a L
             (s.value.is_finite() && l.h > s.lo).then_some((l, s))
         })
         .collect()
+}
+
+/// How many of `used` layers are in each regime.
+fn regime_counts(used: &[(&Layer, &HStop)]) -> std::collections::BTreeMap<String, usize> {
+    let mut m = std::collections::BTreeMap::new();
+    for (l, _) in used {
+        *m.entry(l.regime.clone()).or_insert(0) += 1;
+    }
+    m
 }
 
 /// Weighted line fit y = a + b x with errors in y and in x (effective variance, 3 iterations).
@@ -314,7 +326,8 @@ pub fn analyse(study: &StudyResults) -> Option<FlowRuleAnalysis> {
     bcs.sort();
     bcs.dedup();
     for bc in &bcs {
-        let pts = rule_points(&ls, &hs, bc);
+        let used = rule_layers(&ls, &hs, bc);
+        let pts: Vec<(f64, f64, f64, f64)> = used.iter().map(|(l, s)| rule_point(l, s)).collect();
         let distinct = pts.iter().any(|p| (p.0 - pts[0].0).abs() > 1e-9);
         if pts.len() >= 2 && distinct {
             if let Some(f) = fit_xy(&pts) {
@@ -326,13 +339,7 @@ pub fn analyse(study: &StudyResults) -> Option<FlowRuleAnalysis> {
                     gamma_err: f.sa,
                     n: f.n,
                     chi2_dof: f.chi2_dof,
-                    regimes: rule_layers(&ls, &hs, bc).iter().fold(
-                        std::collections::BTreeMap::new(),
-                        |mut m, (l, _)| {
-                            *m.entry(l.regime.clone()).or_insert(0) += 1;
-                            m
-                        },
-                    ),
+                    regimes: regime_counts(&used),
                 });
             }
         }

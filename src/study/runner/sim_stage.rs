@@ -194,7 +194,7 @@ pub(super) fn compute_sim(
             t: out.steps as f64 * spec.run.dt,
             steps: out.steps,
             created_unix: cache::now_unix(),
-            origin: origin.clone(),
+            origin,
         };
         let p = dir.join(targets::RESUME_STATE_FILE);
         std::fs::write(&p, checkpoint::file_bytes(&h, b)).map_err(|e| cache::CacheError::Io {
