@@ -31,6 +31,7 @@ pub fn figures(c: &Convergence) -> Result<Vec<Figure>, ReportError> {
             cols: 2,
             size: (1400, 1000),
             panels,
+            ..Default::default()
         };
         let caption = format!(
             "Each mark is one setting of a one-dimensional sweep (colour, marker and solid line per sweep, the line joining its settings in order of cost), its error relative to the most precise (most expensive) setting of the same sweep, which is not drawn (its error is 0). Dashed, same colour: {NOISE_K}σ of the combined statistical uncertainty of the difference — a mark below its sweep's dashed line agrees with the reference within the noise. Filled marks: the sweep's Pareto front (no cheaper setting has a smaller error); open marks: dominated. A setting whose error is exactly 0 (it shares the reference's trajectory, e.g. bulk ν of a bin-width sweep) cannot be drawn on the log axis; the tables list it. Averaging-time and bin-width sweeps share data with their reference, so their noise lines are conservative."

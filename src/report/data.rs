@@ -53,12 +53,26 @@ impl<'a> RunView<'a> {
             fmt_num(self.run.depth),
             self.run.bc
         );
-        for (p, v) in &self.run.coords {
-            if !LABEL_AXES.contains(&p.as_str()) && !self.run.label_hidden.contains(p) {
-                s += &format!(" {}={}", p.rsplit('.').next().unwrap_or(p), short_value(v));
-            }
+        for (_, part) in self.named_coords() {
+            s += " ";
+            s += &part;
         }
         s
+    }
+    /// The coordinates a label names after θ, H and BC, in grid order: (path, "name=value"),
+    /// e.g. ("model.kn", "kn=20000").
+    pub fn named_coords(&self) -> Vec<(&'a str, String)> {
+        self.run
+            .coords
+            .iter()
+            .filter(|(p, _)| {
+                !LABEL_AXES.contains(&p.as_str()) && !self.run.label_hidden.contains(p)
+            })
+            .map(|(p, v)| {
+                let name = p.rsplit('.').next().unwrap_or(p);
+                (p.as_str(), format!("{name}={}", short_value(v)))
+            })
+            .collect()
     }
     /// Label with the first 8 characters of the key, to name a run unambiguously.
     pub fn name(&self) -> String {

@@ -3,7 +3,9 @@
 //! Units: σ = m = g = 1, τ = √(σ/g); stresses in m g/σ, T in m g σ.
 use super::data::RunView;
 use super::invariants::Analysis;
-use super::plot::{make_figure, FigSpec, Figure, Kind, Panel, Series, Shape, GREY, PALETTE};
+use super::plot::{
+    make_figure, FigSpec, Figure, Kind, LegendEntry, Panel, Series, Shape, GREY, PALETTE,
+};
 use super::theory_params::TheoryParams;
 use super::{ReportError, StudyResults};
 use crate::theory::kinetic::{self, NU_C};
@@ -17,7 +19,19 @@ struct Styler {
     shapes: Vec<(i64, String)>,
     /// Every run has the same θ, H and BC (a sweep of one point): legends leave them out.
     one_point: bool,
+    /// For a sweep of one point: each named coordinate's most frequent value, where one value is
+    /// more frequent than every other (the sweep's base setting).
+    base: Vec<(String, String)>,
+    /// Every run legend of the study, and whether there are so many that figures list them once,
+    /// in a strip under the panels ([`STRIP_MIN_RUNS`]).
+    run_labels: Vec<String>,
+    strip: bool,
 }
+
+/// From this many distinct run entries on, a figure's run legend is one strip under its panels
+/// instead of one legend per panel: 14 entries covered half of the convergence study's panels,
+/// and 6 (the transient study's 4 runs and a few curves) still leave the data visible.
+pub const STRIP_MIN_RUNS: usize = 7;
 
 /// The part of a run's identity its colour shows: θ and the named coordinates beyond θ, H, BC.
 fn colour_key(r: &super::RunResult) -> String {
@@ -32,6 +46,36 @@ fn colour_key(r: &super::RunResult) -> String {
         }
     }
     k
+}
+
+/// Each named coordinate's strictly most frequent value among `views` (none where two values tie).
+fn base_values(views: &[RunView]) -> Vec<(String, String)> {
+    let mut counts: Vec<(String, Vec<(String, usize)>)> = Vec::new();
+    for v in views {
+        for (p, part) in v.named_coords() {
+            let k = match counts.iter().position(|(q, _)| q == p) {
+                Some(k) => k,
+                None => {
+                    counts.push((p.to_string(), Vec::new()));
+                    counts.len() - 1
+                }
+            };
+            let vals = &mut counts[k].1;
+            match vals.iter_mut().find(|(x, _)| *x == part) {
+                Some(e) => e.1 += 1,
+                None => vals.push((part, 1)),
+            }
+        }
+    }
+    counts
+        .into_iter()
+        .filter_map(|(p, mut vals)| {
+            vals.sort_by_key(|v| std::cmp::Reverse(v.1));
+            let top = vals.first()?;
+            let strict = vals.get(1).is_none_or(|second| second.1 < top.1);
+            (strict && vals.len() > 1).then(|| (p, top.0.clone()))
+        })
+        .collect()
 }
 
 impl Styler {
@@ -54,25 +98,54 @@ impl Styler {
         let one_point = study.runs.windows(2).all(|w| {
             (w[0].theta_deg, w[0].depth, &w[0].bc) == (w[1].theta_deg, w[1].depth, &w[1].bc)
         });
-        Styler {
+        let views: Vec<RunView> = study.runs.iter().map(RunView::new).collect();
+        let base = if one_point {
+            base_values(&views)
+        } else {
+            Vec::new()
+        };
+        let mut st = Styler {
             colours,
             shapes,
             one_point,
+            base,
+            run_labels: Vec::new(),
+            strip: false,
+        };
+        for v in &views {
+            let l = st.legend(v);
+            if !st.run_labels.contains(&l) {
+                st.run_labels.push(l);
+            }
         }
+        st.strip = st.run_labels.len() >= STRIP_MIN_RUNS;
+        st
     }
-    /// A run's legend entry: its label, without θ, H and BC when no run differs in them (the
-    /// convergence study: "kn=2e4 dt=3.165e-4 average=500 L=20 dy=1"), so that a long legend
-    /// names only what tells the runs apart.
+    /// A run's legend entry: its label, without θ, H and BC when no run differs in them. In such
+    /// a sweep of one point, a run is named by the coordinates in which it differs from the
+    /// sweep's base ("kn=20000 dt=3.165e-4", "L=100"); the base run itself by all of them,
+    /// marked "base:". So a long legend names only what tells the runs apart.
     fn legend(&self, v: &RunView) -> String {
         let full = v.label();
         if !self.one_point {
             return full;
         }
-        let rest: Vec<&str> = full.split(' ').skip(3).collect();
-        if rest.is_empty() {
-            full
+        let named = v.named_coords();
+        if named.is_empty() {
+            return full;
+        }
+        let differs: Vec<&str> = named
+            .iter()
+            .filter(|(p, part)| !self.base.iter().any(|(q, b)| q == p && b == part))
+            .map(|(_, part)| part.as_str())
+            .collect();
+        let all: Vec<&str> = named.iter().map(|(_, part)| part.as_str()).collect();
+        if differs.is_empty() {
+            format!("base: {}", all.join(" "))
+        } else if differs.len() == all.len() {
+            all.join(" ")
         } else {
-            rest.join(" ")
+            differs.join(" ")
         }
     }
     fn color(&self, v: &RunView) -> RGBColor {
@@ -88,6 +161,55 @@ impl Styler {
             2 => Shape::Square,
             _ => Shape::Diamond,
         }
+    }
+    /// The run legend this series label belongs to: the longest run legend it equals or starts
+    /// with (followed by a space: "… (excluded)").
+    fn run_of(&self, label: &str) -> Option<&str> {
+        self.run_labels
+            .iter()
+            .filter(|l| {
+                label == l.as_str()
+                    || label
+                        .strip_prefix(l.as_str())
+                        .is_some_and(|rest| rest.starts_with(' '))
+            })
+            .max_by_key(|l| l.len())
+            .map(|l| l.as_str())
+    }
+    /// Legend entries a panel keeps for itself when run entries go to the strip.
+    fn panel_entries(&self, p: &Panel) -> usize {
+        p.series
+            .iter()
+            .filter(|s| {
+                let to_strip = self.strip && self.run_of(&s.label).is_some();
+                !s.label.is_empty() && !to_strip
+            })
+            .count()
+    }
+    /// In strip mode: move every run entry of the figure's panels into one strip under them,
+    /// once per run, with the text and mark of its first appearance.
+    fn to_strip(&self, mut spec: FigSpec) -> FigSpec {
+        if !self.strip {
+            return spec;
+        }
+        let mut seen: Vec<String> = Vec::new();
+        for p in &mut spec.panels {
+            for s in &mut p.series {
+                let Some(run) = self.run_of(&s.label) else {
+                    continue;
+                };
+                if !seen.iter().any(|r| r == run) {
+                    seen.push(run.to_string());
+                    spec.legend.push(LegendEntry {
+                        label: s.label.clone(),
+                        color: s.color,
+                        kind: s.kind,
+                    });
+                }
+                s.label.clear();
+            }
+        }
+        spec
     }
 }
 
@@ -149,9 +271,21 @@ pub fn draw_all(
         ("fig5_mu_I", "μ(I) beyond the paper", fig_mu_i(&views, an, &st), "μ = S/N against the inertial number I = γ̇ σ/√(N/ρ_s) in the bulk bins, with the straight-line fit."),
         ("fig6_spin", "Mean spin against −½ dv_x/dy", fig_spin(&views, &st), "Marks: mean particle spin ω(y); lines: −½ dv_x/dy (half the vorticity), the kinetic theory's assumption."),
     ];
+    let naming = if st.base.is_empty() {
+        ""
+    } else {
+        " Runs are named by the settings in which they differ from the sweep's base run (\"base: …\")."
+    };
     specs
         .into_iter()
-        .map(|(name, title, spec, caption)| make_figure(name, title, caption, spec))
+        .map(|(name, title, spec, caption)| {
+            make_figure(
+                name,
+                title,
+                &format!("{caption}{naming}"),
+                st.to_strip(spec),
+            )
+        })
         .collect()
 }
 
@@ -193,12 +327,15 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         let col = st.color(v);
         let all: Vec<usize> = (0..v.n_rows()).collect();
         let lab = st.legend(v);
+        let factor = an.run_trot_factor.get(&v.run.key).map(|&(f, _)| f);
+        // In strip mode the strip shows (a)'s entry: it carries (b)'s factor f.
+        let shown = match (v.usable(), factor) {
+            (false, _) => format!("{lab} (excluded)"),
+            (true, Some(f)) if st.strip => format!("{lab} (b: T̃/{f:.3})"),
+            (true, _) => lab.clone(),
+        };
         let s = Series {
-            label: if v.usable() {
-                lab.clone()
-            } else {
-                format!("{lab} (excluded)")
-            },
+            label: shown,
             color: col,
             kind: Kind::Marker {
                 shape: st.shape(v),
@@ -219,7 +356,6 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
             continue;
         }
         let tp = col_pts(v, "y", "T", &all);
-        let factor = an.run_trot_factor.get(&v.run.key).map(|&(f, _)| f);
         b.series.push(line(
             match factor {
                 Some(f) => format!("{lab} (marks: T̃/{f:.3})"),
@@ -287,6 +423,7 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         cols: 2,
         size: (1400, 1050),
         panels: vec![a, b, c, d],
+        ..Default::default()
     }
 }
 
@@ -374,6 +511,7 @@ fn fig2(views: &[RunView], st: &Styler, tp: &TheoryParams) -> FigSpec {
         cols: 2,
         size: (1400, 560),
         panels: vec![a, b],
+        ..Default::default()
     }
 }
 
@@ -509,7 +647,7 @@ fn fig3(views: &[RunView], an: &Analysis, st: &Styler, tp: &TheoryParams) -> Fig
             (l.min(y), h.max(y))
         });
     if ylo < yhi {
-        let share = (b.series.len() as f64 * 0.04).clamp(0.2, 0.7);
+        let share = (st.panel_entries(&b) as f64 * 0.04).clamp(0.2, 0.7);
         let pad = 0.03 * (yhi - ylo);
         let lo = ylo - (yhi - ylo) * share / (1.0 - share) - pad;
         b.yrange = Some((lo.max(0.0), yhi + pad));
@@ -521,6 +659,7 @@ fn fig3(views: &[RunView], an: &Analysis, st: &Styler, tp: &TheoryParams) -> Fig
         cols: 2,
         size: (1400, 560),
         panels: vec![a, b],
+        ..Default::default()
     }
 }
 
@@ -568,6 +707,7 @@ fn fig_velocity(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         cols: 1,
         size: (900, 620),
         panels: vec![a],
+        ..Default::default()
     }
 }
 
@@ -613,6 +753,7 @@ fn fig_mu_i(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         cols: 1,
         size: (900, 620),
         panels: vec![a],
+        ..Default::default()
     }
 }
 
@@ -658,6 +799,7 @@ fn fig_spin(views: &[RunView], st: &Styler) -> FigSpec {
         cols: 1,
         size: (900, 620),
         panels: vec![a],
+        ..Default::default()
     }
 }
 
@@ -688,5 +830,93 @@ mod tests {
         let st = Styler::new(&full);
         let v = RunView::new(&full.runs[0]);
         assert_eq!(st.legend(&v), v.label());
+    }
+
+    /// A convergence-like sweep around a base (k_n with dt scaled, dt alone, L): runs are named
+    /// by what differs from the base, the base by all its settings, 16 colours do not repeat,
+    /// and with ≥ STRIP_MIN_RUNS runs every figure lists them once, in its strip, with no run
+    /// entry left in a panel.
+    fn sweep_study() -> StudyResults {
+        let mut study = synthetic_study(&SynthOptions::default());
+        let base = study.runs[0].clone();
+        let settings: Vec<[&str; 3]> = vec![
+            ["200000", "0.0001", "20"],
+            ["20000", "0.00031645569620253165", "20"],
+            ["60000", "0.0001825", "20"],
+            ["200000", "0.0002", "20"],
+            ["200000", "0.00005", "20"],
+            ["200000", "0.0001", "40"],
+            ["200000", "0.0001", "100"],
+        ];
+        study.runs = settings
+            .iter()
+            .enumerate()
+            .map(|(k, [kn, dt, l])| {
+                let mut r = base.clone();
+                r.key = format!("{k:064}");
+                r.coords.push(("model.kn".into(), kn.to_string()));
+                r.coords.push(("run.dt".into(), dt.to_string()));
+                r.coords.push(("scene.L".into(), l.to_string()));
+                r
+            })
+            .collect();
+        crate::report::labels::mark_label_coords(&mut study.runs);
+        study
+    }
+
+    /// How many texts of an SVG are `label` or start with it and a space.
+    fn svg_texts(svg: &str, label: &str) -> usize {
+        svg.lines()
+            .map(str::trim)
+            .filter(|t| *t == label || t.starts_with(&format!("{label} ")))
+            .count()
+    }
+
+    #[test]
+    fn a_sweep_around_a_base_names_what_differs_and_lists_runs_once_under_the_panels() {
+        let study = sweep_study();
+        let st = Styler::new(&study);
+        let views: Vec<RunView> = study.runs.iter().map(RunView::new).collect();
+        let legends: Vec<String> = views.iter().map(|v| st.legend(v)).collect();
+        assert_eq!(legends[0], "base: kn=200000 dt=0.0001 L=20");
+        assert_eq!(legends[1], "kn=20000 dt=3.165e-4");
+        assert_eq!(legends[3], "dt=0.0002");
+        assert_eq!(legends[6], "L=100");
+        let mut colours: Vec<RGBColor> = views.iter().map(|v| st.color(v)).collect();
+        colours.dedup();
+        assert_eq!(colours.len(), views.len(), "a colour per setting");
+        assert!(st.strip, "{} runs: strip mode", views.len());
+        let an = crate::report::invariants::analyse(&study);
+        let figs = draw_all(&study, &an, &TheoryParams::of(&study)).expect("figures");
+        for f in &figs {
+            for l in &legends {
+                // Each run is listed once, in the strip, and in no panel legend (plotters' SVG
+                // puts a text on its own line).
+                let n = svg_texts(&f.svg, l);
+                assert!(n <= 1, "{}: {l:?} drawn {n} times", f.name);
+            }
+        }
+        let fig1 = figs
+            .iter()
+            .find(|f| f.name == "fig1_profiles")
+            .expect("fig 1");
+        assert_eq!(
+            svg_texts(&fig1.svg, &legends[0]),
+            1,
+            "fig 1 names the base once"
+        );
+    }
+
+    /// Without a dominant value (a two-run k_n sweep) there is no base: both runs are named in
+    /// full, and a handful of runs keep their legends in the panels.
+    #[test]
+    fn a_tie_has_no_base_and_few_runs_keep_panel_legends() {
+        let mut study = sweep_study();
+        study.runs.truncate(2);
+        crate::report::labels::mark_label_coords(&mut study.runs);
+        let st = Styler::new(&study);
+        let v: Vec<RunView> = study.runs.iter().map(RunView::new).collect();
+        assert_eq!(st.legend(&v[0]), "kn=200000 dt=0.0001");
+        assert!(!st.strip);
     }
 }

@@ -631,6 +631,7 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
         cols: 3,
         size: (1500, 480),
         panels: vec![pa, pb, pc],
+        ..Default::default()
     };
     Ok(vec![figures::make_figure(
         "flowrule",

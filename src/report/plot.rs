@@ -8,6 +8,12 @@ use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::prelude::*;
 use std::path::Path;
 
+pub mod log_axis;
+pub mod strip;
+
+use log_axis::LogAxis;
+pub use strip::LegendEntry;
+
 /// A drawn figure: its file stem, caption and SVG text; the spec redraws it as PNG.
 #[derive(Debug, Clone)]
 pub struct Figure {
@@ -18,12 +24,28 @@ pub struct Figure {
     spec: FigSpec,
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct FigSpec {
     pub rows: usize,
     pub cols: usize,
+    /// Size of the panel grid [px]; a legend strip adds its height below.
     pub size: (u32, u32),
     pub panels: Vec<Panel>,
+    /// One legend for the whole figure, drawn in a strip under the panels ([`strip`]); empty:
+    /// each panel draws its own.
+    pub legend: Vec<LegendEntry>,
+}
+
+impl FigSpec {
+    /// The strip's layout, if the figure has one.
+    fn strip(&self) -> Option<strip::StripLayout> {
+        strip::layout(&self.legend, self.size.0)
+    }
+    /// Size of the whole picture: the panels and the strip under them [px].
+    pub fn total_size(&self) -> (u32, u32) {
+        let h = self.strip().map_or(0, |l| l.height);
+        (self.size.0, self.size.1 + h)
+    }
 }
 
 #[derive(Debug, Clone, Default)]
@@ -75,7 +97,10 @@ pub struct Series {
     pub pts: Vec<(f64, f64, f64, f64)>,
 }
 
-pub const PALETTE: [RGBColor; 8] = [
+/// Run colours: the 9 of matplotlib's "tab10" other than its grey (grey and black draw theory
+/// lines), then 7 darker or stronger hues, so that a sweep of up to 16 settings (the convergence
+/// study has 14) repeats no colour.
+pub const PALETTE: [RGBColor; 16] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -84,6 +109,14 @@ pub const PALETTE: [RGBColor; 8] = [
     RGBColor(23, 190, 207),
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
+    RGBColor(188, 189, 34),
+    RGBColor(0, 0, 128),
+    RGBColor(128, 0, 0),
+    RGBColor(0, 128, 128),
+    RGBColor(204, 153, 0),
+    RGBColor(0, 100, 0),
+    RGBColor(200, 0, 200),
+    RGBColor(0, 200, 120),
 ];
 pub const GREY: RGBColor = RGBColor(90, 90, 90);
 
@@ -97,7 +130,7 @@ pub fn make_figure(
     register_font();
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, spec.size).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, spec.total_size()).into_drawing_area();
         draw_spec(&root, &spec).map_err(|msg| ReportError::Figure {
             figure: name.into(),
             msg,
@@ -135,7 +168,7 @@ pub fn write_png(f: &Figure, path: &Path) -> Result<(), ReportError> {
         figure: f.name.clone(),
         msg,
     };
-    let root = BitMapBackend::new(path, f.spec.size).into_drawing_area();
+    let root = BitMapBackend::new(path, f.spec.total_size()).into_drawing_area();
     draw_spec(&root, &f.spec).map_err(err)?;
     root.present()
         .map_err(|e| err(format!("{}: {e}", path.display())))?;
@@ -147,9 +180,13 @@ fn draw_spec<DB: DrawingBackend>(
     spec: &FigSpec,
 ) -> Result<(), String> {
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let areas = root.split_evenly((spec.rows, spec.cols));
+    let (grid, below) = root.split_vertically(spec.size.1);
+    let areas = grid.split_evenly((spec.rows, spec.cols));
     for (area, panel) in areas.iter().zip(&spec.panels) {
         draw_panel(area, panel)?;
+    }
+    if let Some(lay) = spec.strip() {
+        strip::draw(&below, &spec.legend, &lay)?;
     }
     Ok(())
 }
@@ -242,7 +279,7 @@ fn draw_panel<DB: DrawingBackend>(
     match (p.logx, p.logy) {
         (false, true) => {
             let mut chart = cb
-                .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+                .build_cartesian_2d(x0..x1, LogAxis::new(y0, y1))
                 .map_err(|e| e.to_string())?;
             fill_chart(&mut chart, p, (y0, y1))
         }
@@ -254,13 +291,13 @@ fn draw_panel<DB: DrawingBackend>(
         }
         (true, true) => {
             let mut chart = cb
-                .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+                .build_cartesian_2d(LogAxis::new(x0, x1), LogAxis::new(y0, y1))
                 .map_err(|e| e.to_string())?;
             fill_chart(&mut chart, p, (y0, y1))
         }
         (true, false) => {
             let mut chart = cb
-                .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+                .build_cartesian_2d(LogAxis::new(x0, x1), y0..y1)
                 .map_err(|e| e.to_string())?;
             fill_chart(&mut chart, p, (y0, y1))
         }
