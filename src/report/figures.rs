@@ -418,6 +418,12 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
     }
     c.series
         .push(line("±0.1 (paper's bound)", GREY, true, vec![]));
+    let off = clip_far_above(&mut d, OFF_SCALE);
+    if off > 0 {
+        d.title = format!(
+            "(d) T/(dv/dy)² outside the bottom layer: {off} point(s) > {OFF_SCALE}× median, off scale"
+        );
+    }
     FigSpec {
         rows: 2,
         cols: 2,
@@ -425,6 +431,53 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         panels: vec![a, b, c, d],
         ..Default::default()
     }
+}
+
+/// Panel (d)'s scale ends at this multiple of the median T/γ̇²: in a bin where dv/dy ≈ 0 (a
+/// layer that has nearly stopped, the bistability study's 18.75° layers) T/γ̇² reaches 1e7 and
+/// would flatten every flowing run's profile (≈ 1.4–3.5) onto the axis.
+const OFF_SCALE: f64 = 10.0;
+
+/// Set the panel's y range to its points up to `factor` × their median (with their error bars)
+/// when some lie above; returns how many lie above (0: the range is left automatic).
+fn clip_far_above(p: &mut Panel, factor: f64) -> usize {
+    let mut ys: Vec<f64> = p
+        .series
+        .iter()
+        .flat_map(|s| s.pts.iter().map(|q| q.1))
+        .filter(|y| y.is_finite())
+        .collect();
+    if ys.len() < 3 {
+        return 0;
+    }
+    ys.sort_by(f64::total_cmp);
+    let median = ys[ys.len() / 2];
+    if !(median > 0.0) {
+        return 0;
+    }
+    let cut = factor * median;
+    let off = ys.iter().filter(|&&y| y > cut).count();
+    if off == 0 {
+        return 0;
+    }
+    let kept = p
+        .series
+        .iter()
+        .flat_map(|s| s.pts.iter())
+        .filter(|q| q.1.is_finite() && q.1 <= cut);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for q in kept {
+        let e = if q.2.is_finite() && q.2 > 0.0 {
+            q.2
+        } else {
+            0.0
+        };
+        lo = lo.min(q.1 - e);
+        hi = hi.max(q.1 + e);
+    }
+    let pad = 0.05 * (hi - lo).max(1e-12);
+    p.yrange = Some((lo - pad, hi + pad));
+    off
 }
 
 fn fig2(views: &[RunView], st: &Styler, tp: &TheoryParams) -> FigSpec {
@@ -918,5 +971,31 @@ mod tests {
         let v: Vec<RunView> = study.runs.iter().map(RunView::new).collect();
         assert_eq!(st.legend(&v[0]), "kn=200000 dt=0.0001");
         assert!(!st.strip);
+    }
+
+    /// A point 1e7 above a profile near 1.5 leaves the scale to the profile, and the title counts
+    /// it; a panel without such a point keeps its automatic range.
+    #[test]
+    fn a_point_far_above_the_median_is_off_scale_and_counted() {
+        let pts = |ys: &[f64]| ys.iter().map(|&y| (1.0, y, 0.05, f64::NAN)).collect();
+        let mut p = Panel {
+            series: vec![Series {
+                label: String::new(),
+                color: GREY,
+                kind: Kind::Marker {
+                    shape: Shape::Circle,
+                    filled: false,
+                },
+                pts: pts(&[1.4, 1.5, 1.6, 2.0, 3.5, 1.25e7]),
+            }],
+            ..Default::default()
+        };
+        assert_eq!(clip_far_above(&mut p, OFF_SCALE), 1);
+        let (lo, hi) = p.yrange.expect("a range");
+        assert!(lo < 1.35 && hi > 3.55 && hi < 4.0, "{lo}..{hi}");
+        p.series[0].pts = pts(&[1.4, 1.5, 1.6, 2.0, 3.5]);
+        p.yrange = None;
+        assert_eq!(clip_far_above(&mut p, OFF_SCALE), 0);
+        assert_eq!(p.yrange, None);
     }
 }
