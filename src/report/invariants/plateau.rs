@@ -2,7 +2,25 @@
 //! the bulk of each run (the density plateau; T/γ̇², the Bagnold temperature scaling).
 use super::*;
 
-/// At each θ, compare a bulk quantity between every pair of runs (different H or BC).
+/// The settings a run shares with the runs it is compared with: every named grid coordinate but
+/// θ, H, BC and the replica number. Runs that differ in k_n or L (a convergence sweep) at one H and
+/// BC say nothing about the independence of H and BC, and a pair differing in H and in k_n at once
+/// would mix the two.
+fn settings_key(v: &RunView) -> String {
+    v.run
+        .coords
+        .iter()
+        .filter(|(p, _)| {
+            !crate::report::data::LABEL_AXES.contains(&p.as_str())
+                && p != crate::report::replicas::REPLICA_COORD
+                && !v.run.label_hidden.contains(p)
+        })
+        .map(|(p, x)| format!("{p}={x};"))
+        .collect()
+}
+
+/// At each θ and setting of the other grid coordinates, compare a bulk quantity between every
+/// pair of runs that differ in H or BC (the paper's claim: the plateau does not depend on them).
 pub(super) fn check_pairs(
     name: &str,
     runs: &[RunView],
@@ -12,11 +30,13 @@ pub(super) fn check_pairs(
     what: &str,
     excl: &str,
 ) -> Invariant {
-    let mut groups: BTreeMap<i64, Vec<(RunView, f64, f64)>> = BTreeMap::new();
+    // (θ, other settings) → (run, value, error).
+    type Groups<'a> = BTreeMap<(i64, String), Vec<(RunView<'a>, f64, f64)>>;
+    let mut groups: Groups = BTreeMap::new();
     for v in runs {
         if let Some((x, e)) = get(v) {
             groups
-                .entry(theta_key(v.run.theta_deg))
+                .entry((theta_key(v.run.theta_deg), settings_key(v)))
                 .or_default()
                 .push((*v, x, e));
         }
@@ -29,6 +49,9 @@ pub(super) fn check_pairs(
         for i in 0..grp.len() {
             for j in i + 1..grp.len() {
                 let (a, b) = (&grp[i], &grp[j]);
+                if (a.0.run.depth, &a.0.run.bc) == (b.0.run.depth, &b.0.run.bc) {
+                    continue;
+                }
                 let scale = if relative {
                     0.5 * (a.1 + b.1).abs()
                 } else {
@@ -65,7 +88,7 @@ pub(super) fn check_pairs(
             name,
             tol,
             format!(
-                "needs ≥ 2 usable runs (different H or BC) at the same θ; this study has none.{excl}"
+                "needs ≥ 2 usable runs at the same θ and other settings that differ in H or BC; this study has none.{excl}"
             ),
         ),
         Some((dev, unc, thr, _)) => inv(
@@ -152,4 +175,65 @@ pub(super) fn check_flat(
         ),
     };
     with_rows(out, trows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::synthetic::{synthetic_study, SynthOptions};
+
+    fn with(mut r: crate::report::RunResult, depth: f64, kn: &str) -> crate::report::RunResult {
+        r.depth = depth;
+        r.coords.push(("model.kn".into(), kn.into()));
+        r
+    }
+
+    fn nu_of(values: &[f64]) -> impl Fn(&RunView) -> Option<(f64, f64)> + '_ {
+        // The k-th run's bulk ν is values[k] (runs are told apart by their key).
+        move |v: &RunView| {
+            let k: usize = v.run.key.parse().ok()?;
+            Some((values[k], 0.0005))
+        }
+    }
+
+    /// A k_n sweep at one H and BC (the convergence study) compares nothing: the claim is about
+    /// H and BC. Runs at two H and the same k_n are compared; a pair that differs in H and in k_n
+    /// is not.
+    #[test]
+    fn only_runs_differing_in_h_or_bc_at_equal_other_settings_are_compared() {
+        let base = synthetic_study(&SynthOptions::default()).runs[0].clone();
+        let mut runs = vec![
+            with(base.clone(), 50.0, "20000"),
+            with(base.clone(), 50.0, "200000"),
+        ];
+        for (k, r) in runs.iter_mut().enumerate() {
+            r.key = k.to_string();
+        }
+        let views: Vec<RunView> = runs.iter().map(RunView::new).collect();
+        let values = [0.74, 0.75];
+        let sweep = check_pairs("p", &views, nu_of(&values), false, 0.005, "bulk ν", "");
+        assert!(sweep.value.is_nan(), "not evaluated: {}", sweep.detail);
+        assert!(
+            sweep.detail.contains("differ in H or BC"),
+            "{}",
+            sweep.detail
+        );
+
+        runs.push(with(base.clone(), 100.0, "200000"));
+        runs.push(with(base, 100.0, "60000"));
+        for (k, r) in runs.iter_mut().enumerate() {
+            r.key = k.to_string();
+        }
+        let views: Vec<RunView> = runs.iter().map(RunView::new).collect();
+        let values = [0.74, 0.75, 0.752, 0.70];
+        let inv = check_pairs("p", &views, nu_of(&values), false, 0.005, "bulk ν", "");
+        // Only runs 1 and 2 (k_n = 2e5, H = 50 and 100) are compared: |Δν| = 0.002.
+        assert!(
+            (inv.value - 0.002).abs() < 1e-12,
+            "{} {}",
+            inv.value,
+            inv.detail
+        );
+        assert!(inv.pass, "{}", inv.detail);
+    }
 }
