@@ -1109,20 +1109,108 @@ fn bench_prints_n_a_for_an_unmeasured_rate() {
     assert_eq!(granstudy::bench::mega(1.234e7), "12.34 M");
 }
 
+/// The engine stops every point (`run.max_overlap` far below the first contact's overlap): `run`
+/// and `report` still write the outputs — a report that says no point produced a result, names
+/// each point with the engine's reason and judges no claim, and tables without rows — and fail
+/// (exit 1) naming the stops, not "run `granstudy run` first". Points merely not computed keep
+/// the error and write nothing.
 #[test]
-fn a_study_whose_every_point_the_engine_stopped_says_so_not_run_first() {
-    let text = smoke_text()
-        .replace("[22.0, 24.0]", "[22.0]")
-        .replace("block = 1.0", "block = 1.0\nmax_overlap = 1e-9");
+fn a_study_whose_every_point_the_engine_stopped_gets_a_report_that_says_so_and_fails() {
+    let text = smoke_text().replace("block = 1.0", "block = 1.0\nmax_overlap = 1e-9");
     let (d, p) = study(&text);
-    let o = gs(d.path(), &["run", p.to_str().unwrap(), "--plain"]);
+    let m = p.to_str().unwrap();
+    let dir = d.path().join("reports/smoke");
+    // Before any run: nothing computed, no stop recorded: no report, the old error.
+    let o = gs(d.path(), &["report", m]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
-    let e = stderr(&o);
     assert!(
-        e.contains("every point was stopped by the engine")
-            && !e.contains("run `granstudy run` first"),
-        "{e}"
+        stderr(&o).contains("run `granstudy run` first"),
+        "{}",
+        stderr(&o)
     );
+    assert!(!dir.exists(), "no outputs without any result or stop");
+    for cmd in [&["run", m, "--plain"][..], &["report", m][..]] {
+        let _ = std::fs::remove_dir_all(&dir);
+        let o = gs(d.path(), cmd);
+        let (out, e) = (stdout(&o), stderr(&o));
+        assert_eq!(o.status.code(), Some(1), "{cmd:?}: {out}{e}");
+        assert!(
+            e.contains("every point was stopped by the engine")
+                && e.contains("change the spec")
+                && !e.contains("run `granstudy run` first"),
+            "{cmd:?}: {e}"
+        );
+        assert!(out.contains("FAILED: the engine stopped"), "{cmd:?}: {out}");
+        assert!(
+            out.contains("theta_deg=22")
+                && out.contains("theta_deg=24")
+                && out.contains("safe limit"),
+            "{cmd:?}: stdout must name each stop and its reason: {out}"
+        );
+        assert!(!out.contains("not computed"), "{cmd:?}: {out}");
+        for f in [
+            "report.md",
+            "report.html",
+            "summary.json",
+            "claims.txt",
+            "profiles.parquet",
+            "series.parquet",
+        ] {
+            assert!(dir.join(f).is_file(), "{cmd:?}: {f} not written");
+        }
+        assert!(!dir.join("figures").exists(), "{cmd:?}: an empty figures/");
+        let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+        assert!(
+            md.contains("NO RESULT: no point of this study produced a result"),
+            "{md}"
+        );
+        for (i, th) in [(0, "theta_deg=22"), (1, "theta_deg=24")] {
+            let row = md
+                .lines()
+                .find(|l| l.starts_with(&format!("| {i} | {th}")))
+                .unwrap_or_else(|| panic!("no row for point {i} in\n{md}"));
+            assert!(
+                row.contains("the engine stopped it:") && row.contains("safe limit"),
+                "{row}"
+            );
+        }
+        let html = std::fs::read_to_string(dir.join("report.html")).unwrap();
+        assert!(html.contains("NO RESULT") && html.contains("safe limit"));
+        let claims = std::fs::read_to_string(dir.join("claims.txt")).unwrap();
+        let rows: Vec<&str> = claims.lines().skip(1).collect();
+        assert!(!rows.is_empty());
+        for l in rows {
+            assert!(
+                l.starts_with("NOT EVALUATED") && l.contains("not judged: no result"),
+                "{l}"
+            );
+        }
+        let js: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(js["no_result"], true);
+        assert_eq!(js["runs"].as_array().unwrap().len(), 0);
+        let pts = js["missing_points"].as_array().unwrap();
+        assert_eq!(pts.len(), 2);
+        assert!(pts.iter().all(|p| p["why"]
+            .as_str()
+            .unwrap()
+            .starts_with("the engine stopped it:")));
+        assert!(js["claims"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|c| c["verdict"] == "NotEvaluated" && c["measured"] == "not judged: no result"));
+        for t in ["profiles.parquet", "series.parquet"] {
+            let t = granstudy::store::read_table(&dir.join(t)).unwrap();
+            assert_eq!(t.n_rows(), 0);
+            let missing = &t.metadata["missing"];
+            assert!(
+                missing.contains("theta_deg=22") && missing.contains("theta_deg=24"),
+                "{missing}"
+            );
+        }
+    }
 }
 
 #[test]

@@ -103,19 +103,43 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
         out.reused,
         t0.elapsed().as_secs_f64()
     );
-    if let Some(d) = out.report_dir {
+    if let Some(d) = &out.report_dir {
         println!("wrote {}", d.display());
-        print_claims(&d);
+        print_claims(d);
     }
-    if !out.failed.is_empty() {
+    // A stopped point's line in `missing` names the engine's reason: shown on the FAILED line,
+    // not again as "not computed".
+    let stopped = |m: &String| m.contains(crate::report::ENGINE_STOP);
+    let mut failed: Vec<String> = out.missing.iter().filter(|m| stopped(m)).cloned().collect();
+    for f in &out.failed {
+        if !failed.iter().any(|m| m.starts_with(&format!("{f}: "))) {
+            failed.push(f.clone());
+        }
+    }
+    if !failed.is_empty() {
         println!(
                 "FAILED: the engine stopped {} point(s) (a result of their spec, recorded in the cache and named in the report): {}",
-                out.failed.len(),
-                out.failed.join(", ")
+                failed.len(),
+                failed.join(", ")
             );
     }
-    if !out.missing.is_empty() {
-        println!("missing (not computed): {}", out.missing.join(", "));
+    let not_computed: Vec<&String> = out.missing.iter().filter(|m| !stopped(m)).collect();
+    if !not_computed.is_empty() {
+        println!(
+            "missing (not computed): {}",
+            not_computed
+                .iter()
+                .map(|m| m.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    if let Some(e) = out
+        .report_dir
+        .as_deref()
+        .and_then(|d| pipeline::no_result(&plan, d, &out.missing))
+    {
+        return Err(run_err(e));
     }
     if strict && !(out.failed.is_empty() && out.missing.is_empty()) {
         return Err(Failure {
@@ -243,6 +267,13 @@ pub(super) fn report(cli: &Globals, cache: &Cache, a: ReportArgs) -> Result<(), 
         pipeline::report_study(&plan, cache, &cli.reports_dir, strict, true).map_err(run_err)?;
     println!("wrote {}", dir.display());
     print_claims(&dir);
+    if let Some(e) = pipeline::no_result(&plan, &dir, &missing) {
+        println!(
+            "FAILED: the engine stopped every point (a result of their spec, named in the report): {}",
+            missing.join(", ")
+        );
+        return Err(run_err(e));
+    }
     if !missing.is_empty() {
         println!(
             "missing (run `granstudy run {}`): {}",

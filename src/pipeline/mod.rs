@@ -64,6 +64,9 @@ pub fn run_study(
 
 /// Write `reports/<study>/{profiles,series}.parquet` from the cache and (if `report`) the report.
 /// Returns the directory and the labels of points without results. `strict`: missing is an error.
+/// With no result at all: an error, unless the engine stopped every point; then the outputs are
+/// written (tables without rows, a report that names every stop) and [`no_result`] says the
+/// study failed.
 pub fn report_study(
     plan: &Plan,
     cache: &Cache,
@@ -98,20 +101,11 @@ pub fn report_study_until(
             list: missing.join(", "),
         });
     }
-    if runs.is_empty() {
-        // A stop of the engine is a result of the spec: re-running repeats it.
-        let all_stopped = missing
-            .iter()
-            .all(|m| m.contains(": the engine stopped it: "));
-        let hint = if all_stopped {
-            "every point was stopped by the engine and the report needs at least one result; \
-             re-running gives the same stops: change the spec"
-        } else {
-            "run `granstudy run` first"
-        };
+    if runs.is_empty() && !all_stopped(&missing) {
+        // Nothing to report yet: a later run can still compute the points.
         return Err(RunError::Missing {
             n: missing.len(),
-            list: format!("{} ({hint})", missing.join(", ")),
+            list: format!("{} (run `granstudy run` first)", missing.join(", ")),
         });
     }
     crate::report::labels::mark_label_coords(&mut runs);
@@ -141,6 +135,30 @@ pub fn report_study_until(
         );
     }
     Ok((final_dir, missing))
+}
+
+/// Every point the plan has is missing because the engine stopped it: a result of the spec
+/// (re-running repeats the stops), so the outputs are written, saying so.
+fn all_stopped(missing: &[String]) -> bool {
+    !missing.is_empty()
+        && missing
+            .iter()
+            .all(|m| m.contains(crate::report::ENGINE_STOP))
+}
+
+/// The failure of a study whose outputs hold no result at all (`missing`, as [`report_study`]
+/// returned it, names every point): the outputs were written and say why, but there is nothing to
+/// use, so the command fails. `None` when at least one point has a result.
+pub fn no_result(plan: &Plan, dir: &Path, missing: &[String]) -> Option<RunError> {
+    (!plan.points.is_empty() && missing.len() >= plan.points.len()).then(|| RunError::Missing {
+        n: missing.len(),
+        list: format!(
+            "{} (every point was stopped by the engine; {} says so, point by point; re-running \
+             gives the same stops: change the spec)",
+            missing.join(", "),
+            dir.display()
+        ),
+    })
 }
 
 /// The report into `dir`. A bug in the report must not lose the study's data (written before it):

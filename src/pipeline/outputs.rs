@@ -39,7 +39,9 @@ pub fn load_results(plan: &Plan, cache: &Cache) -> Result<(Vec<RunResult>, Vec<S
                     cache
                         .failure(Stage::Sim, &sk)
                         .and_then(|r| r.get("error").and_then(|v| v.as_str()).map(String::from))
-                        .map_or(String::new(), |e| format!(": the engine stopped it: {e}"))
+                        .map_or(String::new(), |e| {
+                            format!("{}{e}", crate::report::ENGINE_STOP)
+                        })
                 });
                 missing.push(format!("point {} ({}){why}", p.index, p.label()))
             }

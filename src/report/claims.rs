@@ -466,26 +466,50 @@ pub fn claims(inv: &[Invariant]) -> Vec<Claim> {
             } else {
                 Verdict::NotEvaluated
             };
-            let paper = if paper.is_empty() {
-                PAPER_TROT_FACTORS
-                    .iter()
-                    .map(|(_, f)| format!("{f}"))
-                    .collect::<Vec<_>>()
-                    .join(" / ")
-                    + " (θ = 20–23°)"
-            } else {
-                paper.to_string()
-            };
             margins.dedup();
             Claim {
                 short: short.to_string(),
                 claim: text.to_string(),
                 measured: nums.join("; "),
-                paper,
+                paper: paper_value(paper),
                 verdict,
                 margin: margins.join("; "),
                 invariants: names,
             }
+        })
+        .collect()
+}
+
+/// The paper's value of a claim as shown (the T̃/T claim: the paper's factors).
+fn paper_value(paper: &str) -> String {
+    if paper.is_empty() {
+        PAPER_TROT_FACTORS
+            .iter()
+            .map(|(_, f)| format!("{f}"))
+            .collect::<Vec<_>>()
+            .join(" / ")
+            + " (θ = 20–23°)"
+    } else {
+        paper.to_string()
+    }
+}
+
+/// What a claim says when the study has no result to judge it on.
+pub const NOT_JUDGED: &str = "not judged: no result";
+
+/// Every claim of the summary, none judged: the claims of a study without a result (the engine
+/// stopped every point), so the first table still lists what the study set out to check.
+pub fn not_judged() -> Vec<Claim> {
+    CLAIMS
+        .iter()
+        .map(|(short, text, paper, _)| Claim {
+            short: short.to_string(),
+            claim: text.to_string(),
+            measured: NOT_JUDGED.into(),
+            paper: paper_value(paper),
+            verdict: Verdict::NotEvaluated,
+            margin: NOT_JUDGED.into(),
+            invariants: Vec::new(),
         })
         .collect()
 }

@@ -152,6 +152,28 @@ pub fn targets_note(study: &StudyResults) -> Option<String> {
     })
 }
 
+/// The reason [`crate::pipeline::outputs::load_results`] gives a point the engine stopped, after
+/// its `point <i> (<label>)`: one marker that the pipeline (is every point stopped?), the report
+/// (the table of points without a result) and the CLI read.
+pub const ENGINE_STOP: &str = ": the engine stopped it: ";
+
+/// One line of [`StudyResults::missing`] (`point <i> (<label>)`, then `: <why>` when known) as
+/// (index, coordinates, why); a line of another shape is (None, the line, "").
+pub fn split_missing(line: &str) -> (Option<usize>, String, String) {
+    let parsed = line
+        .strip_prefix("point ")
+        .and_then(|r| r.split_once(" ("))
+        .and_then(|(i, rest)| Some((i.parse::<usize>().ok()?, rest)))
+        .and_then(|(i, rest)| match rest.split_once("): ") {
+            Some((label, why)) => Some((i, label, why)),
+            None => Some((i, rest.strip_suffix(')')?, "")),
+        });
+    match parsed {
+        Some((i, label, why)) => (Some(i), label.into(), why.into()),
+        None => (None, line.into(), String::new()),
+    }
+}
+
 /// A whole study, ready to report.
 #[derive(Debug, Clone)]
 pub struct StudyResults {
@@ -254,14 +276,35 @@ fn models_figures(rep: &Report) -> Result<Vec<plot::Figure>, ReportError> {
 }
 pub const EXTRA_SECTIONS: &[SectionHook] = &[];
 
+impl StudyResults {
+    /// No point has a result (e.g. the engine stopped every one): the report then analyses and
+    /// draws nothing, judges no claim, and lists the points with their reasons instead.
+    pub fn no_result(&self) -> bool {
+        self.runs.is_empty()
+    }
+}
+
 impl<'a> Report<'a> {
     /// Analyse a study (invariants, convergence, claims) and draw its figures and pictures.
     pub fn build(study: &'a StudyResults) -> Result<Report<'a>, ReportError> {
         // The fits and figures see one run per point (replicas merged, calibrated errors); the Runs
         // table, the calibration and summary.json list every replica.
         let fitted = replicas::aggregate(study);
-        let an = invariants::analyse(&fitted);
         let theory = theory_params::TheoryParams::of(&fitted);
+        if study.no_result() {
+            // Checks of nothing would only be "not evaluated" noise, and figures empty axes.
+            return Ok(Report {
+                study,
+                fitted,
+                an: invariants::Analysis::default(),
+                theory,
+                conv: None,
+                claims: claims::not_judged(),
+                figs: Vec::new(),
+                pictures: Vec::new(),
+            });
+        }
+        let an = invariants::analyse(&fitted);
         let conv = convergence::analyse(study);
         let claims = claims::claims(&an.invariants);
         let mut rep = Report {
@@ -294,7 +337,10 @@ impl<'a> Report<'a> {
 pub fn write_report(study: &StudyResults, out_dir: &Path) -> Result<Vec<Invariant>, ReportError> {
     let rep = Report::build(study)?;
     let fig_dir = out_dir.join("figures");
-    std::fs::create_dir_all(&fig_dir).map_err(|e| io_err(&fig_dir, e))?;
+    // No empty `figures/` beside a report without figures (a study without a result).
+    if !(rep.figs.is_empty() && rep.pictures.is_empty()) {
+        std::fs::create_dir_all(&fig_dir).map_err(|e| io_err(&fig_dir, e))?;
+    }
     for f in &rep.figs {
         let svg = fig_dir.join(format!("{}.svg", f.name));
         std::fs::write(&svg, &f.svg).map_err(|e| io_err(&svg, e))?;

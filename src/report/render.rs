@@ -1,7 +1,7 @@
 //! report.md and report.html (self-contained: figures inline as SVG, flow pictures as inline
 //! PNG) from one list of [`Block`]s: the claims summary first, then the figures and the pictures
 //! of the flow, then the details (collapsible in HTML).
-use super::{Invariant, Report};
+use super::{Invariant, Report, StudyResults};
 
 pub fn verdict(i: &Invariant) -> &'static str {
     if i.pass {
@@ -75,8 +75,18 @@ fn blocks(rep: &Report) -> Vec<Block> {
         },
         env!("CARGO_PKG_VERSION"),
     )));
+    if study.no_result() {
+        b.push(Block::P(no_result_note(study)));
+    }
     b.push(Block::H(2, "The paper's claims".into()));
     b.push(claims_table(rep));
+    if study.no_result() {
+        missing_blocks(&mut b, study);
+        b.push(Block::H(2, "Figures".into()));
+        b.push(Block::P("None: there is no result to draw.".into()));
+        provenance_blocks(&mut b, study);
+        return b;
+    }
     let n_pass = an.invariants.iter().filter(|i| i.pass).count();
     let n_na = an
         .invariants
@@ -148,13 +158,63 @@ fn blocks(rep: &Report) -> Vec<Block> {
     for hook in super::EXTRA_SECTIONS {
         b.extend(hook(rep));
     }
+    provenance_blocks(&mut b, study);
+    b
+}
+
+fn provenance_blocks(b: &mut Vec<Block>, study: &StudyResults) {
     b.push(Block::H(2, "Provenance".into()));
     b.push(Block::P(format!(
         "granstudy {}; manifest:",
         env!("CARGO_PKG_VERSION")
     )));
     b.push(Block::Pre(study.manifest_text.clone()));
-    b
+}
+
+/// The plain statement at the top of a report without a result: how many points, how many the
+/// engine stopped, and what to do (a stop is a result of the spec: re-running repeats it).
+fn no_result_note(study: &StudyResults) -> String {
+    let n = study.missing.len();
+    let stopped = study
+        .missing
+        .iter()
+        .filter(|m| m.contains(super::ENGINE_STOP))
+        .count();
+    let why = if n > 0 && stopped == n {
+        format!(
+            "the engine stopped every one of its {n} point(s), so re-running gives the same \
+             stops: change the spec"
+        )
+    } else {
+        format!("{stopped} of its {n} point(s) were stopped by the engine")
+    };
+    format!(
+        "NO RESULT: no point of this study produced a result; {why}. The reason for each point is \
+         in the table \"Points without a result\" below. Nothing is analysed, no figure is \
+         drawn, and no claim is judged."
+    )
+}
+
+/// The points without a result as a table: point, coordinates, why (the engine's reason).
+fn missing_blocks(b: &mut Vec<Block>, study: &StudyResults) {
+    b.push(Block::H(2, "Points without a result".into()));
+    let rows = study
+        .missing
+        .iter()
+        .map(|m| {
+            let (point, coords, why) = super::split_missing(m);
+            let why = if why.is_empty() {
+                "not computed".into()
+            } else {
+                why
+            };
+            vec![point.map_or("—".into(), |i| i.to_string()), coords, why]
+        })
+        .collect();
+    b.push(Block::Table(
+        vec!["point".into(), "coordinates".into(), "why".into()],
+        rows,
+    ));
 }
 
 fn md_cell(s: &str) -> String {
@@ -315,5 +375,83 @@ fn html_block(s: &mut String, rep: &Report, bl: Block) {
             }
             *s += "</details>\n";
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::synthetic::{synthetic_study, SynthOptions};
+    use super::super::{claims, split_missing, summary_json, write_report, Report};
+    use super::*;
+
+    /// A study the engine stopped at every point: no runs, each point missing with its reason.
+    fn all_stopped() -> StudyResults {
+        let mut st = synthetic_study(&SynthOptions::paper_like());
+        st.runs.clear();
+        st.missing = vec![
+            "point 0 (theta_deg=22 H=10): the engine stopped it: dt = 0.5 τ is above the stability limit".into(),
+            "point 1 (theta_deg=24 H=10): the engine stopped it: overlap 0.3 σ beyond the safe limit".into(),
+        ];
+        st
+    }
+
+    #[test]
+    fn a_study_without_a_result_renders_every_stop_and_judges_no_claim() {
+        let st = all_stopped();
+        let rep = Report::build(&st).unwrap();
+        assert!(rep.figs.is_empty() && rep.pictures.is_empty() && rep.an.invariants.is_empty());
+        let md = markdown(&rep);
+        let page = html(&rep);
+        for text in [&md, &page] {
+            assert!(text.contains("NO RESULT: no point of this study produced a result"));
+            assert!(text.contains("re-running gives the same stops: change the spec"));
+            assert!(text.contains("Points without a result"));
+            for w in [
+                "theta_deg=22 H=10",
+                "dt = 0.5 τ is above the stability limit",
+                "theta_deg=24 H=10",
+                "overlap 0.3 σ beyond the safe limit",
+            ] {
+                assert!(text.contains(w), "`{w}` missing");
+            }
+            assert!(!text.contains("NaN") && !text.contains("Runs kept out"));
+        }
+        assert!(md.contains("| 1 | theta_deg=24 H=10 | the engine stopped it: overlap"));
+        assert_eq!(rep.claims.len(), claims::claims(&[]).len());
+        assert!(rep.claims.iter().all(
+            |c| c.measured == claims::NOT_JUDGED && c.verdict == claims::Verdict::NotEvaluated
+        ));
+        let txt = claims::text_table(&rep.claims, 160);
+        assert_eq!(
+            txt.matches("not judged: no result").count(),
+            rep.claims.len()
+        );
+        let js = summary_json::summary_json(&rep);
+        assert_eq!(js["no_result"], true);
+        assert_eq!(js["runs"].as_array().map(Vec::len), Some(0));
+        assert_eq!(js["missing_points"][1]["point"], 1);
+        assert_eq!(js["missing_points"][0]["coords"], "theta_deg=22 H=10");
+        let dir = tempfile::tempdir().unwrap();
+        write_report(&st, dir.path()).unwrap();
+        for f in ["report.md", "report.html", "summary.json", "claims.txt"] {
+            assert!(dir.path().join(f).is_file(), "{f}");
+        }
+        assert!(!dir.path().join("figures").exists(), "no empty figures/");
+    }
+
+    #[test]
+    fn a_missing_line_splits_into_point_coordinates_and_why() {
+        let (i, c, w) = split_missing("point 3 (theta_deg=22 H=50): the engine stopped it: x");
+        assert_eq!(
+            (i, c.as_str(), w.as_str()),
+            (Some(3), "theta_deg=22 H=50", "the engine stopped it: x")
+        );
+        let (i, c, w) = split_missing("point 4 (bc=BC1)");
+        assert_eq!((i, c.as_str(), w.as_str()), (Some(4), "bc=BC1", ""));
+        let (i, c, w) = split_missing("theta_deg=22 H=50 BC1");
+        assert_eq!(
+            (i, c.as_str(), w.as_str()),
+            (None, "theta_deg=22 H=50 BC1", "")
+        );
     }
 }

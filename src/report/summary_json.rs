@@ -100,6 +100,11 @@ pub fn summary_json(rep: &Report) -> Value {
         "invariants": an.invariants.iter().map(inv_json).collect::<Vec<_>>(),
         "runs": runs,
         "missing": study.missing,
+        "no_result": study.no_result(),
+        "missing_points": study.missing.iter().map(|m| {
+            let (point, coords, why) = super::split_missing(m);
+            json!({"point": point, "coords": coords, "why": why})
+        }).collect::<Vec<_>>(),
         "replicas": replicas_json(study),
         "excluded": an.excluded.iter().map(|(n, w)| json!({"run": n, "reason": w})).collect::<Vec<_>>(),
         "theory": {
