@@ -137,7 +137,7 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
     if let Some(e) = out
         .report_dir
         .as_deref()
-        .and_then(|d| pipeline::no_result(&plan, d, &out.missing))
+        .and_then(|d| pipeline::all_stopped_error(&plan, d, &out.missing))
     {
         return Err(run_err(e));
     }
@@ -267,7 +267,7 @@ pub(super) fn report(cli: &Globals, cache: &Cache, a: ReportArgs) -> Result<(), 
         pipeline::report_study(&plan, cache, &cli.reports_dir, strict, true).map_err(run_err)?;
     println!("wrote {}", dir.display());
     print_claims(&dir);
-    if let Some(e) = pipeline::no_result(&plan, &dir, &missing) {
+    if let Some(e) = pipeline::all_stopped_error(&plan, &dir, &missing) {
         println!(
             "FAILED: the engine stopped every point (a result of their spec, named in the report): {}",
             missing.join(", ")

@@ -65,7 +65,7 @@ pub fn run_study(
 /// Write `reports/<study>/{profiles,series}.parquet` from the cache and (if `report`) the report.
 /// Returns the directory and the labels of points without results. `strict`: missing is an error.
 /// With no result at all: an error, unless the engine stopped every point; then the outputs are
-/// written (tables without rows, a report that names every stop) and [`no_result`] says the
+/// written (tables without rows, a report that names every stop) and [`all_stopped_error`] says the
 /// study failed.
 pub fn report_study(
     plan: &Plan,
@@ -149,12 +149,12 @@ fn all_stopped(missing: &[String]) -> bool {
 /// The failure of a study whose outputs hold no result at all (`missing`, as [`report_study`]
 /// returned it, names every point): the outputs were written and say why, but there is nothing to
 /// use, so the command fails. `None` when at least one point has a result.
-pub fn no_result(plan: &Plan, dir: &Path, missing: &[String]) -> Option<RunError> {
+pub fn all_stopped_error(plan: &Plan, dir: &Path, missing: &[String]) -> Option<RunError> {
     (!plan.points.is_empty() && missing.len() >= plan.points.len()).then(|| RunError::Missing {
         n: missing.len(),
         list: format!(
-            "{} (every point was stopped by the engine; {} says so, point by point; re-running \
-             gives the same stops: change the spec)",
+            "{} (every point was stopped by the engine; the outputs in {} name every stop; \
+             re-running gives the same stops: change the spec)",
             missing.join(", "),
             dir.display()
         ),

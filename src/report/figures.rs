@@ -3,215 +3,16 @@
 //! Units: σ = m = g = 1, τ = √(σ/g); stresses in m g/σ, T in m g σ.
 use super::data::RunView;
 use super::invariants::Analysis;
-use super::plot::{
-    make_figure, FigSpec, Figure, Kind, LegendEntry, Panel, Series, Shape, GREY, PALETTE,
-};
+use super::plot::{make_figure, FigSpec, Figure, Kind, Panel, Series, GREY};
 use super::theory_params::TheoryParams;
 use super::{ReportError, StudyResults};
 use crate::theory::kinetic::{self, NU_C};
 use plotters::style::RGBColor;
 
-/// Colour per θ and other named grid coordinate (start, k_n, dt, …: every coordinate of the run's
-/// label except H, BC and the replica), marker per (H, BC), so that runs are told apart
-/// consistently in all figures, also in a study whose θ is fixed.
-struct Styler {
-    colours: Vec<String>,
-    shapes: Vec<(i64, String)>,
-    /// Every run has the same θ, H and BC (a sweep of one point): legends leave them out.
-    one_point: bool,
-    /// For a sweep of one point: each named coordinate's most frequent value, where one value is
-    /// more frequent than every other (the sweep's base setting).
-    base: Vec<(String, String)>,
-    /// Every run legend of the study, and whether there are so many that figures list them once,
-    /// in a strip under the panels ([`STRIP_MIN_RUNS`]).
-    run_labels: Vec<String>,
-    strip: bool,
-}
+mod style;
 
-/// From this many distinct run entries on, a figure's run legend is one strip under its panels
-/// instead of one legend per panel: 14 entries covered half of the convergence study's panels,
-/// and 6 (the transient study's 4 runs and a few curves) still leave the data visible.
-pub const STRIP_MIN_RUNS: usize = 7;
-
-/// The part of a run's identity its colour shows: θ and the named coordinates beyond θ, H, BC.
-fn colour_key(r: &super::RunResult) -> String {
-    let mut k = format!("{}", (r.theta_deg * 1e6).round() as i64);
-    for (p, v) in &r.coords {
-        // Replicas of one point share its colour: they should lie on each other.
-        if !super::data::LABEL_AXES.contains(&p.as_str())
-            && !r.label_hidden.contains(p)
-            && p != super::replicas::REPLICA_COORD
-        {
-            k += &format!("|{p}={v}");
-        }
-    }
-    k
-}
-
-/// Each named coordinate's strictly most frequent value among `views` (none where two values tie).
-fn base_values(views: &[RunView]) -> Vec<(String, String)> {
-    let mut counts: Vec<(String, Vec<(String, usize)>)> = Vec::new();
-    for v in views {
-        for (p, part) in v.named_coords() {
-            let k = match counts.iter().position(|(q, _)| q == p) {
-                Some(k) => k,
-                None => {
-                    counts.push((p.to_string(), Vec::new()));
-                    counts.len() - 1
-                }
-            };
-            let vals = &mut counts[k].1;
-            match vals.iter_mut().find(|(x, _)| *x == part) {
-                Some(e) => e.1 += 1,
-                None => vals.push((part, 1)),
-            }
-        }
-    }
-    counts
-        .into_iter()
-        .filter_map(|(p, mut vals)| {
-            vals.sort_by_key(|v| std::cmp::Reverse(v.1));
-            let top = vals.first()?;
-            let strict = vals.get(1).is_none_or(|second| second.1 < top.1);
-            (strict && vals.len() > 1).then(|| (p, top.0.clone()))
-        })
-        .collect()
-}
-
-impl Styler {
-    fn new(study: &StudyResults) -> Self {
-        // First-seen order (the runs come in grid order), so that colours follow the sweep.
-        let mut colours: Vec<String> = Vec::new();
-        for r in &study.runs {
-            let k = colour_key(r);
-            if !colours.contains(&k) {
-                colours.push(k);
-            }
-        }
-        let mut shapes: Vec<(i64, String)> = study
-            .runs
-            .iter()
-            .map(|r| ((r.depth * 1e6).round() as i64, r.bc.clone()))
-            .collect();
-        shapes.sort();
-        shapes.dedup();
-        let one_point = study.runs.windows(2).all(|w| {
-            (w[0].theta_deg, w[0].depth, &w[0].bc) == (w[1].theta_deg, w[1].depth, &w[1].bc)
-        });
-        let views: Vec<RunView> = study.runs.iter().map(RunView::new).collect();
-        let base = if one_point {
-            base_values(&views)
-        } else {
-            Vec::new()
-        };
-        let mut st = Styler {
-            colours,
-            shapes,
-            one_point,
-            base,
-            run_labels: Vec::new(),
-            strip: false,
-        };
-        for v in &views {
-            let l = st.legend(v);
-            if !st.run_labels.contains(&l) {
-                st.run_labels.push(l);
-            }
-        }
-        st.strip = st.run_labels.len() >= STRIP_MIN_RUNS;
-        st
-    }
-    /// A run's legend entry: its label, without θ, H and BC when no run differs in them. In such
-    /// a sweep of one point, a run is named by the coordinates in which it differs from the
-    /// sweep's base ("kn=20000 dt=3.165e-4", "L=100"); the base run itself by all of them,
-    /// marked "base:". So a long legend names only what tells the runs apart.
-    fn legend(&self, v: &RunView) -> String {
-        let full = v.label();
-        if !self.one_point {
-            return full;
-        }
-        let named = v.named_coords();
-        if named.is_empty() {
-            return full;
-        }
-        let differs: Vec<&str> = named
-            .iter()
-            .filter(|(p, part)| !self.base.iter().any(|(q, b)| q == p && b == part))
-            .map(|(_, part)| part.as_str())
-            .collect();
-        let all: Vec<&str> = named.iter().map(|(_, part)| part.as_str()).collect();
-        if differs.is_empty() {
-            format!("base: {}", all.join(" "))
-        } else if differs.len() == all.len() {
-            all.join(" ")
-        } else {
-            differs.join(" ")
-        }
-    }
-    fn color(&self, v: &RunView) -> RGBColor {
-        let k = colour_key(v.run);
-        let i = self.colours.iter().position(|c| *c == k).unwrap_or(0);
-        PALETTE[i % PALETTE.len()]
-    }
-    fn shape(&self, v: &RunView) -> Shape {
-        let k = ((v.run.depth * 1e6).round() as i64, v.run.bc.clone());
-        match self.shapes.iter().position(|s| *s == k).unwrap_or(0) % 4 {
-            0 => Shape::Circle,
-            1 => Shape::Triangle,
-            2 => Shape::Square,
-            _ => Shape::Diamond,
-        }
-    }
-    /// The run legend this series label belongs to: the longest run legend it equals or starts
-    /// with (followed by a space: "… (excluded)").
-    fn run_of(&self, label: &str) -> Option<&str> {
-        self.run_labels
-            .iter()
-            .filter(|l| {
-                label == l.as_str()
-                    || label
-                        .strip_prefix(l.as_str())
-                        .is_some_and(|rest| rest.starts_with(' '))
-            })
-            .max_by_key(|l| l.len())
-            .map(|l| l.as_str())
-    }
-    /// Legend entries a panel keeps for itself when run entries go to the strip.
-    fn panel_entries(&self, p: &Panel) -> usize {
-        p.series
-            .iter()
-            .filter(|s| {
-                let to_strip = self.strip && self.run_of(&s.label).is_some();
-                !s.label.is_empty() && !to_strip
-            })
-            .count()
-    }
-    /// In strip mode: move every run entry of the figure's panels into one strip under them,
-    /// once per run, with the text and mark of its first appearance.
-    fn to_strip(&self, mut spec: FigSpec) -> FigSpec {
-        if !self.strip {
-            return spec;
-        }
-        let mut seen: Vec<String> = Vec::new();
-        for p in &mut spec.panels {
-            for s in &mut p.series {
-                let Some(run) = self.run_of(&s.label) else {
-                    continue;
-                };
-                if !seen.iter().any(|r| r == run) {
-                    seen.push(run.to_string());
-                    spec.legend.push(LegendEntry {
-                        label: s.label.clone(),
-                        color: s.color,
-                        kind: s.kind,
-                    });
-                }
-                s.label.clear();
-            }
-        }
-        spec
-    }
-}
+use style::Styler;
+pub use style::STRIP_MIN_RUNS;
 
 fn col_pts(v: &RunView, xname: &str, yname: &str, rows: &[usize]) -> Vec<(f64, f64, f64, f64)> {
     let (Some(x), Some(y)) = (v.pick(xname, rows), v.pick(yname, rows)) else {
@@ -274,7 +75,7 @@ pub fn draw_all(
     let naming = if st.base.is_empty() {
         ""
     } else {
-        " Runs are named by the settings in which they differ from the sweep's base run (\"base: …\")."
+        " Runs are named by the settings in which they differ from the sweep's most common value of each setting; a run with all of them is marked \"base:\"."
     };
     specs
         .into_iter()
@@ -467,13 +268,15 @@ fn clip_far_above(p: &mut Panel, factor: f64) -> usize {
         .filter(|q| q.1.is_finite() && q.1 <= cut);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for q in kept {
+        // Error bars count up to the cut: a moderate value with a huge error (dv/dy ≈ 0 ± a lot)
+        // would flatten the panel again.
         let e = if q.2.is_finite() && q.2 > 0.0 {
             q.2
         } else {
             0.0
         };
         lo = lo.min(q.1 - e);
-        hi = hi.max(q.1 + e);
+        hi = hi.max((q.1 + e).min(cut));
     }
     let pad = 0.05 * (hi - lo).max(1e-12);
     p.yrange = Some((lo - pad, hi + pad));
@@ -859,6 +662,7 @@ fn fig_spin(views: &[RunView], st: &Styler) -> FigSpec {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::report::plot::{Shape, PALETTE};
     use crate::report::synthetic::{synthetic_study, SynthOptions};
 
     #[test]
@@ -885,10 +689,7 @@ mod tests {
         assert_eq!(st.legend(&v), v.label());
     }
 
-    /// A convergence-like sweep around a base (k_n with dt scaled, dt alone, L): runs are named
-    /// by what differs from the base, the base by all its settings, 16 colours do not repeat,
-    /// and with ≥ STRIP_MIN_RUNS runs every figure lists them once, in its strip, with no run
-    /// entry left in a panel.
+    /// A convergence-like sweep around a base (k_n with dt scaled, dt alone, L), 7 runs.
     fn sweep_study() -> StudyResults {
         let mut study = synthetic_study(&SynthOptions::default());
         let base = study.runs[0].clone();
@@ -925,6 +726,9 @@ mod tests {
             .count()
     }
 
+    /// In that sweep runs are named by what differs from the base and the base by all its
+    /// settings; with ≥ STRIP_MIN_RUNS runs every figure lists each run at most once (in its
+    /// strip, no run entry left in a panel), and fig. 1 (a), which draws every run, exactly once.
     #[test]
     fn a_sweep_around_a_base_names_what_differs_and_lists_runs_once_under_the_panels() {
         let study = sweep_study();
@@ -935,7 +739,14 @@ mod tests {
         assert_eq!(legends[1], "kn=20000 dt=3.165e-4");
         assert_eq!(legends[3], "dt=0.0002");
         assert_eq!(legends[6], "L=100");
-        let mut colours: Vec<RGBColor> = views.iter().map(|v| st.color(v)).collect();
+        let mut colours: Vec<(u8, u8, u8)> = views
+            .iter()
+            .map(|v| {
+                let c = st.color(v);
+                (c.0, c.1, c.2)
+            })
+            .collect();
+        colours.sort();
         colours.dedup();
         assert_eq!(colours.len(), views.len(), "a colour per setting");
         assert!(st.strip, "{} runs: strip mode", views.len());
@@ -953,11 +764,9 @@ mod tests {
             .iter()
             .find(|f| f.name == "fig1_profiles")
             .expect("fig 1");
-        assert_eq!(
-            svg_texts(&fig1.svg, &legends[0]),
-            1,
-            "fig 1 names the base once"
-        );
+        for l in &legends {
+            assert_eq!(svg_texts(&fig1.svg, l), 1, "fig 1 lists {l:?} once");
+        }
     }
 
     /// Without a dominant value (a two-run k_n sweep) there is no base: both runs are named in
@@ -997,5 +806,33 @@ mod tests {
         p.yrange = None;
         assert_eq!(clip_far_above(&mut p, OFF_SCALE), 0);
         assert_eq!(p.yrange, None);
+    }
+
+    /// 16 settings of one coordinate get 16 different colours (the palette has no two alike).
+    #[test]
+    fn sixteen_settings_get_sixteen_colours() {
+        let mut study = synthetic_study(&SynthOptions::default());
+        let base = study.runs[0].clone();
+        study.runs = (0..PALETTE.len())
+            .map(|k| {
+                let mut r = base.clone();
+                r.key = format!("{k:064}");
+                r.coords
+                    .push(("model.kn".into(), format!("{}", 10000 * (k + 1))));
+                r
+            })
+            .collect();
+        let st = Styler::new(&study);
+        let mut colours: Vec<(u8, u8, u8)> = study
+            .runs
+            .iter()
+            .map(|r| {
+                let c = st.color(&RunView::new(r));
+                (c.0, c.1, c.2)
+            })
+            .collect();
+        colours.sort();
+        colours.dedup();
+        assert_eq!(colours.len(), PALETTE.len());
     }
 }

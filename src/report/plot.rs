@@ -97,9 +97,10 @@ pub struct Series {
     pub pts: Vec<(f64, f64, f64, f64)>,
 }
 
-/// Run colours: the 9 of matplotlib's "tab10" other than its grey (grey and black draw theory
-/// lines), then 7 darker or stronger hues, so that a sweep of up to 16 settings (the convergence
-/// study has 14) repeats no colour.
+/// Run colours: the 9 of matplotlib's "tab10" other than its grey, then 7 darker or stronger
+/// hues, so that a sweep of up to 16 settings (the convergence study has 14) repeats no colour.
+/// Theory is drawn as lines in black, grey and a few dark hues (figures.rs `curve_colors`);
+/// runs as marks, so a run and a curve of similar hue are still told apart by kind.
 pub const PALETTE: [RGBColor; 16] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
@@ -400,7 +401,7 @@ where
     Ok(())
 }
 
-/// Axes, grid and tick labels (ticks with the digits the span needs; decades on log axes).
+/// Axes, grid and tick labels (ticks with the digits the span needs; log axes: [`LogAxis`]).
 fn draw_mesh<'a, DB, X, Y>(
     chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
     p: &Panel,

@@ -3,9 +3,10 @@
 use super::*;
 
 /// The settings a run shares with the runs it is compared with: every named grid coordinate but
-/// θ, H, BC and the replica number. Runs that differ in k_n or L (a convergence sweep) at one H and
-/// BC say nothing about the independence of H and BC, and a pair differing in H and in k_n at once
-/// would mix the two.
+/// θ, H, BC, the replica number and the coordinates that θ, H and BC determine (hidden from the
+/// labels: the paper study's `run.average_max` per H). Runs that differ in k_n or L (a
+/// convergence sweep) at one H and BC say nothing about the independence of H and BC, and a pair
+/// differing in H and in a swept k_n at once would mix the two; a k_n set per H is part of "H".
 fn settings_key(v: &RunView) -> String {
     v.run
         .coords
@@ -235,5 +236,34 @@ mod tests {
             inv.detail
         );
         assert!(inv.pass, "{}", inv.detail);
+    }
+
+    /// A coordinate set per H (the paper study's `run.average_max` for H = 100) does not keep the
+    /// two depths apart: it is hidden from the labels and part of "H".
+    #[test]
+    fn a_coordinate_set_per_depth_does_not_split_the_comparison() {
+        let base = synthetic_study(&SynthOptions::default()).runs[0].clone();
+        let mut runs = vec![base.clone(), base];
+        runs[1].depth = 100.0;
+        runs[0]
+            .coords
+            .push(("run.average_max".into(), "10000".into()));
+        runs[1]
+            .coords
+            .push(("run.average_max".into(), "1000".into()));
+        for (k, r) in runs.iter_mut().enumerate() {
+            r.key = k.to_string();
+        }
+        crate::report::labels::mark_label_coords(&mut runs);
+        assert_eq!(runs[0].label_hidden, vec!["run.average_max".to_string()]);
+        let views: Vec<RunView> = runs.iter().map(RunView::new).collect();
+        let values = [0.745, 0.748];
+        let inv = check_pairs("p", &views, nu_of(&values), false, 0.005, "bulk ν", "");
+        assert!(
+            (inv.value - 0.003).abs() < 1e-12,
+            "{} {}",
+            inv.value,
+            inv.detail
+        );
     }
 }

@@ -3,8 +3,9 @@
 //! Why not plotters' `log_scale()`: its key points start at the first whole decade inside the
 //! range, so an axis from 4e9 to 2.2e10 (the convergence study's cost axis) is labelled only at
 //! 1e10 and 2e10, and one inside a single decade may carry no label at all. Here the labelled
-//! ticks are whole decades when the range spans several, else 1-2-5 or 1…9 times a decade, else
-//! evenly spaced "nice" values, whichever first gives at least [`MIN_LABELS`].
+//! ticks are whole decades when the range spans several, else 1-2-5, 1-2-3-5 or 1…9 times a
+//! decade, else evenly spaced "nice" values no finer than the tick labels print (two significant
+//! digits), whichever first gives at least [`MIN_LABELS`].
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use std::ops::Range;
 
@@ -19,8 +20,9 @@ pub struct LogAxis {
 }
 
 impl LogAxis {
-    /// The axis from `lo` to `hi`; a non-positive or inverted range becomes a decade around the
-    /// positive end (the plot layer never asks for one: it drops values ≤ 0 first).
+    /// The axis from `lo` to `hi`; an inverted range or a non-positive `lo` becomes the decade
+    /// below `hi`, a non-positive `hi` 1–10 (the plot layer never asks for one: it drops values
+    /// ≤ 0 first).
     pub fn new(lo: f64, hi: f64) -> Self {
         let hi = if hi.is_finite() && hi > 0.0 { hi } else { 10.0 };
         let lo = if lo.is_finite() && lo > 0.0 && lo < hi {
@@ -98,9 +100,12 @@ fn decade_multiples(lo: f64, hi: f64, mantissas: &[f64]) -> Vec<f64> {
     out
 }
 
-/// Evenly spaced values with a 1-2-5 step, at most `max` of them, inside [lo, hi].
+/// Evenly spaced values with a 1-2-5 step, at most `max` of them, inside [lo, hi]. The step is
+/// at least a tenth of `hi`'s decade: the tick labels keep two significant digits, so a finer
+/// step would print 1.85 and 1.9 both as "1.9".
 fn linear_ticks(lo: f64, hi: f64, max: usize) -> Vec<f64> {
-    let raw = (hi - lo) / max.max(1) as f64;
+    let resolution = 10f64.powf(hi.log10().floor() - 1.0);
+    let raw = ((hi - lo) / max.max(1) as f64).max(resolution);
     if !(raw.is_finite() && raw > 0.0) {
         return Vec::new();
     }
@@ -153,6 +158,7 @@ impl Ranged for LogAxis {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::report::format::log_tick;
 
     /// The convergence study's cost axis (4e9–2.2e10) is labelled at 5e9, 1e10 and 2e10, not only
     /// at 1e10 and 2e10 as plotters' log scale does.
@@ -179,6 +185,10 @@ mod tests {
                     assert!(t.len() >= need, "{lo:e}..{hi:e} max {max}: {t:?}");
                     assert!(t.len() <= max, "{lo:e}..{hi:e} max {max}: {t:?}");
                     assert!(t.windows(2).all(|w| w[0] < w[1]), "{t:?}");
+                    let labels: Vec<String> = t.iter().map(|v| log_tick(*v)).collect();
+                    let mut distinct = labels.clone();
+                    distinct.dedup();
+                    assert_eq!(distinct, labels, "{lo:e}..{hi:e} max {max}: labels repeat");
                     assert!(
                         t.iter()
                             .all(|v| *v >= lo * (1.0 - 1e-12) && *v <= hi * (1.0 + 1e-12)),
@@ -198,12 +208,18 @@ mod tests {
         assert_eq!(t[0], 1e-12);
     }
 
-    /// Inside one decade with no two 1…9 multiples (2.1 to 2.9), evenly spaced values are used.
+    /// Inside one decade with no two 1…9 multiples (2.1 to 2.9), evenly spaced values are used;
+    /// on the narrowest range the plot layer asks for (0.1 decade, 1.78–2.24), no two of them
+    /// print alike.
     #[test]
-    fn a_narrow_range_falls_back_to_even_steps() {
+    fn a_narrow_range_falls_back_to_even_steps_that_print_apart() {
         let t = major_ticks(2.1, 2.9, 10);
         assert!(t.len() >= 3, "{t:?}");
         assert!(t.iter().all(|v| (2.1..=2.9).contains(v)), "{t:?}");
+        let t = major_ticks(1.78, 2.24, 10);
+        let labels: Vec<String> = t.iter().map(|v| log_tick(*v)).collect();
+        assert!(labels.len() >= 3, "{labels:?}");
+        assert!(labels.windows(2).all(|w| w[0] != w[1]), "{labels:?}");
     }
 
     #[test]
