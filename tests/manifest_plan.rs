@@ -175,6 +175,7 @@ fn shipped_studies_plan_as_documented() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("studies");
     for name in [
         "paper.toml",
+        "paper_quick.toml",
         "quick.toml",
         "smoke.toml",
         "convergence.toml",
