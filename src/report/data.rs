@@ -59,6 +59,17 @@ impl<'a> RunView<'a> {
         }
         s
     }
+    /// The named coordinates that set a run's setting beyond its point: those of
+    /// [`Self::named_coords`] but the replica number (replicas of one setting share a colour and
+    /// are compared as one).
+    pub fn setting_coords(&self) -> impl Iterator<Item = &'a (String, String)> {
+        let run = self.run;
+        run.coords.iter().filter(move |(p, _)| {
+            !LABEL_AXES.contains(&p.as_str())
+                && !run.label_hidden.contains(p)
+                && p != super::replicas::REPLICA_COORD
+        })
+    }
     /// The coordinates a label names after θ, H and BC, in grid order: (path, "name=value"),
     /// e.g. ("model.kn", "kn=20000").
     pub fn named_coords(&self) -> Vec<(&'a str, String)> {

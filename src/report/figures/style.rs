@@ -1,8 +1,7 @@
 //! How runs look in the paper's figures: colour, marker and legend text per run, and when the
 //! run entries go to one strip under the panels ([`super::super::plot::strip`]).
-use super::super::data::{RunView, LABEL_AXES};
+use super::super::data::RunView;
 use super::super::plot::{FigSpec, LegendEntry, Panel, Shape, PALETTE};
-use super::super::replicas::REPLICA_COORD;
 use super::super::{RunResult, StudyResults};
 use plotters::style::RGBColor;
 
@@ -32,11 +31,9 @@ pub const STRIP_MIN_RUNS: usize = 7;
 /// The part of a run's identity its colour shows: θ and the named coordinates beyond θ, H, BC.
 fn colour_key(r: &RunResult) -> String {
     let mut k = format!("{}", (r.theta_deg * 1e6).round() as i64);
-    for (p, v) in &r.coords {
-        // Replicas of one point share its colour: they should lie on each other.
-        if !LABEL_AXES.contains(&p.as_str()) && !r.label_hidden.contains(p) && p != REPLICA_COORD {
-            k += &format!("|{p}={v}");
-        }
+    // Replicas of one point share its colour: they should lie on each other.
+    for (p, v) in RunView::new(r).setting_coords() {
+        k += &format!("|{p}={v}");
     }
     k
 }

@@ -8,14 +8,7 @@ use super::*;
 /// convergence sweep) at one H and BC say nothing about the independence of H and BC, and a pair
 /// differing in H and in a swept k_n at once would mix the two; a k_n set per H is part of "H".
 fn settings_key(v: &RunView) -> String {
-    v.run
-        .coords
-        .iter()
-        .filter(|(p, _)| {
-            !crate::report::data::LABEL_AXES.contains(&p.as_str())
-                && p != crate::report::replicas::REPLICA_COORD
-                && !v.run.label_hidden.contains(p)
-        })
+    v.setting_coords()
         .map(|(p, x)| format!("{p}={x};"))
         .collect()
 }
@@ -189,6 +182,13 @@ mod tests {
         r
     }
 
+    /// Run k gets key "k", which [`nu_of`] reads.
+    fn keyed(runs: &mut [crate::report::RunResult]) {
+        for (k, r) in runs.iter_mut().enumerate() {
+            r.key = k.to_string();
+        }
+    }
+
     fn nu_of(values: &[f64]) -> impl Fn(&RunView) -> Option<(f64, f64)> + '_ {
         // The k-th run's bulk ν is values[k] (runs are told apart by their key).
         move |v: &RunView| {
@@ -207,9 +207,7 @@ mod tests {
             with(base.clone(), 50.0, "20000"),
             with(base.clone(), 50.0, "200000"),
         ];
-        for (k, r) in runs.iter_mut().enumerate() {
-            r.key = k.to_string();
-        }
+        keyed(&mut runs);
         let views: Vec<RunView> = runs.iter().map(RunView::new).collect();
         let values = [0.74, 0.75];
         let sweep = check_pairs("p", &views, nu_of(&values), false, 0.005, "bulk ν", "");
@@ -222,9 +220,7 @@ mod tests {
 
         runs.push(with(base.clone(), 100.0, "200000"));
         runs.push(with(base, 100.0, "60000"));
-        for (k, r) in runs.iter_mut().enumerate() {
-            r.key = k.to_string();
-        }
+        keyed(&mut runs);
         let views: Vec<RunView> = runs.iter().map(RunView::new).collect();
         let values = [0.74, 0.75, 0.752, 0.70];
         let inv = check_pairs("p", &views, nu_of(&values), false, 0.005, "bulk ν", "");
@@ -251,9 +247,7 @@ mod tests {
         runs[1]
             .coords
             .push(("run.average_max".into(), "1000".into()));
-        for (k, r) in runs.iter_mut().enumerate() {
-            r.key = k.to_string();
-        }
+        keyed(&mut runs);
         crate::report::labels::mark_label_coords(&mut runs);
         assert_eq!(runs[0].label_hidden, vec!["run.average_max".to_string()]);
         let views: Vec<RunView> = runs.iter().map(RunView::new).collect();
