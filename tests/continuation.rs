@@ -10,6 +10,7 @@ mod common;
 use common::{meta_of, sim_entry};
 use granstudy::dem::{PairHistory, Simulation};
 use granstudy::pipeline::run_study;
+use granstudy::report::Missing;
 use granstudy::study::keys;
 use granstudy::study::manifest::Start;
 use granstudy::study::plan::Plan;
@@ -228,18 +229,18 @@ fn child_is_bit_identical_whether_its_parent_was_cached_or_computed_with_it() {
     // (a) both in one run, two workers: the parent is computed first.
     let a = tempfile::tempdir().unwrap();
     let out = run_study(&p, &opts(a.path(), 2, None), &stop).expect("run");
-    assert_eq!(out.sim_computed, 2, "{out:?}");
-    assert!(out.failed.is_empty(), "{:?}", out.failed);
+    assert_eq!(out.run.sim_computed, 2, "{out:?}");
+    assert!(out.run.failed.is_empty(), "{:?}", out.run.failed);
     // (b) the parent alone, then the child from the cached parent.
     let b = tempfile::tempdir().unwrap();
     run_study(&p, &opts(b.path(), 1, Some(0)), &stop).expect("parent");
     let o = run_study(&p, &opts(b.path(), 1, Some(1)), &stop).expect("child");
-    assert_eq!(o.sim_computed, 1, "only the child is computed: {o:?}");
+    assert_eq!(o.run.sim_computed, 1, "only the child is computed: {o:?}");
     // (c) a task for the child alone (`--point`, as a Slurm array task): the parent it needs is
     // outside the selection, so the same invocation computes it first; never from scratch.
     let c = tempfile::tempdir().unwrap();
     let o = run_study(&p, &opts(c.path(), 2, Some(1)), &stop).expect("child task");
-    assert_eq!(o.sim_computed, 2, "{o:?}");
+    assert_eq!(o.run.sim_computed, 2, "{o:?}");
     for d in [a.path(), b.path(), c.path()] {
         let m = meta(d, &keys[1]);
         assert_eq!(m["info"]["continued_from"]["key"], keys[0].as_str(), "{m}");
@@ -357,7 +358,7 @@ fn meta_json_records_whether_the_contact_histories_were_carried() {
     let d = tempfile::tempdir().unwrap();
     let stop = AtomicBool::new(false);
     let o = run_study(&p, &opts(d.path(), 2, None), &stop).expect("run");
-    assert_eq!(o.sim_computed, 3, "{o:?}");
+    assert_eq!(o.run.sim_computed, 3, "{o:?}");
     let rec = |q: &granstudy::study::plan::Point| {
         meta(d.path(), &keys::sim_key(&q.spec))["info"]["continued_from"].clone()
     };
@@ -389,8 +390,8 @@ fn a_failed_or_stopped_parent_is_refused_naming_both_points() {
     let stop = AtomicBool::new(false);
     // The child's task alone (`--point 1`): its parent is computed first and fails.
     let o = run_study(&p, &opts(d.path(), 2, Some(1)), &stop).expect("run");
-    assert_eq!(o.sim_computed, 0, "{o:?}");
-    assert_eq!(o.failed.len(), 2, "{o:?}");
+    assert_eq!(o.run.sim_computed, 0, "{o:?}");
+    assert_eq!(o.run.failed.len(), 2, "{o:?}");
     // The child is refused, not started from scratch, and no entry of it exists.
     let ck = keys::sim_key(&p.points[1].spec);
     assert!(!entry(d.path(), &ck).exists());
@@ -405,6 +406,31 @@ fn a_failed_or_stopped_parent_is_refused_naming_both_points() {
         err.contains("theta_deg=23") && err.contains("theta_deg=22") && err.contains("failed"),
         "{err}"
     );
+    // The study's outputs: both points are stops (a re-run repeats them), the child's reason
+    // names the parent, so the outputs are written. Before, the child counted as "not computed":
+    // the CLI listed it as FAILED and as not computed, and the report refused ("run first").
+    let (_, missing) = granstudy::pipeline::report_study(
+        &p,
+        &granstudy::cache::Cache::new(d.path().join("cache")),
+        &d.path().join("reports"),
+        false,
+        true,
+    )
+    .expect("an all-stopped study gets its outputs");
+    assert_eq!(missing.len(), 2, "{missing:?}");
+    assert!(matches!(missing[0].why, Missing::Stopped(_)), "{missing:?}");
+    assert!(
+        matches!(missing[1].why, Missing::AncestorStopped { ancestor: 0, .. }),
+        "{missing:?}"
+    );
+    assert!(missing.iter().all(|m| m.stopped()));
+    assert!(
+        missing[1]
+            .to_string()
+            .contains("continues from point 0 (theta_deg=22"),
+        "{}",
+        missing[1]
+    );
 
     // A parent from the random start at θ = 8°, far below θ_stop ≈ 17°: the pile settles,
     // orders and stops (a crystal at rest: the solid branch).
@@ -417,8 +443,8 @@ fn a_failed_or_stopped_parent_is_refused_naming_both_points() {
     assert_eq!(p.points[1].parent, Some(0));
     let d = tempfile::tempdir().unwrap();
     let o = run_study(&p, &opts(d.path(), 1, Some(1)), &stop).expect("run");
-    assert_eq!(o.sim_computed, 1, "{o:?}");
-    assert_eq!(o.failed.len(), 1, "{o:?}");
+    assert_eq!(o.run.sim_computed, 1, "{o:?}");
+    assert_eq!(o.run.failed.len(), 1, "{o:?}");
     let err = granstudy::study::continuation::parent_state(
         &granstudy::cache::Cache::new(d.path().join("cache")),
         &p.points[1],

@@ -270,12 +270,12 @@ proptest! {
             pipeline::report_study(&b.plan, &cache, &d.path().join("reports"), false, false)
         })
         .unwrap();
-        prop_assert!(missing.iter().any(|s| s.starts_with(&format!("point {i} "))), "{missing:?}");
+        prop_assert!(missing.iter().any(|m| m.index == i), "{missing:?}");
         // Recomputed (profile entries only here: seconds; sim entries: the deterministic test
         // below and tests/pipeline.rs), bit-identical to the original.
         if stage == Stage::Profile {
             let out = no_panic("run_study", || pipeline::run_study(&b.plan, &opts(d.path()), &AtomicBool::new(false))).unwrap();
-            prop_assert_eq!((out.sim_computed, out.profile_computed), (0, 1));
+            prop_assert_eq!((out.run.sim_computed, out.run.profile_computed), (0, 1));
             prop_assert!(cache.verify_all().is_empty());
             assert_caches_bitwise(&b.root.join("cache"), &d.path().join("cache"));
         }
@@ -523,7 +523,7 @@ fn a_corrupt_sim_entry_is_recomputed_bit_identically() {
         }
         std::fs::write(e.join(file), bytes).unwrap();
         let out = pipeline::run_study(&b.plan, &opts(d.path()), &AtomicBool::new(false)).unwrap();
-        assert_eq!((out.sim_computed, out.reused), (1, 1), "{file}");
+        assert_eq!((out.run.sim_computed, out.run.reused), (1, 1), "{file}");
         assert_caches_bitwise(&b.root.join("cache"), &d.path().join("cache"));
     }
 }

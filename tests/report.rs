@@ -422,7 +422,11 @@ fn empty_study_does_not_panic() {
         ..SynthOptions::default()
     });
     st.runs.clear();
-    st.missing = vec!["theta_deg=22 H=50 BC1".into()];
+    st.missing = vec![granstudy::report::MissingPoint {
+        index: 0,
+        label: "theta_deg=22 H=50 BC1".into(),
+        why: granstudy::report::Missing::NotComputed,
+    }];
     let dir = tempfile::tempdir().unwrap();
     let inv = write_report(&st, dir.path()).unwrap();
     assert!(inv.iter().all(|i| !i.pass));

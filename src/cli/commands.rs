@@ -97,21 +97,25 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
     println!(
         "study {}: {} point(s): {} simulated, {} profiled, {} reused from the cache ({:.1} s)",
         plan.manifest.study.name,
-        out.points,
-        out.sim_computed,
-        out.profile_computed,
-        out.reused,
+        out.run.points,
+        out.run.sim_computed,
+        out.run.profile_computed,
+        out.run.reused,
         t0.elapsed().as_secs_f64()
     );
     if let Some(d) = &out.report_dir {
         println!("wrote {}", d.display());
         print_claims(d);
     }
-    // A stopped point's line in `missing` names the engine's reason: shown on the FAILED line,
-    // not again as "not computed".
-    let stopped = |m: &String| m.contains(crate::report::ENGINE_STOP);
-    let mut failed: Vec<String> = out.missing.iter().filter(|m| stopped(m)).cloned().collect();
-    for f in &out.failed {
+    // A point the engine stopped (or one continuing from such a point) is named with the reason
+    // on the FAILED line, not again as "not computed".
+    let mut failed: Vec<String> = out
+        .missing
+        .iter()
+        .filter(|m| m.stopped())
+        .map(ToString::to_string)
+        .collect();
+    for f in &out.run.failed {
         if !failed.iter().any(|m| m.starts_with(&format!("{f}: "))) {
             failed.push(f.clone());
         }
@@ -123,16 +127,14 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
                 failed.join(", ")
             );
     }
-    let not_computed: Vec<&String> = out.missing.iter().filter(|m| !stopped(m)).collect();
+    let not_computed: Vec<String> = out
+        .missing
+        .iter()
+        .filter(|m| !m.stopped())
+        .map(ToString::to_string)
+        .collect();
     if !not_computed.is_empty() {
-        println!(
-            "missing (not computed): {}",
-            not_computed
-                .iter()
-                .map(|m| m.as_str())
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
+        println!("missing (not computed): {}", not_computed.join(", "));
     }
     if let Some(e) = out
         .report_dir
@@ -141,12 +143,12 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
     {
         return Err(run_err(e));
     }
-    if strict && !(out.failed.is_empty() && out.missing.is_empty()) {
+    if strict && !(out.run.failed.is_empty() && out.missing.is_empty()) {
         return Err(Failure {
             code: 1,
             msg: format!(
                 "--strict: {} point(s) stopped by the engine, {} without a result",
-                out.failed.len(),
+                out.run.failed.len(),
                 out.missing.len()
             ),
         });
@@ -270,15 +272,24 @@ pub(super) fn report(cli: &Globals, cache: &Cache, a: ReportArgs) -> Result<(), 
     if let Some(e) = pipeline::all_stopped_error(&plan, &dir, &missing) {
         println!(
             "FAILED: the engine stopped every point (a result of their spec, named in the report): {}",
-            missing.join(", ")
+            crate::report::join_missing(&missing, ", ")
         );
         return Err(run_err(e));
     }
-    if !missing.is_empty() {
+    // Stops repeat on a re-run (a result of the spec): named apart from what a run computes.
+    let (stopped, todo): (Vec<_>, Vec<_>) = missing.into_iter().partition(|m| m.stopped());
+    if !stopped.is_empty() {
+        println!(
+            "FAILED: the engine stopped {} point(s) (a result of their spec, named in the report): {}",
+            stopped.len(),
+            crate::report::join_missing(&stopped, ", ")
+        );
+    }
+    if !todo.is_empty() {
         println!(
             "missing (run `granstudy run {}`): {}",
             manifest.display(),
-            missing.join(", ")
+            crate::report::join_missing(&todo, ", ")
         );
     }
     Ok(())

@@ -23,22 +23,36 @@ pub const OUTPUT_NAMES: &[&str] = &[
 ];
 
 use crate::cache::Cache;
-use crate::report::StudyResults;
+use crate::report::{join_missing, MissingPoint, StudyResults};
 use crate::study::runner::{self, RunError, RunOptions, RunOutcome};
 use crate::study::Plan;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
+/// What `granstudy run` did: the computation, and the outputs it wrote from the cache.
+#[derive(Debug, Clone)]
+pub struct StudyOutcome {
+    pub run: RunOutcome,
+    /// Where the outputs went (`None` with `--point`: a task of a job array writes none).
+    pub report_dir: Option<PathBuf>,
+    /// The plan's points without a result, each with its reason (empty with `--point`).
+    pub missing: Vec<MissingPoint>,
+}
+
 /// `granstudy run`: compute what is missing, then (unless `--point`) write the outputs and,
-/// unless `opts.report` is false, the report. `RunOutcome::report_dir` says where.
+/// unless `opts.report` is false, the report. [`StudyOutcome::report_dir`] says where.
 pub fn run_study(
     plan: &Plan,
     opts: &RunOptions,
     stop: &AtomicBool,
-) -> Result<RunOutcome, RunError> {
+) -> Result<StudyOutcome, RunError> {
     let outcome = runner::compute_study(plan, opts, stop)?;
     if opts.point.is_some() {
-        return Ok(outcome);
+        return Ok(StudyOutcome {
+            run: outcome,
+            report_dir: None,
+            missing: Vec::new(),
+        });
     }
     let interrupted = || RunError::Interrupted {
         done: outcome.done,
@@ -55,15 +69,15 @@ pub fn run_study(
                 e => e,
             },
         )?;
-    Ok(RunOutcome {
+    Ok(StudyOutcome {
+        run: outcome,
         report_dir: Some(dir),
         missing,
-        ..outcome
     })
 }
 
 /// Write `reports/<study>/{profiles,series}.parquet` from the cache and (if `report`) the report.
-/// Returns the directory and the labels of points without results. `strict`: missing is an error.
+/// Returns the directory and the points without results, each with its reason. `strict`: missing is an error.
 /// With no result at all: an error, unless the engine stopped every point; then the outputs are
 /// written (tables without rows, a report that names every stop) and [`all_stopped_error`] says the
 /// study failed.
@@ -73,7 +87,7 @@ pub fn report_study(
     reports_dir: &Path,
     strict: bool,
     report: bool,
-) -> Result<(PathBuf, Vec<String>), RunError> {
+) -> Result<(PathBuf, Vec<MissingPoint>), RunError> {
     report_study_until(
         plan,
         cache,
@@ -93,19 +107,22 @@ pub fn report_study_until(
     strict: bool,
     report: bool,
     stop: &AtomicBool,
-) -> Result<(PathBuf, Vec<String>), RunError> {
+) -> Result<(PathBuf, Vec<MissingPoint>), RunError> {
     let (mut runs, missing) = outputs::load_results(plan, cache)?;
     if strict && !missing.is_empty() {
         return Err(RunError::Missing {
             n: missing.len(),
-            list: missing.join(", "),
+            list: join_missing(&missing, ", "),
         });
     }
     if runs.is_empty() && !all_stopped(&missing) {
         // Nothing to report yet: a later run can still compute the points.
         return Err(RunError::Missing {
             n: missing.len(),
-            list: format!("{} (run `granstudy run` first)", missing.join(", ")),
+            list: format!(
+                "{} (run `granstudy run` first)",
+                join_missing(&missing, ", ")
+            ),
         });
     }
     crate::report::labels::mark_label_coords(&mut runs);
@@ -139,23 +156,20 @@ pub fn report_study_until(
 
 /// Every point the plan has is missing because the engine stopped it: a result of the spec
 /// (re-running repeats the stops), so the outputs are written, saying so.
-fn all_stopped(missing: &[String]) -> bool {
-    !missing.is_empty()
-        && missing
-            .iter()
-            .all(|m| m.contains(crate::report::ENGINE_STOP))
+fn all_stopped(missing: &[MissingPoint]) -> bool {
+    !missing.is_empty() && missing.iter().all(MissingPoint::stopped)
 }
 
 /// The failure of a study whose outputs hold no result at all (`missing`, as [`report_study`]
 /// returned it, names every point): the outputs were written and say why, but there is nothing to
 /// use, so the command fails. `None` when at least one point has a result.
-pub fn all_stopped_error(plan: &Plan, dir: &Path, missing: &[String]) -> Option<RunError> {
+pub fn all_stopped_error(plan: &Plan, dir: &Path, missing: &[MissingPoint]) -> Option<RunError> {
     (!plan.points.is_empty() && missing.len() >= plan.points.len()).then(|| RunError::Missing {
         n: missing.len(),
         list: format!(
             "{} (every point was stopped by the engine; the outputs in {} name every stop; \
              re-running gives the same stops: change the spec)",
-            missing.join(", "),
+            join_missing(missing, ", "),
             dir.display()
         ),
     })

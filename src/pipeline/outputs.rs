@@ -3,7 +3,7 @@
 //! manifest, keys and missing points in their metadata.
 use crate::cache::{Cache, Lookup, Stage};
 use crate::measure::RunSummary;
-use crate::report::RunResult;
+use crate::report::{Missing, MissingPoint, RunResult};
 use crate::store;
 use crate::study::plan::{Coord, Plan, Point};
 use crate::study::runner::{read_series, RunError};
@@ -14,47 +14,76 @@ use std::path::Path;
 
 const VERSION: &str = env!("CARGO_PKG_VERSION");
 
-/// The cached results of every point of the plan, and the labels of the points without them
-/// (with the engine's reason when it stopped the point).
-pub fn load_results(plan: &Plan, cache: &Cache) -> Result<(Vec<RunResult>, Vec<String>), RunError> {
+/// The cached results of every point of the plan, and the points without them, each with its
+/// reason: a corrupt entry, the engine's stop of it, the stop of a point it continues from, or
+/// not computed.
+pub fn load_results(
+    plan: &Plan,
+    cache: &Cache,
+) -> Result<(Vec<RunResult>, Vec<MissingPoint>), RunError> {
     let mut runs = Vec::new();
     let mut missing = Vec::new();
     for p in &plan.points {
         match load_point(plan, p, cache)? {
             Some(r) => runs.push(r),
-            None => {
-                let sk = crate::study::keys::sim_key(&p.spec);
-                let pk = crate::study::keys::profile_key(&sk, &p.spec);
-                let corrupt = [(Stage::Sim, &sk), (Stage::Profile, &pk)]
-                    .into_iter()
-                    .find_map(|(stage, key)| match cache.lookup(stage, key) {
-                        Lookup::Corrupt(msg) => Some(format!(
-                            ": {} cache entry {} is corrupt ({msg})",
-                            stage.dir(),
-                            &key[..12.min(key.len())]
-                        )),
-                        _ => None,
-                    });
-                let why = corrupt.unwrap_or_else(|| {
-                    cache
-                        .failure(Stage::Sim, &sk)
-                        .and_then(|r| r.get("error").and_then(|v| v.as_str()).map(String::from))
-                        .map_or(String::new(), |e| {
-                            format!("{}{e}", crate::report::ENGINE_STOP)
-                        })
-                });
-                missing.push(format!("point {} ({}){why}", p.index, p.label()))
-            }
+            None => missing.push(MissingPoint {
+                index: p.index,
+                label: p.label(),
+                why: why_missing(plan, p, cache),
+            }),
         }
     }
     Ok((runs, missing))
+}
+
+/// Why `p` has no result (see [`load_results`]).
+fn why_missing(plan: &Plan, p: &Point, cache: &Cache) -> Missing {
+    let sk = crate::study::keys::sim_key(&p.spec);
+    let pk = crate::study::keys::profile_key(&sk, &p.spec);
+    for (stage, key) in [(Stage::Sim, &sk), (Stage::Profile, &pk)] {
+        if let Lookup::Corrupt(msg) = cache.lookup(stage, key) {
+            return Missing::Corrupt(format!(
+                "{} cache entry {} is corrupt ({msg})",
+                stage.dir(),
+                &key[..12.min(key.len())]
+            ));
+        }
+    }
+    if let Some(e) = engine_stop(p, cache) {
+        return Missing::Stopped(e);
+    }
+    // A continuation starts from its parent's end state: the first ancestor the engine stopped
+    // leaves the whole chain below it without a start (at most one step per point: no cycles).
+    let mut at = p.parent;
+    for _ in 0..plan.points.len() {
+        let Some(a) = at.and_then(|j| plan.points.get(j)) else {
+            break;
+        };
+        if let Some(error) = engine_stop(a, cache) {
+            return Missing::AncestorStopped {
+                ancestor: a.index,
+                ancestor_label: a.label(),
+                error,
+            };
+        }
+        at = a.parent;
+    }
+    Missing::NotComputed
+}
+
+/// The engine's reason for stopping `p`, if it did (its simulation's failure record).
+fn engine_stop(p: &Point, cache: &Cache) -> Option<String> {
+    let sk = crate::study::keys::sim_key(&p.spec);
+    cache
+        .failure(Stage::Sim, &sk)
+        .and_then(|r| r.get("error").and_then(|v| v.as_str()).map(String::from))
 }
 
 /// Write `profiles.parquet` and `series.parquet` of `runs` into `dir`.
 pub fn write_tables(
     plan: &Plan,
     runs: &[RunResult],
-    missing: &[String],
+    missing: &[MissingPoint],
     dir: &Path,
 ) -> Result<(), RunError> {
     let name = &plan.manifest.study.name;
@@ -81,7 +110,8 @@ pub fn write_tables(
                 .join(","),
         );
         t.metadata.insert("units".into(), tables::units_json(t));
-        t.metadata.insert("missing".into(), missing.join("; "));
+        t.metadata
+            .insert("missing".into(), crate::report::join_missing(missing, "; "));
     };
     let profiles: Vec<Table> = crate::report::replicas::profile_tables(runs);
     let mut pt = Table::concat(&profiles)

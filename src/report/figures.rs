@@ -68,9 +68,9 @@ pub fn draw_all(
         ("fig1_profiles", "Fig. 1 — depth profiles", fig1(&views, an, &st), "(a) packing fraction ν(y); (b) T(y) (lines) and T̃(y)/f (marks), f the per-run least-squares factor T̃ ≈ f T in the bulk (printed in the legend); (c) ∂_y q/(S γ̇): measured (solid) and the paper's estimate from q = −f4 T^½ ∂_y T (dashed); (d) T/γ̇² (the paper's inset). Bulk region shaded by the bulk bins only. Runs that crystallised or are unsteady are drawn in (a) only, marked \"(excluded)\"; (b)–(d) show the runs used in the fits."),
         ("fig2_f1_f2", "Fig. 2 — N/T and S/(√T γ̇) against ν", fig2(&views, &st, tp), "Runs used in the fits (steady, not crystallised). Open marks: bins outside the bottom layer (ν ≥ 0.5); filled marks: bottom layer. Lines: f1 and f2 of Table I (t = T̃/T = 1 solid, 0.5 dashed)."),
         ("fig3_f3_tan", "Fig. 3 — dissipation and the tan θ(ν) relation", fig3(&views, an, &st, tp), "(a) S γ̇/T^{3/2} in the bulk bins of the runs used in the fits (steady, not crystallised) against f3 for several t = T̃/T; (b) tan θ against the bulk ν of each run (error bars: 1σ), with √(f2 f3)/f1 for several t. The simulation's and theory's slopes dν/dθ are in the invariants."),
-        ("fig4_velocity", "Velocity profiles and Bagnold fits", fig_velocity(&views, an, &st), "v_x(y) with the fit u0 + A[H_s^{3/2} − (H_s − y)^{3/2}] between the bottom and surface layers (dashed), H_s the measured surface height."),
-        ("fig5_mu_I", "μ(I) beyond the paper", fig_mu_i(&views, an, &st), "μ = S/N against the inertial number I = γ̇ σ/√(N/ρ_s) in the bulk bins, with the straight-line fit."),
-        ("fig6_spin", "Mean spin against −½ dv_x/dy", fig_spin(&views, &st), "Marks: mean particle spin ω(y); lines: −½ dv_x/dy (half the vorticity), the kinetic theory's assumption."),
+        ("fig4_velocity", "Velocity profiles and Bagnold fits", fig_velocity(&views, an, &st), "v_x(y) with the fit u0 + A[H_s^{3/2} − (H_s − y)^{3/2}] between the bottom and surface layers (dashed), H_s the measured surface height. Runs the fits leave out (crystallised, unsteady) are marked \"(excluded)\" and have no fit."),
+        ("fig5_mu_I", "μ(I) beyond the paper", fig_mu_i(&views, an, &st), "μ = S/N against the inertial number I = γ̇ σ/√(N/ρ_s) in the bulk bins of the runs used in the fits (steady, not crystallised), with the straight-line fit."),
+        ("fig6_spin", "Mean spin against −½ dv_x/dy", fig_spin(&views, &st), "Marks: mean particle spin ω(y); lines: −½ dv_x/dy (half the vorticity), the kinetic theory's assumption. Runs the fits leave out are marked \"(excluded)\"."),
     ];
     let naming = if st.base.is_empty() {
         ""
@@ -131,7 +131,7 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         let factor = an.run_trot_factor.get(&v.run.key).map(|&(f, _)| f);
         // In strip mode the strip shows (a)'s entry: it carries (b)'s factor f.
         let shown = match (v.usable(), factor) {
-            (false, _) => format!("{lab} (excluded)"),
+            (false, _) => st.legend_marked(v),
             (true, Some(f)) if st.strip => format!("{lab} (b: T̃/{f:.3})"),
             (true, _) => lab.clone(),
         };
@@ -294,7 +294,7 @@ fn fig2(views: &[RunView], st: &Styler, tp: &TheoryParams) -> FigSpec {
     let mut b = Panel {
         title: "(b) S/(√T dv/dy) against ν".into(),
         xlabel: "ν".into(),
-        ylabel: "S/(√T dv/dy) [m^½ σ⁻¹]".into(),
+        ylabel: "S/(√T dv/dy) [√m σ⁻¹]".into(),
         logy: true,
         ..Default::default()
     };
@@ -399,7 +399,7 @@ fn fig3(views: &[RunView], an: &Analysis, st: &Styler, tp: &TheoryParams) -> Fig
     let mut a = Panel {
         title: "(a) S (dv/dy) / T^1.5 in the bulk against ν".into(),
         xlabel: "ν".into(),
-        ylabel: "S (dv/dy) / T^1.5 [m^-½ σ⁻³]".into(),
+        ylabel: "S (dv/dy) / T^1.5 [σ⁻³/√m]".into(),
         logy: true,
         ..Default::default()
     };
@@ -435,13 +435,8 @@ fn fig3(views: &[RunView], an: &Analysis, st: &Styler, tp: &TheoryParams) -> Fig
         });
         if let Some((nu, e)) = bulk {
             bulk_min = bulk_min.min(nu);
-            let filled = v.usable();
             b.series.push(Series {
-                label: format!(
-                    "{}{}",
-                    st.legend(v),
-                    if filled { "" } else { " (excluded)" }
-                ),
+                label: st.legend_marked(v),
                 color: col,
                 kind: Kind::Marker {
                     shape: st.shape(v),
@@ -530,7 +525,7 @@ fn fig_velocity(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         let col = st.color(v);
         let all: Vec<usize> = (0..v.n_rows()).collect();
         a.series.push(Series {
-            label: st.legend(v),
+            label: st.legend_marked(v),
             color: col,
             kind: Kind::Marker {
                 shape: st.shape(v),
@@ -576,7 +571,9 @@ fn fig_mu_i(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
     };
     let mut imin = f64::INFINITY;
     let mut imax = f64::NEG_INFINITY;
-    for v in views {
+    // The runs the fit uses (invariants::check_mu_i): a partly ordered run's bulk bins scatter
+    // over I at its own μ and would stretch the fit line beyond its data.
+    for v in views.iter().filter(|v| v.usable()) {
         let rows = v.bulk_rows();
         let pts = col_pts(v, "inertial_number", "mu", &rows);
         for q in &pts {
@@ -626,7 +623,7 @@ fn fig_spin(views: &[RunView], st: &Styler) -> FigSpec {
             .filter(|&i| v.col("nu").is_none_or(|n| n[i] >= 0.3))
             .collect();
         a.series.push(Series {
-            label: st.legend(v),
+            label: st.legend_marked(v),
             color: col,
             kind: Kind::Marker {
                 shape: st.shape(v),
@@ -806,6 +803,33 @@ mod tests {
         p.yrange = None;
         assert_eq!(clip_far_above(&mut p, OFF_SCALE), 0);
         assert_eq!(p.yrange, None);
+    }
+
+    /// A crystallised run is named "(excluded)" in every figure that draws it, and fig. 5 (the μ(I)
+    /// fit over the usable runs) does not draw it: before, figs. 4–6 drew it under its plain name.
+    #[test]
+    fn an_excluded_run_is_marked_wherever_it_is_drawn() {
+        let study = synthetic_study(&SynthOptions {
+            crystallize: Some(1),
+            ..Default::default()
+        });
+        let st = Styler::new(&study);
+        let views: Vec<RunView> = study.runs.iter().map(RunView::new).collect();
+        assert!(!views[1].usable() && views[0].usable());
+        let name = st.legend(&views[1]);
+        let marked = format!("{name} (excluded)");
+        assert_eq!(st.legend_marked(&views[1]), marked);
+        let an = crate::report::invariants::analyse(&study);
+        let figs = draw_all(&study, &an, &TheoryParams::of(&study)).expect("figures");
+        for f in &figs {
+            let plain = svg_texts(&f.svg, &name) - svg_texts(&f.svg, &marked);
+            assert_eq!(plain, 0, "{}: {name:?} drawn unmarked", f.name);
+            let want = match f.name.as_str() {
+                "fig1_profiles" | "fig3_f3_tan" | "fig4_velocity" | "fig6_spin" => 1,
+                _ => 0,
+            };
+            assert_eq!(svg_texts(&f.svg, &marked), want, "{}: {marked:?}", f.name);
+        }
     }
 
     /// 16 settings of one coordinate get 16 different colours (the palette has no two alike).

@@ -152,26 +152,80 @@ pub fn targets_note(study: &StudyResults) -> Option<String> {
     })
 }
 
-/// The reason [`crate::pipeline::outputs::load_results`] gives a point the engine stopped, after
-/// its `point <i> (<label>)`: one marker that the pipeline (is every point stopped?), the report
-/// (the table of points without a result) and the CLI read.
-pub const ENGINE_STOP: &str = ": the engine stopped it: ";
+/// A point of the plan without a result, and why ([`StudyResults::missing`]): the pipeline
+/// decides the reason once, and the report, the tables' metadata and the CLI read it (before,
+/// each parsed a line of text, and a continuation whose parent the engine stopped counted as
+/// "not computed").
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MissingPoint {
+    /// Index in the plan.
+    pub index: usize,
+    /// Its coordinates (`Point::label`).
+    pub label: String,
+    pub why: Missing,
+}
 
-/// One line of [`StudyResults::missing`] (`point <i> (<label>)`, then `: <why>` when known) as
-/// (index, coordinates, why); a line of another shape is (None, the line, "").
-pub fn split_missing(line: &str) -> (Option<usize>, String, String) {
-    let parsed = line
-        .strip_prefix("point ")
-        .and_then(|r| r.split_once(" ("))
-        .and_then(|(i, rest)| Some((i.parse::<usize>().ok()?, rest)))
-        .and_then(|(i, rest)| match rest.split_once("): ") {
-            Some((label, why)) => Some((i, label, why)),
-            None => Some((i, rest.strip_suffix(')')?, "")),
-        });
-    match parsed {
-        Some((i, label, why)) => (Some(i), label.into(), why.into()),
-        None => (None, line.into(), String::new()),
+/// Why a point has no result.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Missing {
+    /// Not computed yet: a later `granstudy run` computes it.
+    NotComputed,
+    /// The engine stopped it (its `<key>.failed.json`): a result of its spec, so re-running
+    /// repeats the stop.
+    Stopped(String),
+    /// It continues (directly or through other continuations) from point `ancestor`, which the
+    /// engine stopped: it has no state to start from, and re-running repeats that.
+    AncestorStopped {
+        ancestor: usize,
+        ancestor_label: String,
+        error: String,
+    },
+    /// A cache entry of it is corrupt (the next `granstudy run` recomputes it).
+    Corrupt(String),
+}
+
+impl MissingPoint {
+    /// Whether re-running repeats it: the engine stopped it or a point it continues from.
+    pub fn stopped(&self) -> bool {
+        matches!(
+            self.why,
+            Missing::Stopped(_) | Missing::AncestorStopped { .. }
+        )
     }
+    /// The reason in words ("not computed" when nothing is known).
+    pub fn reason(&self) -> String {
+        match &self.why {
+            Missing::NotComputed => "not computed".into(),
+            Missing::Stopped(e) => format!("the engine stopped it: {e}"),
+            Missing::AncestorStopped {
+                ancestor,
+                ancestor_label,
+                error,
+            } => format!(
+                "it continues from point {ancestor} ({ancestor_label}), which the engine stopped: {error}"
+            ),
+            Missing::Corrupt(m) => m.clone(),
+        }
+    }
+}
+
+/// `point <i> (<label>)`, then `: <reason>` unless it is merely not computed.
+impl std::fmt::Display for MissingPoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "point {} ({})", self.index, self.label)?;
+        if self.why != Missing::NotComputed {
+            write!(f, ": {}", self.reason())?;
+        }
+        Ok(())
+    }
+}
+
+/// The points joined for a one-line message.
+pub fn join_missing(m: &[MissingPoint], sep: &str) -> String {
+    m.iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(sep)
 }
 
 /// A whole study, ready to report.
@@ -183,7 +237,7 @@ pub struct StudyResults {
     pub settings: ReportSettings,
     pub runs: Vec<RunResult>,
     /// Points of the plan that have no result (named in the report).
-    pub missing: Vec<String>,
+    pub missing: Vec<MissingPoint>,
 }
 
 /// One invariant check (summary.json `invariants[]`).

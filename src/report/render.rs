@@ -123,7 +123,7 @@ fn blocks(rep: &Report) -> Vec<Block> {
     if !study.missing.is_empty() {
         b.push(Block::P(format!(
             "Plan points without a result: {}.",
-            study.missing.join(", ")
+            super::join_missing(&study.missing, ", ")
         )));
     }
     if let Some(c) = &rep.conv {
@@ -175,11 +175,7 @@ fn provenance_blocks(b: &mut Vec<Block>, study: &StudyResults) {
 /// engine stopped, and what to do (a stop is a result of the spec: re-running repeats it).
 fn no_result_note(study: &StudyResults) -> String {
     let n = study.missing.len();
-    let stopped = study
-        .missing
-        .iter()
-        .filter(|m| m.contains(super::ENGINE_STOP))
-        .count();
+    let stopped = study.missing.iter().filter(|m| m.stopped()).count();
     let why = if n > 0 && stopped == n {
         format!(
             "the engine stopped every one of its {n} point(s), so re-running gives the same \
@@ -201,15 +197,7 @@ fn missing_blocks(b: &mut Vec<Block>, study: &StudyResults) {
     let rows = study
         .missing
         .iter()
-        .map(|m| {
-            let (point, coords, why) = super::split_missing(m);
-            let why = if why.is_empty() {
-                "not computed".into()
-            } else {
-                why
-            };
-            vec![point.map_or("—".into(), |i| i.to_string()), coords, why]
-        })
+        .map(|m| vec![m.index.to_string(), m.label.clone(), m.reason()])
         .collect();
     b.push(Block::Table(
         vec!["point".into(), "coordinates".into(), "why".into()],
@@ -381,16 +369,29 @@ fn html_block(s: &mut String, rep: &Report, bl: Block) {
 #[cfg(test)]
 mod tests {
     use super::super::synthetic::{synthetic_study, SynthOptions};
-    use super::super::{claims, split_missing, summary_json, write_report, Report};
+    use super::super::{claims, summary_json, write_report, Missing, MissingPoint, Report};
     use super::*;
 
     /// A study the engine stopped at every point: no runs, each point missing with its reason.
     fn all_stopped() -> StudyResults {
         let mut st = synthetic_study(&SynthOptions::paper_like());
         st.runs.clear();
+        let stop = |index: usize, label: &str, e: &str| MissingPoint {
+            index,
+            label: label.into(),
+            why: Missing::Stopped(e.into()),
+        };
         st.missing = vec![
-            "point 0 (theta_deg=22 H=10): the engine stopped it: dt = 0.5 τ is above the stability limit".into(),
-            "point 1 (theta_deg=24 H=10): the engine stopped it: overlap 0.3 σ beyond the safe limit".into(),
+            stop(
+                0,
+                "theta_deg=22 H=10",
+                "dt = 0.5 τ is above the stability limit",
+            ),
+            stop(
+                1,
+                "theta_deg=24 H=10",
+                "overlap 0.3 σ beyond the safe limit",
+            ),
         ];
         st
     }
@@ -439,19 +440,35 @@ mod tests {
         assert!(!dir.path().join("figures").exists(), "no empty figures/");
     }
 
+    /// Each reason reads as the CLI and the tables print it, and only the engine's stops (of the
+    /// point or of a point it continues from) count as repeated by a re-run.
     #[test]
-    fn a_missing_line_splits_into_point_coordinates_and_why() {
-        let (i, c, w) = split_missing("point 3 (theta_deg=22 H=50): the engine stopped it: x");
+    fn a_missing_point_names_its_reason_and_whether_a_rerun_repeats_it() {
+        let m = |why| MissingPoint {
+            index: 3,
+            label: "theta_deg=22 H=50".into(),
+            why,
+        };
+        let stopped = m(Missing::Stopped("x): y".into()));
         assert_eq!(
-            (i, c.as_str(), w.as_str()),
-            (Some(3), "theta_deg=22 H=50", "the engine stopped it: x")
+            stopped.to_string(),
+            "point 3 (theta_deg=22 H=50): the engine stopped it: x): y"
         );
-        let (i, c, w) = split_missing("point 4 (bc=BC1)");
-        assert_eq!((i, c.as_str(), w.as_str()), (Some(4), "bc=BC1", ""));
-        let (i, c, w) = split_missing("theta_deg=22 H=50 BC1");
+        assert!(stopped.stopped());
+        let child = m(Missing::AncestorStopped {
+            ancestor: 1,
+            ancestor_label: "theta_deg=20 H=50".into(),
+            error: "overlap".into(),
+        });
+        assert!(child.stopped());
         assert_eq!(
-            (i, c.as_str(), w.as_str()),
-            (None, "theta_deg=22 H=50 BC1", "")
+            child.reason(),
+            "it continues from point 1 (theta_deg=20 H=50), which the engine stopped: overlap"
         );
+        let todo = m(Missing::NotComputed);
+        assert!(!todo.stopped());
+        assert_eq!(todo.to_string(), "point 3 (theta_deg=22 H=50)");
+        assert_eq!(todo.reason(), "not computed");
+        assert!(!m(Missing::Corrupt("sim cache entry ab is corrupt (z)".into())).stopped());
     }
 }

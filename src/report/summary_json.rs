@@ -99,11 +99,10 @@ pub fn summary_json(rep: &Report) -> Value {
         "claims": rep.claims,
         "invariants": an.invariants.iter().map(inv_json).collect::<Vec<_>>(),
         "runs": runs,
-        "missing": study.missing,
+        "missing": study.missing.iter().map(ToString::to_string).collect::<Vec<_>>(),
         "no_result": study.no_result(),
         "missing_points": study.missing.iter().map(|m| {
-            let (point, coords, why) = super::split_missing(m);
-            json!({"point": point, "coords": coords, "why": why})
+            json!({"point": m.index, "coords": m.label, "why": m.reason(), "stopped": m.stopped()})
         }).collect::<Vec<_>>(),
         "replicas": replicas_json(study),
         "excluded": an.excluded.iter().map(|(n, w)| json!({"run": n, "reason": w})).collect::<Vec<_>>(),

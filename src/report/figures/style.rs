@@ -136,6 +136,16 @@ impl Styler {
             differs.join(" ")
         }
     }
+    /// [`Self::legend`], marked "(excluded)" for a run the fits leave out (crystallised,
+    /// unsteady, accelerating), so that every figure drawing it says so.
+    pub(super) fn legend_marked(&self, v: &RunView) -> String {
+        let lab = self.legend(v);
+        if v.usable() {
+            lab
+        } else {
+            format!("{lab} (excluded)")
+        }
+    }
     pub(super) fn color(&self, v: &RunView) -> RGBColor {
         let k = colour_key(v.run);
         let i = self.colours.iter().position(|c| *c == k).unwrap_or(0);

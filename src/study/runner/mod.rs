@@ -93,9 +93,6 @@ pub struct RunOutcome {
     pub reused: usize,
     /// Points finished (computed or reused), for the count of an interruption after computing.
     pub done: usize,
-    /// Set by `pipeline::run_study` when it wrote the outputs.
-    pub report_dir: Option<PathBuf>,
-    pub missing: Vec<String>,
     /// Points the engine stopped (this run or recorded earlier), with the reason.
     pub failed: Vec<String>,
 }

@@ -372,8 +372,6 @@ fn compute(plan: &Plan, opts: &RunOptions, stop: &AtomicBool) -> Result<RunOutco
         profile_computed: tally.prof_n.load(Ordering::SeqCst),
         reused: tally.reused.load(Ordering::SeqCst),
         done,
-        report_dir: None,
-        missing: Vec::new(),
         failed,
     })
 }
