@@ -35,7 +35,7 @@ fn claims_table(rep: &Report) -> Block {
     Block::Table(
         vec![
             "claim (Mitarai & Nakanishi 2005)".into(),
-            "granstudy (± 1σ, calibrated)".into(),
+            format!("granstudy (± 1σ, {})", error_kind(rep.study)),
             "paper".into(),
             "verdict".into(),
             "margin".into(),
@@ -53,6 +53,16 @@ fn claims_table(rep: &Report) -> Block {
             })
             .collect(),
     )
+}
+
+/// Which errors the claims table shows: calibrated by replicas (the between-run scatter where
+/// it exceeds the within-run error), within-run only, or a mix (points with one usable run).
+fn error_kind(study: &StudyResults) -> String {
+    match super::replicas::calibrated_points(&study.runs) {
+        (0, _) => "within-run errors, not calibrated by replicas".into(),
+        (n, m) if n == m => "calibrated by replicas".into(),
+        (n, m) => format!("calibrated by replicas at {n} of {m} points, within-run elsewhere"),
+    }
 }
 
 fn blocks(rep: &Report) -> Vec<Block> {
@@ -272,6 +282,26 @@ fn esc(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// [`esc`], with the plain-text exponents `^{…}` of the claims and captions ("H^{3/2}") as
+/// superscripts; an unclosed `^{` stays as it is.
+fn esc_text(s: &str) -> String {
+    let e = esc(s);
+    let mut out = String::with_capacity(e.len());
+    let mut rest = e.as_str();
+    while let Some(i) = rest.find("^{") {
+        let Some(j) = rest[i + 2..].find('}') else {
+            break;
+        };
+        out.push_str(&rest[..i]);
+        out.push_str("<sup>");
+        out.push_str(&rest[i + 2..i + 2 + j]);
+        out.push_str("</sup>");
+        rest = &rest[i + 3 + j..];
+    }
+    out.push_str(rest);
+    out
+}
+
 fn class_of(c: &str) -> &'static str {
     match c {
         "PASS" | "CONFIRMED" => " class=\"PASS\"",
@@ -303,18 +333,18 @@ figure{margin:1em 0}figure svg,figure img{max-width:100%;height:auto}figcaption{
 fn html_block(s: &mut String, rep: &Report, bl: Block) {
     match bl {
         Block::H(l, t) => *s += &format!("<h{l}>{}</h{l}>\n", esc(&t)),
-        Block::P(t) => *s += &format!("<p>{}</p>\n", esc(&t)),
+        Block::P(t) => *s += &format!("<p>{}</p>\n", esc_text(&t)),
         Block::Pre(t) => *s += &format!("<pre>{}</pre>\n", esc(&t)),
         Block::Table(h, rows) => {
             *s += "<div class=\"wide\"><table><tr>";
             for c in &h {
-                *s += &format!("<th>{}</th>", esc(c));
+                *s += &format!("<th>{}</th>", esc_text(c));
             }
             *s += "</tr>\n";
             for r in rows {
                 *s += "<tr>";
                 for c in &r {
-                    *s += &format!("<td{}>{}</td>", class_of(c), esc(c));
+                    *s += &format!("<td{}>{}</td>", class_of(c), esc_text(c));
                 }
                 *s += "</tr>\n";
             }
@@ -329,7 +359,7 @@ fn html_block(s: &mut String, rep: &Report, bl: Block) {
                     f.name,
                     esc(&f.title),
                     svg,
-                    esc(&f.caption)
+                    esc_text(&f.caption)
                 );
             }
         }
@@ -348,7 +378,7 @@ fn html_block(s: &mut String, rep: &Report, bl: Block) {
                 p.width,
                 p.height,
                 super::snapshot::base64(&p.png),
-                esc(&p.caption),
+                esc_text(&p.caption),
                 anim
             );
         }
@@ -438,6 +468,54 @@ mod tests {
             assert!(dir.path().join(f).is_file(), "{f}");
         }
         assert!(!dir.path().join("figures").exists(), "no empty figures/");
+    }
+
+    /// Exponents in braces become superscripts in HTML, escaped first; an unclosed one stays.
+    #[test]
+    fn html_text_sets_braced_exponents_as_superscripts() {
+        assert_eq!(
+            esc_text("u ∝ H^{3/2} − (H − y)^{3/2} <b>"),
+            "u ∝ H<sup>3/2</sup> − (H − y)<sup>3/2</sup> &lt;b&gt;"
+        );
+        assert_eq!(esc_text("a^{2 and b"), "a^{2 and b");
+        assert_eq!(esc_text("T^½"), "T^½");
+    }
+
+    /// The claims table names the errors it shows: "calibrated" only where replicas calibrate
+    /// them (before, a study of single runs read "calibrated" too).
+    #[test]
+    fn the_claims_header_says_whether_replicas_calibrate_the_errors() {
+        let single = synthetic_study(&SynthOptions::default());
+        assert_eq!(
+            error_kind(&single),
+            "within-run errors, not calibrated by replicas"
+        );
+        let mut st = single.clone();
+        st.runs = single
+            .runs
+            .iter()
+            .flat_map(|r| {
+                (0..2).map(move |k| {
+                    let mut q = r.clone();
+                    q.key = format!("{}{k}", q.key);
+                    q.coords
+                        .push((super::super::replicas::REPLICA_COORD.into(), k.to_string()));
+                    q
+                })
+            })
+            .collect();
+        assert_eq!(error_kind(&st), "calibrated by replicas");
+        st.runs.pop();
+        let n = single.runs.len();
+        assert_eq!(
+            error_kind(&st),
+            format!(
+                "calibrated by replicas at {} of {n} points, within-run elsewhere",
+                n - 1
+            )
+        );
+        let rep = Report::build(&st).unwrap();
+        assert!(html(&rep).contains("granstudy (± 1σ, calibrated by replicas at"));
     }
 
     /// Each reason reads as the CLI and the tables print it, and only the engine's stops (of the

@@ -72,6 +72,17 @@ pub fn has_replicas(runs: &[RunResult]) -> bool {
     runs.iter().any(|r| replica_of(r).is_some())
 }
 
+/// How many points of `runs` get errors calibrated by their replicas (≥ 2 usable replicas,
+/// [`aggregate`]), out of how many points: the claims table says which errors it shows.
+pub fn calibrated_points(runs: &[RunResult]) -> (usize, usize) {
+    let gs = groups(runs);
+    let n = gs
+        .iter()
+        .filter(|g| g.iter().filter(|r| usable(r)).count() >= 2)
+        .count();
+    (n, gs.len())
+}
+
 /// A quantity combined over replicas.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Combined {
