@@ -459,4 +459,20 @@ fn a_failed_or_stopped_parent_is_refused_naming_both_points() {
             && err.contains("slab v_x 0.000/0.000"),
         "{err}"
     );
+    // The outputs name the child as refused, a stop (the runner refuses it on every run), not
+    // as "not computed"; the parent has its result.
+    let (_, missing) = granstudy::pipeline::report_study(
+        &p,
+        &granstudy::cache::Cache::new(d.path().join("cache")),
+        &d.path().join("reports"),
+        false,
+        false,
+    )
+    .expect("outputs");
+    assert_eq!(missing.len(), 1, "{missing:?}");
+    assert!(
+        matches!(&missing[0].why, Missing::Refused { parent: 0, reason, .. } if reason.contains("crystallised")),
+        "{missing:?}"
+    );
+    assert!(missing[0].stopped());
 }

@@ -143,13 +143,13 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
     {
         return Err(run_err(e));
     }
-    if strict && !(out.run.failed.is_empty() && out.missing.is_empty()) {
+    if strict && !(failed.is_empty() && not_computed.is_empty()) {
         return Err(Failure {
             code: 1,
             msg: format!(
-                "--strict: {} point(s) stopped by the engine, {} without a result",
-                out.run.failed.len(),
-                out.missing.len()
+                "--strict: {} point(s) stopped (by the engine, or unable to start), {} not computed",
+                failed.len(),
+                not_computed.len()
             ),
         });
     }

@@ -5,6 +5,7 @@ use crate::cache::{Cache, Lookup, Stage};
 use crate::measure::RunSummary;
 use crate::report::{Missing, MissingPoint, RunResult};
 use crate::store;
+use crate::study::continuation;
 use crate::study::plan::{Coord, Plan, Point};
 use crate::study::runner::{read_series, RunError};
 use crate::study::tables;
@@ -36,7 +37,8 @@ pub fn load_results(
     Ok((runs, missing))
 }
 
-/// Why `p` has no result (see [`load_results`]).
+/// Why `p` has no result (see [`load_results`]): the same rules as the runner's, so that what
+/// `run` names as a stop the outputs name so too.
 fn why_missing(plan: &Plan, p: &Point, cache: &Cache) -> Missing {
     let sk = crate::study::keys::sim_key(&p.spec);
     let pk = crate::study::keys::profile_key(&sk, &p.spec);
@@ -49,34 +51,37 @@ fn why_missing(plan: &Plan, p: &Point, cache: &Cache) -> Missing {
             ));
         }
     }
-    if let Some(e) = engine_stop(p, cache) {
+    if let Some(e) = continuation::engine_stop(cache, p) {
         return Missing::Stopped(e);
     }
-    // A continuation starts from its parent's end state: the first ancestor the engine stopped
-    // leaves the whole chain below it without a start (at most one step per point: no cycles).
-    let mut at = p.parent;
-    for _ in 0..plan.points.len() {
-        let Some(a) = at.and_then(|j| plan.points.get(j)) else {
-            break;
-        };
-        if let Some(error) = engine_stop(a, cache) {
-            return Missing::AncestorStopped {
-                ancestor: a.index,
-                ancestor_label: a.label(),
-                error,
-            };
+    if let Some(rec) = cache.failure(Stage::Profile, &pk) {
+        if !matches!(cache.lookup(Stage::Profile, &pk), Lookup::Complete(_)) {
+            let e = rec.get("error").and_then(|v| v.as_str()).unwrap_or("?");
+            return Missing::ProfileFailed(e.to_string());
         }
-        at = a.parent;
+    }
+    if let Some((ancestor, error)) = continuation::stopped_ancestor(plan, cache, p) {
+        return Missing::AncestorStopped {
+            ancestor,
+            ancestor_label: plan.points[ancestor].label(),
+            error,
+        };
+    }
+    // A computed parent whose end state a child may not continue from (crystallised, at rest,
+    // a plug, accelerating): the runner refuses the child on every run.
+    if let Some(parent) = p.parent.and_then(|j| plan.points.get(j)) {
+        let pk = crate::study::keys::sim_key(&parent.spec);
+        if matches!(cache.lookup(Stage::Sim, &pk), Lookup::Complete(_)) {
+            if let Err(r) = continuation::parent_state(cache, p, parent) {
+                return Missing::Refused {
+                    parent: parent.index,
+                    parent_label: parent.label(),
+                    reason: r.reason,
+                };
+            }
+        }
     }
     Missing::NotComputed
-}
-
-/// The engine's reason for stopping `p`, if it did (its simulation's failure record).
-fn engine_stop(p: &Point, cache: &Cache) -> Option<String> {
-    let sk = crate::study::keys::sim_key(&p.spec);
-    cache
-        .failure(Stage::Sim, &sk)
-        .and_then(|r| r.get("error").and_then(|v| v.as_str()).map(String::from))
 }
 
 /// Write `profiles.parquet` and `series.parquet` of `runs` into `dir`.

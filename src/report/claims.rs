@@ -515,8 +515,9 @@ pub fn not_judged() -> Vec<Claim> {
 }
 
 /// The claims as a plain-text table for a terminal or a log: verdict, claim, granstudy's
-/// numbers, the paper's value; long cells are cut at `width` characters with "…".
-pub fn text_table(claims: &[Claim], width: usize) -> String {
+/// numbers, the paper's value; long cells are cut at `width` characters with "…". `errors` names
+/// the errors shown (`replicas::error_kind`).
+pub fn text_table(claims: &[Claim], width: usize, errors: Option<&str>) -> String {
     let cut = |s: &str, n: usize| -> String {
         let c: Vec<char> = s.chars().collect();
         if c.len() <= n {
@@ -532,10 +533,10 @@ pub fn text_table(claims: &[Claim], width: usize) -> String {
         .unwrap_or(5)
         .max(5);
     let rest = width.saturating_sub(16 + w_short + 4).max(30);
-    let mut s = format!(
-        "{:<16}  {:<w_short$}  granstudy (± 1σ) | paper\n",
-        "verdict", "claim"
-    );
+    let head = errors.map_or("granstudy (± 1σ)".into(), |k| {
+        format!("granstudy (± 1σ, {k})")
+    });
+    let mut s = format!("{:<16}  {:<w_short$}  {head} | paper\n", "verdict", "claim");
     for c in claims {
         let line = format!("{} | paper: {}", c.measured, c.paper);
         s += &format!(

@@ -533,7 +533,8 @@ fn fig_velocity(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
             },
             pts: col_pts(v, "y", "vx", &all),
         });
-        if let Some(f) = an.bagnold.get(&v.run.key) {
+        // The fit only for the runs the fits use (the analysis fits every run for display).
+        if let Some(f) = an.bagnold.get(&v.run.key).filter(|_| v.usable()) {
             let n = 100;
             let pts = (0..=n).map(|i| {
                 let y = f.y_lo + (f.y_hi - f.y_lo) * i as f64 / n as f64;

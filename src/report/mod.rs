@@ -180,17 +180,24 @@ pub enum Missing {
         ancestor_label: String,
         error: String,
     },
+    /// Its measurement (the profile stage) failed on its own input (recorded): a re-run repeats it.
+    ProfileFailed(String),
+    /// It continues from point `parent`, computed, whose end state it may not continue from
+    /// (crystallised, at rest, a plug, accelerating): the runner refuses it on every run.
+    Refused {
+        parent: usize,
+        parent_label: String,
+        reason: String,
+    },
     /// A cache entry of it is corrupt (the next `granstudy run` recomputes it).
     Corrupt(String),
 }
 
 impl MissingPoint {
-    /// Whether re-running repeats it: the engine stopped it or a point it continues from.
+    /// Whether re-running repeats it: the engine stopped it or a point it continues from, its
+    /// measurement failed, or its parent's end state cannot be continued.
     pub fn stopped(&self) -> bool {
-        matches!(
-            self.why,
-            Missing::Stopped(_) | Missing::AncestorStopped { .. }
-        )
+        !matches!(self.why, Missing::NotComputed | Missing::Corrupt(_))
     }
     /// The reason in words ("not computed" when nothing is known).
     pub fn reason(&self) -> String {
@@ -204,6 +211,12 @@ impl MissingPoint {
             } => format!(
                 "it continues from point {ancestor} ({ancestor_label}), which the engine stopped: {error}"
             ),
+            Missing::ProfileFailed(e) => format!("its measurement (profile stage) failed: {e}"),
+            Missing::Refused {
+                parent,
+                parent_label,
+                reason,
+            } => format!("it cannot continue from point {parent} ({parent_label}): {reason}"),
             Missing::Corrupt(m) => m.clone(),
         }
     }
@@ -422,7 +435,11 @@ pub fn write_report(study: &StudyResults, out_dir: &Path) -> Result<Vec<Invarian
     })?;
     std::fs::write(&js, text + "\n").map_err(|e| io_err(&js, e))?;
     let txt = out_dir.join("claims.txt");
-    std::fs::write(&txt, claims::text_table(&rep.claims, 160)).map_err(|e| io_err(&txt, e))?;
+    std::fs::write(
+        &txt,
+        claims::text_table(&rep.claims, 160, replicas::error_kind(rep.study).as_deref()),
+    )
+    .map_err(|e| io_err(&txt, e))?;
     Ok(rep.an.invariants)
 }
 

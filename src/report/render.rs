@@ -35,7 +35,9 @@ fn claims_table(rep: &Report) -> Block {
     Block::Table(
         vec![
             "claim (Mitarai & Nakanishi 2005)".into(),
-            format!("granstudy (± 1σ, {})", error_kind(rep.study)),
+            super::replicas::error_kind(rep.study).map_or("granstudy (± 1σ)".into(), |k| {
+                format!("granstudy (± 1σ, {k})")
+            }),
             "paper".into(),
             "verdict".into(),
             "margin".into(),
@@ -53,16 +55,6 @@ fn claims_table(rep: &Report) -> Block {
             })
             .collect(),
     )
-}
-
-/// Which errors the claims table shows: calibrated by replicas (the between-run scatter where
-/// it exceeds the within-run error), within-run only, or a mix (points with one usable run).
-fn error_kind(study: &StudyResults) -> String {
-    match super::replicas::calibrated_points(&study.runs) {
-        (0, _) => "within-run errors, not calibrated by replicas".into(),
-        (n, m) if n == m => "calibrated by replicas".into(),
-        (n, m) => format!("calibrated by replicas at {n} of {m} points, within-run elsewhere"),
-    }
 }
 
 fn blocks(rep: &Report) -> Vec<Block> {
@@ -452,7 +444,7 @@ mod tests {
         assert!(rep.claims.iter().all(
             |c| c.measured == claims::NOT_JUDGED && c.verdict == claims::Verdict::NotEvaluated
         ));
-        let txt = claims::text_table(&rep.claims, 160);
+        let txt = claims::text_table(&rep.claims, 160, None);
         assert_eq!(
             txt.matches("not judged: no result").count(),
             rep.claims.len()
@@ -486,9 +478,10 @@ mod tests {
     #[test]
     fn the_claims_header_says_whether_replicas_calibrate_the_errors() {
         let single = synthetic_study(&SynthOptions::default());
+        use super::super::replicas::error_kind;
         assert_eq!(
-            error_kind(&single),
-            "within-run errors, not calibrated by replicas"
+            error_kind(&single).as_deref(),
+            Some("within-run errors, not calibrated by replicas")
         );
         let mut st = single.clone();
         st.runs = single
@@ -504,18 +497,33 @@ mod tests {
                 })
             })
             .collect();
-        assert_eq!(error_kind(&st), "calibrated by replicas");
+        assert_eq!(error_kind(&st).as_deref(), Some("calibrated by replicas"));
         st.runs.pop();
         let n = single.runs.len();
         assert_eq!(
             error_kind(&st),
-            format!(
+            Some(format!(
                 "calibrated by replicas at {} of {n} points, within-run elsewhere",
                 n - 1
-            )
+            ))
         );
         let rep = Report::build(&st).unwrap();
         assert!(html(&rep).contains("granstudy (± 1σ, calibrated by replicas at"));
+        let txt = claims::text_table(&rep.claims, 160, error_kind(&st).as_deref());
+        assert!(
+            txt.contains("granstudy (± 1σ, calibrated by replicas at"),
+            "{txt}"
+        );
+        // A point whose every run is excluded uses no error: it is not counted.
+        let mut st = single.clone();
+        st.runs[0].summary.crystallized = true;
+        assert!(!super::super::data::RunView::new(&st.runs[0]).usable());
+        assert_eq!(
+            super::super::replicas::calibrated_points(&st.runs),
+            (0, n - 1)
+        );
+        st.runs.clear();
+        assert_eq!(error_kind(&st), None, "no result: no error is shown");
     }
 
     /// Each reason reads as the CLI and the tables print it, and only the engine's stops (of the

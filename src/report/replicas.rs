@@ -73,14 +73,27 @@ pub fn has_replicas(runs: &[RunResult]) -> bool {
 }
 
 /// How many points of `runs` get errors calibrated by their replicas (≥ 2 usable replicas,
-/// [`aggregate`]), out of how many points: the claims table says which errors it shows.
+/// [`aggregate`]), out of the points whose errors the claims use (≥ 1 usable run).
 pub fn calibrated_points(runs: &[RunResult]) -> (usize, usize) {
-    let gs = groups(runs);
-    let n = gs
+    let used: Vec<usize> = groups(runs)
         .iter()
-        .filter(|g| g.iter().filter(|r| usable(r)).count() >= 2)
-        .count();
-    (n, gs.len())
+        .map(|g| g.iter().filter(|r| usable(r)).count())
+        .filter(|&n| n > 0)
+        .collect();
+    (used.iter().filter(|&&n| n >= 2).count(), used.len())
+}
+
+/// Which errors the claims show: calibrated by replicas (the larger of the between- and
+/// within-replica errors), within-run only, or a mix; `None` without a result (nothing shown).
+pub fn error_kind(study: &StudyResults) -> Option<String> {
+    if study.no_result() {
+        return None;
+    }
+    Some(match calibrated_points(&study.runs) {
+        (0, _) => "within-run errors, not calibrated by replicas".into(),
+        (n, m) if n == m => "calibrated by replicas".into(),
+        (n, m) => format!("calibrated by replicas at {n} of {m} points, within-run elsewhere"),
+    })
 }
 
 /// A quantity combined over replicas.
