@@ -24,17 +24,16 @@ fn do_point(
 ) -> Result<(bool, Option<bool>), RunError> {
     let label = point.label();
     let sk = crate::study::keys::sim_key(&point.spec);
-    if let Some(rec) = ctx.cache.failure(Stage::Sim, &sk) {
-        if !matches!(ctx.cache.lookup(Stage::Sim, &sk), Lookup::Complete(_)) {
-            let msg = rec.get("error").and_then(|v| v.as_str()).unwrap_or("?");
-            return Err(RunError::EngineStopped {
-                point: label,
-                message: format!(
-                    "{msg} (recorded earlier in {}; not re-run: same spec and code fail the same way — delete the record to retry)",
-                    ctx.cache.failure_path(Stage::Sim, &sk).display()
-                ),
-            });
-        }
+    // The same rule as the outputs' (`continuation::engine_stop`): a record beside a complete
+    // entry is stale.
+    if let Some(msg) = continuation::engine_stop(ctx.cache, point) {
+        return Err(RunError::EngineStopped {
+            point: label,
+            message: format!(
+                "{msg} (recorded earlier in {}; not re-run: same spec and code fail the same way — delete the record to retry)",
+                ctx.cache.failure_path(Stage::Sim, &sk).display()
+            ),
+        });
     }
     let sim = ctx.get(
         Stage::Sim,
