@@ -431,6 +431,16 @@ fn a_failed_or_stopped_parent_is_refused_naming_both_points() {
         "{}",
         missing[1]
     );
+    // `granstudy plan` says the same: the child is a stop too, not a point to run (and cost).
+    let st = granstudy::study::status::plan_status(
+        &p,
+        &granstudy::cache::Cache::new(d.path().join("cache")),
+    );
+    assert!(
+        matches!(&st[1].status, granstudy::study::status::Status::Stopped(e) if e.contains("continues from point 0")),
+        "{:?}",
+        st[1].status
+    );
 
     // A parent from the random start at θ = 8°, far below θ_stop ≈ 17°: the pile settles,
     // orders and stops (a crystal at rest: the solid branch).

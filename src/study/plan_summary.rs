@@ -138,7 +138,8 @@ pub fn summarize_with(
     sum.n_points = plan.points.len();
     sum.peak_points = plan.points.len();
     for chunk in plan.points.chunks(block) {
-        let st = points_status(chunk, cache, &index);
+        let mut st = points_status(chunk, cache, &index);
+        super::status::stopped_by_ancestor(&plan, cache, &mut st);
         sum.add(st, limit, &mut todo, &mut first_listed, list);
     }
     sum

@@ -58,7 +58,28 @@ impl CacheIndex {
 
 /// Classify every point of the plan against the cache.
 pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
-    points_status(&plan.points, cache, &StatusIndex::read(cache))
+    let mut st = points_status(&plan.points, cache, &StatusIndex::read(cache));
+    stopped_by_ancestor(plan, cache, &mut st);
+    st
+}
+
+/// A point that must run but continues from a point the engine stopped cannot start: it is that
+/// stop, as `run` and the report name it (`continuation::stopped_ancestor`), and costs nothing.
+pub fn stopped_by_ancestor(plan: &Plan, cache: &Cache, st: &mut [PointStatus]) {
+    for s in st.iter_mut() {
+        if !matches!(s.status, Status::MustRun(_)) {
+            continue;
+        }
+        let Some(p) = plan.points.get(s.index) else {
+            continue;
+        };
+        if let Some((a, e)) = super::continuation::stopped_ancestor(plan, cache, p) {
+            s.status = Status::Stopped(format!(
+                "it continues from point {a} ({}), which the engine stopped: {e}",
+                plan.points[a].label()
+            ));
+        }
+    }
 }
 
 /// What the cache holds, read once for the classification of many points ([`points_status`]).
