@@ -375,6 +375,20 @@ fn meta_json_records_whether_the_contact_histories_were_carried() {
     assert!(rec(parent).is_null(), "{}", rec(parent));
 }
 
+/// The study's outputs from the cache under `dir` (with the report if `report`): the points
+/// without a result.
+fn outputs(p: &Plan, dir: &Path, report: bool) -> Vec<granstudy::report::MissingPoint> {
+    granstudy::pipeline::report_study(
+        p,
+        &granstudy::cache::Cache::new(dir.join("cache")),
+        &dir.join("reports"),
+        false,
+        report,
+    )
+    .expect("the outputs (an all-stopped study gets them too)")
+    .1
+}
+
 #[test]
 fn a_failed_or_stopped_parent_is_refused_naming_both_points() {
     // The parent's overlap limit is far below the impact overlaps of the settling pile
@@ -409,14 +423,7 @@ fn a_failed_or_stopped_parent_is_refused_naming_both_points() {
     // The study's outputs: both points are stops (a re-run repeats them), the child's reason
     // names the parent, so the outputs are written. Before, the child counted as "not computed":
     // the CLI listed it as FAILED and as not computed, and the report refused ("run first").
-    let (_, missing) = granstudy::pipeline::report_study(
-        &p,
-        &granstudy::cache::Cache::new(d.path().join("cache")),
-        &d.path().join("reports"),
-        false,
-        true,
-    )
-    .expect("an all-stopped study gets its outputs");
+    let missing = outputs(&p, d.path(), true);
     assert_eq!(missing.len(), 2, "{missing:?}");
     assert!(matches!(missing[0].why, Missing::Stopped(_)), "{missing:?}");
     assert!(
@@ -471,14 +478,7 @@ fn a_failed_or_stopped_parent_is_refused_naming_both_points() {
     );
     // The outputs name the child as refused, a stop (the runner refuses it on every run), not
     // as "not computed"; the parent has its result.
-    let (_, missing) = granstudy::pipeline::report_study(
-        &p,
-        &granstudy::cache::Cache::new(d.path().join("cache")),
-        &d.path().join("reports"),
-        false,
-        false,
-    )
-    .expect("outputs");
+    let missing = outputs(&p, d.path(), false);
     assert_eq!(missing.len(), 1, "{missing:?}");
     assert!(
         matches!(&missing[0].why, Missing::Refused { parent: 0, reason, .. } if reason.contains("crystallised")),
