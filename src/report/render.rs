@@ -148,6 +148,14 @@ fn blocks(rep: &Report) -> Vec<Block> {
     if !rep.pictures.is_empty() {
         b.push(Block::H(2, "The flow".into()));
         b.push(Block::P("The last stored snapshot of every run (one per point), ordered by θ, H, BC: a crystallised plug shows as a yellow patch on the left, a sheared layer as a gradient on the right, a slipping base as colour at the bottom.".into()));
+        let n = inlined_pictures(&rep.pictures);
+        if n < rep.pictures.len() {
+            b.push(Block::P(format!(
+                "report.html holds the first {n} pictures; the other {} are linked files beside it (figures/flow_*.png), so that the page stays small (at most {} MB of inline pictures).",
+                rep.pictures.len() - n,
+                PICTURES_INLINE_MAX / 1_000_000
+            )));
+        }
         for i in 0..rep.pictures.len() {
             b.push(Block::Picture(i));
         }
@@ -303,7 +311,25 @@ fn class_of(c: &str) -> &'static str {
     }
 }
 
-/// The self-contained HTML report: no external resource, figures inline as SVG.
+/// Base64 bytes of flow pictures report.html inlines; the pictures after them are linked (their
+/// PNG files are written beside the page anyway). About 70 pictures of the paper's scenes fit
+/// in 6 MB, but a study of hundreds of runs would make a page of tens of MB otherwise.
+pub const PICTURES_INLINE_MAX: usize = 4_000_000;
+
+/// How many of the leading `pics` fit in [`PICTURES_INLINE_MAX`] inline (base64 is 4/3 of the
+/// PNG).
+fn inlined_pictures(pics: &[super::snapshot::Picture]) -> usize {
+    let mut used = 0;
+    pics.iter()
+        .take_while(|p| {
+            used += p.png.len().div_ceil(3) * 4;
+            used <= PICTURES_INLINE_MAX
+        })
+        .count()
+}
+
+/// The HTML report: figures inline as SVG, flow pictures inline as PNG up to
+/// [`PICTURES_INLINE_MAX`], then linked; animations linked.
 pub fn html(rep: &Report) -> String {
     let mut s = String::from("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n");
     s += &format!(
@@ -363,13 +389,20 @@ fn html_block(s: &mut String, rep: &Report, bl: Block) {
                     a.name
                 )
             });
+            // Linked pictures load with the page (no lazy loading): the browser test's check
+            // at `load` then sees every image.
+            let src = if i < inlined_pictures(&rep.pictures) {
+                let b64 = super::snapshot::base64(&p.png);
+                format!("data:image/png;base64,{b64}")
+            } else {
+                format!("figures/{}.png", p.name)
+            };
             *s += &format!(
-                "<figure id=\"{}\"><img alt=\"{}\" width=\"{}\" height=\"{}\" src=\"data:image/png;base64,{}\"><figcaption>{}{}</figcaption></figure>\n",
+                "<figure id=\"{}\"><img alt=\"{}\" width=\"{}\" height=\"{}\" src=\"{src}\"><figcaption>{}{}</figcaption></figure>\n",
                 p.name,
                 esc(&p.title),
                 p.width,
                 p.height,
-                super::snapshot::base64(&p.png),
                 esc_text(&p.caption),
                 anim
             );
@@ -460,6 +493,40 @@ mod tests {
             assert!(dir.path().join(f).is_file(), "{f}");
         }
         assert!(!dir.path().join("figures").exists(), "no empty figures/");
+    }
+
+    /// Flow pictures beyond the inline budget are linked (their files are written beside the
+    /// page), so a study of many runs keeps a page of bounded size; the page says so.
+    #[test]
+    fn pictures_beyond_the_inline_budget_are_linked() {
+        let st = synthetic_study(&SynthOptions::default());
+        let mut rep = Report::build(&st).unwrap();
+        let pic = |k: usize| super::super::snapshot::Picture {
+            name: format!("flow_{k:012}"),
+            title: format!("run {k}"),
+            caption: String::new(),
+            png: vec![7u8; 300_000],
+            width: 480,
+            height: 360,
+            animation: None,
+        };
+        rep.pictures = (0..40).map(pic).collect();
+        let n = inlined_pictures(&rep.pictures);
+        // 300 kB of PNG is 400 kB of base64: 10 fit in 4 MB.
+        assert_eq!(n, 10);
+        let page = html(&rep);
+        assert_eq!(page.matches("src=\"data:image/png;base64,").count(), 10);
+        assert_eq!(page.matches("src=\"figures/flow_").count(), 30);
+        assert!(page.contains("src=\"figures/flow_000000000039.png\""));
+        assert!(page.contains("report.html holds the first 10 pictures; the other 30 are linked"));
+        assert!(
+            page.len() < PICTURES_INLINE_MAX + 2_000_000,
+            "{} bytes",
+            page.len()
+        );
+        rep.pictures.truncate(3);
+        let page = html(&rep);
+        assert!(!page.contains("src=\"figures/flow_") && !page.contains("holds the first"));
     }
 
     /// Exponents in braces become superscripts in HTML, escaped first; an unclosed one stays.
