@@ -316,6 +316,22 @@ fn class_of(c: &str) -> &'static str {
 /// in 6 MB, but a study of hundreds of runs would make a page of tens of MB otherwise.
 pub const PICTURES_INLINE_MAX: usize = 4_000_000;
 
+/// Bytes of SVG figures report.html inlines, in the order the report draws them; the figures
+/// after them are linked to their files (`figures/<name>.svg`, written anyway). A study of a few
+/// dozen runs draws SVGs of 1–2.5 MB each (every bin of every run with its error bars).
+pub const FIGURES_INLINE_MAX: usize = 5_000_000;
+
+/// How many of the leading `figs` fit in [`FIGURES_INLINE_MAX`] inline.
+fn inlined_figures(figs: &[super::plot::Figure]) -> usize {
+    let mut used = 0;
+    figs.iter()
+        .take_while(|f| {
+            used += f.svg.len();
+            used <= FIGURES_INLINE_MAX
+        })
+        .count()
+}
+
 /// How many of the leading `pics` fit in [`PICTURES_INLINE_MAX`] inline (base64 is 4/3 of the
 /// PNG).
 fn inlined_pictures(pics: &[super::snapshot::Picture]) -> usize {
@@ -328,8 +344,8 @@ fn inlined_pictures(pics: &[super::snapshot::Picture]) -> usize {
         .count()
 }
 
-/// The HTML report: figures inline as SVG, flow pictures inline as PNG up to
-/// [`PICTURES_INLINE_MAX`], then linked; animations linked.
+/// The HTML report: figures inline as SVG up to [`FIGURES_INLINE_MAX`] and flow pictures as PNG
+/// up to [`PICTURES_INLINE_MAX`], then linked; animations linked.
 pub fn html(rep: &Report) -> String {
     let mut s = String::from("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n");
     s += &format!(
@@ -369,14 +385,27 @@ fn html_block(s: &mut String, rep: &Report, bl: Block) {
             *s += "</table></div>\n";
         }
         Block::Fig(name) => {
-            if let Some(f) = rep.figs.iter().find(|f| f.name == name) {
-                // Strip the XML prolog so the SVG can sit inline.
-                let svg = f.svg.find("<svg").map_or(f.svg.as_str(), |k| &f.svg[k..]);
+            let inline = inlined_figures(&rep.figs);
+            if let Some((k, f)) = rep.figs.iter().enumerate().find(|(_, f)| f.name == name) {
+                // Strip the XML prolog so the SVG can sit inline; past the budget, link its file.
+                let body = if k < inline {
+                    f.svg
+                        .find("<svg")
+                        .map_or(f.svg.as_str(), |k| &f.svg[k..])
+                        .to_string()
+                } else {
+                    format!(
+                        "<img alt=\"{}\" style=\"max-width:100%\" src=\"figures/{}.svg\"> (linked: the page inlines the first {MB} MB of figures)",
+                        esc(&f.title),
+                        f.name,
+                        MB = FIGURES_INLINE_MAX / 1_000_000
+                    )
+                };
                 *s += &format!(
                     "<figure id=\"{}\"><h3>{}</h3>{}<figcaption>{}</figcaption></figure>\n",
                     f.name,
                     esc(&f.title),
-                    svg,
+                    body,
                     esc_text(&f.caption)
                 );
             }
@@ -527,6 +556,31 @@ mod tests {
         rep.pictures.truncate(3);
         let page = html(&rep);
         assert!(!page.contains("src=\"figures/flow_") && !page.contains("holds the first"));
+    }
+
+    /// Figures past the inline budget are linked to their SVG files; the others stay inline.
+    #[test]
+    fn figures_beyond_the_inline_budget_are_linked() {
+        let st = synthetic_study(&SynthOptions::default());
+        let mut rep = Report::build(&st).unwrap();
+        let n = rep.figs.len();
+        assert!(n >= 3);
+        assert_eq!(inlined_figures(&rep.figs), n, "small figures: all inline");
+        let page = html(&rep);
+        assert!(!page.contains(".svg\"> (linked"));
+        let pad = format!("<!--{}-->", "x".repeat(FIGURES_INLINE_MAX / 2));
+        for f in rep.figs.iter_mut().take(3) {
+            f.svg.push_str(&pad);
+        }
+        assert_eq!(inlined_figures(&rep.figs), 1);
+        let page = html(&rep);
+        let last = &rep.figs[n - 1].name;
+        assert!(
+            page.contains(&format!("src=\"figures/{last}.svg\"> (linked")),
+            "{last}"
+        );
+        assert_eq!(page.matches(".svg\"> (linked").count(), n - 1);
+        assert!(page.len() < FIGURES_INLINE_MAX, "{} bytes", page.len());
     }
 
     /// Exponents in braces become superscripts in HTML, escaped first; an unclosed one stays.
