@@ -5,10 +5,10 @@ use crate::cache::{Cache, Lookup, Stage};
 use crate::measure::RunSummary;
 use crate::report::{Missing, MissingPoint, RunResult};
 use crate::store;
-use crate::study::continuation;
 use crate::study::plan::{Coord, Plan, Point};
 use crate::study::runner::{read_series, RunError};
 use crate::study::tables;
+use crate::study::{continuation, stops};
 use crate::table::{Column, Table};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -51,16 +51,13 @@ fn why_missing(plan: &Plan, p: &Point, cache: &Cache) -> Missing {
             ));
         }
     }
-    if let Some(e) = continuation::engine_stop(cache, p) {
+    if let Some(e) = stops::engine_stop(cache, p) {
         return Missing::Stopped(e);
     }
-    if let Some(rec) = cache.failure(Stage::Profile, &pk) {
-        if !matches!(cache.lookup(Stage::Profile, &pk), Lookup::Complete(_)) {
-            let e = rec.get("error").and_then(|v| v.as_str()).unwrap_or("?");
-            return Missing::ProfileFailed(e.to_string());
-        }
+    if let Some(e) = stops::recorded_failure(cache, Stage::Profile, &pk) {
+        return Missing::ProfileFailed(e);
     }
-    if let Some((ancestor, error)) = continuation::stopped_ancestor(plan, cache, p) {
+    if let Some((ancestor, error)) = stops::stopped_ancestor(plan, cache, p) {
         return Missing::AncestorStopped {
             ancestor,
             ancestor_label: plan.points[ancestor].label(),

@@ -323,11 +323,16 @@ pub const FIGURES_INLINE_MAX: usize = 5_000_000;
 
 /// How many of the leading `figs` fit in [`FIGURES_INLINE_MAX`] inline.
 fn inlined_figures(figs: &[super::plot::Figure]) -> usize {
+    leading_within(figs.iter().map(|f| f.svg.len()), FIGURES_INLINE_MAX)
+}
+
+/// How many of the leading `sizes` sum to at most `max`.
+fn leading_within(sizes: impl Iterator<Item = usize>, max: usize) -> usize {
     let mut used = 0;
-    figs.iter()
-        .take_while(|f| {
-            used += f.svg.len();
-            used <= FIGURES_INLINE_MAX
+    sizes
+        .take_while(|n| {
+            used += n;
+            used <= max
         })
         .count()
 }
@@ -335,13 +340,10 @@ fn inlined_figures(figs: &[super::plot::Figure]) -> usize {
 /// How many of the leading `pics` fit in [`PICTURES_INLINE_MAX`] inline (base64 is 4/3 of the
 /// PNG).
 fn inlined_pictures(pics: &[super::snapshot::Picture]) -> usize {
-    let mut used = 0;
-    pics.iter()
-        .take_while(|p| {
-            used += p.png.len().div_ceil(3) * 4;
-            used <= PICTURES_INLINE_MAX
-        })
-        .count()
+    leading_within(
+        pics.iter().map(|p| p.png.len().div_ceil(3) * 4),
+        PICTURES_INLINE_MAX,
+    )
 }
 
 /// The HTML report: figures inline as SVG up to [`FIGURES_INLINE_MAX`] and flow pictures as PNG

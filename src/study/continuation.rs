@@ -766,37 +766,6 @@ pub fn parent_state(
     Ok((ck, rec))
 }
 
-/// The engine's recorded stop of `p` (its simulation's `<key>.failed.json`), unless a complete
-/// entry exists beside it (a stale record, which the runner ignores too).
-pub fn engine_stop(cache: &Cache, p: &Point) -> Option<String> {
-    let sk = super::keys::sim_key(&p.spec);
-    let rec = cache.failure(Stage::Sim, &sk)?;
-    if matches!(cache.lookup(Stage::Sim, &sk), Lookup::Complete(_)) {
-        return None;
-    }
-    Some(
-        rec.get("error")
-            .and_then(|v| v.as_str())
-            .unwrap_or("?")
-            .to_string(),
-    )
-}
-
-/// The first point up `p`'s continuation chain that the engine stopped (its index and reason):
-/// every point below it has no state to start from. At most one step per point of the plan, so a
-/// cycle cannot hang it.
-pub fn stopped_ancestor(plan: &Plan, cache: &Cache, p: &Point) -> Option<(usize, String)> {
-    let mut at = p.parent;
-    for _ in 0..plan.points.len() {
-        let a = plan.points.get(at?)?;
-        if let Some(e) = engine_stop(cache, a) {
-            return Some((a.index, e));
-        }
-        at = a.parent;
-    }
-    None
-}
-
 /// How a continuation's tangential contact histories started, for `info.continued_from`:
 /// `"carried"` from the parent or `"reset"` to zero, and why. `carried` is the engine's answer
 /// ([`crate::dem::Simulation::carry_tangential_history`]); the reason names what the rule saw.

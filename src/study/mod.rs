@@ -15,6 +15,7 @@ pub mod runner;
 pub mod simulate;
 pub mod slurm;
 pub mod status;
+pub mod stops;
 pub mod tables;
 pub mod targets;
 

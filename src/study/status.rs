@@ -64,7 +64,7 @@ pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
 }
 
 /// A point that must run but continues from a point the engine stopped cannot start: it is that
-/// stop, as `run` and the report name it (`continuation::stopped_ancestor`), and costs nothing.
+/// stop, as `run` and the report name it (`stops::stopped_ancestor`), and costs nothing.
 pub fn stopped_by_ancestor(plan: &Plan, cache: &Cache, st: &mut [PointStatus]) {
     for s in st.iter_mut() {
         if !matches!(s.status, Status::MustRun(_)) {
@@ -73,7 +73,7 @@ pub fn stopped_by_ancestor(plan: &Plan, cache: &Cache, st: &mut [PointStatus]) {
         let Some(p) = plan.points.get(s.index) else {
             continue;
         };
-        if let Some((a, e)) = super::continuation::stopped_ancestor(plan, cache, p) {
+        if let Some((a, e)) = super::stops::stopped_ancestor(plan, cache, p) {
             s.status = Status::Stopped(format!(
                 "it continues from point {a} ({}), which the engine stopped: {e}",
                 plan.points[a].label()

@@ -24,9 +24,9 @@ fn do_point(
 ) -> Result<(bool, Option<bool>), RunError> {
     let label = point.label();
     let sk = crate::study::keys::sim_key(&point.spec);
-    // The same rule as the outputs' (`continuation::engine_stop`): a record beside a complete
+    // The same rule as the outputs' (`stops::engine_stop`): a record beside a complete
     // entry is stale.
-    if let Some(msg) = continuation::engine_stop(ctx.cache, point) {
+    if let Some(msg) = crate::study::stops::engine_stop(ctx.cache, point) {
         return Err(RunError::EngineStopped {
             point: label,
             message: format!(
