@@ -1135,12 +1135,15 @@ fn a_study_whose_every_point_the_engine_stopped_gets_a_report_that_says_so_and_f
         let (out, e) = (stdout(&o), stderr(&o));
         assert_eq!(o.status.code(), Some(1), "{cmd:?}: {out}{e}");
         assert!(
-            e.contains("every point was stopped by the engine")
+            e.contains("every point stopped: by the engine")
                 && e.contains("change the spec")
                 && !e.contains("run `granstudy run` first"),
             "{cmd:?}: {e}"
         );
-        assert!(out.contains("FAILED: the engine stopped"), "{cmd:?}: {out}");
+        assert!(
+            out.contains("FAILED: ") && out.contains("stopped, and re-running repeats each stop"),
+            "{cmd:?}: {out}"
+        );
         assert!(
             out.contains("theta_deg=22")
                 && out.contains("theta_deg=24")

@@ -445,7 +445,7 @@ fn engine_stopped_point_is_recorded_reported_and_not_rerun() {
     let env = Env::new(&text);
     let out = env.ok(&["run", "study.toml", "--plain", "--jobs", "2"]);
     assert!(
-        out.contains("FAILED: the engine stopped 1 point(s)"),
+        out.contains("FAILED: 1 point(s) stopped, and re-running repeats each stop"),
         "{out}"
     );
     assert!(out.contains("overlaps"), "{out}");

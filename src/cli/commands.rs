@@ -107,8 +107,8 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
         println!("wrote {}", d.display());
         print_claims(d);
     }
-    // A point the engine stopped (or one continuing from such a point) is named with the reason
-    // on the FAILED line, not again as "not computed".
+    // A stopped point (by the engine, in its measurement, or a continuation of a stopped or
+    // refused parent) is named with its reason on the FAILED line, not again as "not computed".
     let mut failed: Vec<String> = out
         .missing
         .iter()
@@ -122,7 +122,7 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
     }
     if !failed.is_empty() {
         println!(
-                "FAILED: the engine stopped {} point(s) (a result of their spec, recorded in the cache and named in the report): {}",
+                "FAILED: {} point(s) stopped, and re-running repeats each stop (a result of its spec, recorded in the cache and named in the report): {}",
                 failed.len(),
                 failed.join(", ")
             );
@@ -271,7 +271,7 @@ pub(super) fn report(cli: &Globals, cache: &Cache, a: ReportArgs) -> Result<(), 
     print_claims(&dir);
     if let Some(e) = pipeline::all_stopped_error(&plan, &dir, &missing) {
         println!(
-            "FAILED: the engine stopped every point (a result of their spec, named in the report): {}",
+            "FAILED: every point stopped, and re-running repeats each stop (a result of its spec, named in the report): {}",
             crate::report::join_missing(&missing, ", ")
         );
         return Err(run_err(e));
@@ -280,7 +280,7 @@ pub(super) fn report(cli: &Globals, cache: &Cache, a: ReportArgs) -> Result<(), 
     let (stopped, todo): (Vec<_>, Vec<_>) = missing.into_iter().partition(|m| m.stopped());
     if !stopped.is_empty() {
         println!(
-            "FAILED: the engine stopped {} point(s) (a result of their spec, named in the report): {}",
+            "FAILED: {} point(s) stopped, and re-running repeats each stop (a result of its spec, named in the report): {}",
             stopped.len(),
             crate::report::join_missing(&stopped, ", ")
         );

@@ -78,7 +78,7 @@ pub fn run_study(
 
 /// Write `reports/<study>/{profiles,series}.parquet` from the cache and (if `report`) the report.
 /// Returns the directory and the points without results, each with its reason. `strict`: missing is an error.
-/// With no result at all: an error, unless the engine stopped every point; then the outputs are
+/// With no result at all: an error, unless every point stopped; then the outputs are
 /// written (tables without rows, a report that names every stop) and [`all_stopped_error`] says the
 /// study failed.
 pub fn report_study(
@@ -167,8 +167,9 @@ pub fn all_stopped_error(plan: &Plan, dir: &Path, missing: &[MissingPoint]) -> O
     (!plan.points.is_empty() && missing.len() >= plan.points.len()).then(|| RunError::Missing {
         n: missing.len(),
         list: format!(
-            "{} (every point was stopped by the engine; the outputs in {} name every stop; \
-             re-running gives the same stops: change the spec)",
+            "{} (every point stopped: by the engine, in its measurement, or from a parent it cannot \
+             continue; the outputs in {} name every stop; re-running gives the same stops: \
+             change the spec)",
             join_missing(missing, ", "),
             dir.display()
         ),

@@ -64,13 +64,18 @@ pub fn draw_all(
 ) -> Result<Vec<Figure>, ReportError> {
     let st = Styler::new(study);
     let views: Vec<RunView> = study.runs.iter().map(RunView::new).collect();
+    let diagnostic = if an.fits.diagnostic {
+        " No run is steady and fluid: every panel draws each run with a bulk, marked \"(diagnostic)\", as the checks fit them (they cannot pass)."
+    } else {
+        ""
+    };
     let specs = vec![
         ("fig1_profiles", "Fig. 1 — depth profiles", fig1(&views, an, &st), "(a) packing fraction ν(y); (b) T(y) (lines) and T̃(y)/f (marks), f the per-run least-squares factor T̃ ≈ f T in the bulk (printed in the legend); (c) ∂_y q/(S γ̇): measured (solid) and the paper's estimate from q = −f4 T^½ ∂_y T (dashed); (d) T/γ̇² (the paper's inset). Bulk region shaded by the bulk bins only. Runs that crystallised or are unsteady are drawn in (a) only, marked \"(excluded)\"; (b)–(d) show the runs used in the fits."),
-        ("fig2_f1_f2", "Fig. 2 — N/T and S/(√T γ̇) against ν", fig2(&views, &st, tp), "Runs used in the fits (steady, not crystallised). Open marks: bins outside the bottom layer (ν ≥ 0.5); filled marks: bottom layer. Lines: f1 and f2 of Table I (t = T̃/T = 1 solid, 0.5 dashed)."),
+        ("fig2_f1_f2", "Fig. 2 — N/T and S/(√T γ̇) against ν", fig2(&views, an, &st, tp), "Runs used in the fits (steady, not crystallised). Open marks: bins outside the bottom layer (ν ≥ 0.5); filled marks: bottom layer. Lines: f1 and f2 of Table I (t = T̃/T = 1 solid, 0.5 dashed)."),
         ("fig3_f3_tan", "Fig. 3 — dissipation and the tan θ(ν) relation", fig3(&views, an, &st, tp), "(a) S γ̇/T^{3/2} in the bulk bins of the runs used in the fits (steady, not crystallised) against f3 for several t = T̃/T; (b) tan θ against the bulk ν of each run (error bars: 1σ), with √(f2 f3)/f1 for several t. The simulation's and theory's slopes dν/dθ are in the invariants."),
         ("fig4_velocity", "Velocity profiles and Bagnold fits", fig_velocity(&views, an, &st), "v_x(y) with the fit u0 + A[H_s^{3/2} − (H_s − y)^{3/2}] between the bottom and surface layers (dashed), H_s the measured surface height. Runs the fits leave out (crystallised, unsteady) are marked \"(excluded)\" and have no fit."),
         ("fig5_mu_I", "μ(I) beyond the paper", fig_mu_i(&views, an, &st), "μ = S/N against the inertial number I = γ̇ σ/√(N/ρ_s) in the bulk bins of the runs used in the fits (steady, not crystallised), with the straight-line fit."),
-        ("fig6_spin", "Mean spin against −½ dv_x/dy", fig_spin(&views, &st), "Marks: mean particle spin ω(y); lines: −½ dv_x/dy (half the vorticity), the kinetic theory's assumption. Runs the fits leave out are marked \"(excluded)\"."),
+        ("fig6_spin", "Mean spin against −½ dv_x/dy", fig_spin(&views, an, &st), "Marks: mean particle spin ω(y); lines: −½ dv_x/dy (half the vorticity), the kinetic theory's assumption. Runs the fits leave out are marked \"(excluded)\"."),
     ];
     let naming = if st.base.is_empty() {
         ""
@@ -83,7 +88,7 @@ pub fn draw_all(
             make_figure(
                 name,
                 title,
-                &format!("{caption}{naming}"),
+                &format!("{caption}{diagnostic}{naming}"),
                 st.to_strip(spec),
             )
         })
@@ -127,13 +132,12 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
     for v in views {
         let col = st.color(v);
         let all: Vec<usize> = (0..v.n_rows()).collect();
-        let lab = st.legend(v);
+        let lab = st.legend_marked(v, &an.fits);
         let factor = an.run_trot_factor.get(&v.run.key).map(|&(f, _)| f);
         // In strip mode the strip shows (a)'s entry: it carries (b)'s factor f.
-        let shown = match (v.usable(), factor) {
-            (false, _) => st.legend_marked(v),
-            (true, Some(f)) if st.strip => format!("{lab} (b: T̃/{f:.3})"),
-            (true, _) => lab.clone(),
+        let shown = match factor {
+            Some(f) if st.strip && an.fits.contains(v) => format!("{lab} (b: T̃/{f:.3})"),
+            _ => lab.clone(),
         };
         let s = Series {
             label: shown,
@@ -153,7 +157,7 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         a.series.push(s);
         // Panels (b)–(d): the runs the fits use; an accelerating run's T near the base is 10×
         // the others' and would flatten every other curve.
-        if !v.usable() {
+        if !an.fits.contains(v) {
             continue;
         }
         let tp = col_pts(v, "y", "T", &all);
@@ -283,7 +287,7 @@ fn clip_far_above(p: &mut Panel, factor: f64) -> usize {
     off
 }
 
-fn fig2(views: &[RunView], st: &Styler, tp: &TheoryParams) -> FigSpec {
+fn fig2(views: &[RunView], an: &Analysis, st: &Styler, tp: &TheoryParams) -> FigSpec {
     let mut a = Panel {
         title: "(a) N/T against ν".into(),
         xlabel: "ν".into(),
@@ -301,7 +305,7 @@ fn fig2(views: &[RunView], st: &Styler, tp: &TheoryParams) -> FigSpec {
     let mut numin: f64 = 0.5;
     // Only the runs the fits use (steady, not crystallised): an accelerating or partly ordered
     // run's bins fall far off the curves and would read as a failure of f1/f2.
-    for v in views.iter().filter(|v| v.usable()) {
+    for v in views.iter().filter(|v| an.fits.contains(v)) {
         let col = st.color(v);
         let outer = v.outer_rows();
         let bottom: Vec<usize> = v
@@ -314,7 +318,7 @@ fn fig2(views: &[RunView], st: &Styler, tp: &TheoryParams) -> FigSpec {
             let bo = col_pts(v, "nu", name, &bottom);
             numin = numin.min(bo.iter().chain(&o).map(|q| q.0).fold(1.0, f64::min));
             panel.series.push(Series {
-                label: st.legend(v),
+                label: st.legend_marked(v, &an.fits),
                 color: col,
                 kind: Kind::Marker {
                     shape: st.shape(v),
@@ -416,11 +420,11 @@ fn fig3(views: &[RunView], an: &Analysis, st: &Styler, tp: &TheoryParams) -> Fig
         let rows = v.bulk_rows();
         // Panel (a) shows the runs the fits use: an unsteady run's bins (an accelerating flow,
         // a partly ordered one) scatter over decades and would hide the comparison with f3.
-        if v.usable() {
+        if an.fits.contains(v) {
             let pts = col_pts(v, "nu", "Sgdot_over_T32", &rows);
             numin = numin.min(pts.iter().map(|q| q.0).fold(1.0, f64::min));
             a.series.push(Series {
-                label: st.legend(v),
+                label: st.legend_marked(v, &an.fits),
                 color: col,
                 kind: Kind::Marker {
                     shape: st.shape(v),
@@ -436,7 +440,7 @@ fn fig3(views: &[RunView], an: &Analysis, st: &Styler, tp: &TheoryParams) -> Fig
         if let Some((nu, e)) = bulk {
             bulk_min = bulk_min.min(nu);
             b.series.push(Series {
-                label: st.legend_marked(v),
+                label: st.legend_marked(v, &an.fits),
                 color: col,
                 kind: Kind::Marker {
                     shape: st.shape(v),
@@ -525,7 +529,7 @@ fn fig_velocity(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         let col = st.color(v);
         let all: Vec<usize> = (0..v.n_rows()).collect();
         a.series.push(Series {
-            label: st.legend_marked(v),
+            label: st.legend_marked(v, &an.fits),
             color: col,
             kind: Kind::Marker {
                 shape: st.shape(v),
@@ -534,7 +538,7 @@ fn fig_velocity(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
             pts: col_pts(v, "y", "vx", &all),
         });
         // The fit only for the runs the fits use (the analysis fits every run for display).
-        if let Some(f) = an.bagnold.get(&v.run.key).filter(|_| v.usable()) {
+        if let Some(f) = an.bagnold.get(&v.run.key).filter(|_| an.fits.contains(v)) {
             let n = 100;
             let pts = (0..=n).map(|i| {
                 let y = f.y_lo + (f.y_hi - f.y_lo) * i as f64 / n as f64;
@@ -574,7 +578,7 @@ fn fig_mu_i(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
     let mut imax = f64::NEG_INFINITY;
     // The runs the fit uses (invariants::check_mu_i): a partly ordered run's bulk bins scatter
     // over I at its own μ and would stretch the fit line beyond its data.
-    for v in views.iter().filter(|v| v.usable()) {
+    for v in views.iter().filter(|v| an.fits.contains(v)) {
         let rows = v.bulk_rows();
         let pts = col_pts(v, "inertial_number", "mu", &rows);
         for q in &pts {
@@ -582,7 +586,7 @@ fn fig_mu_i(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
             imax = imax.max(q.0);
         }
         a.series.push(Series {
-            label: st.legend(v),
+            label: st.legend_marked(v, &an.fits),
             color: st.color(v),
             kind: Kind::Marker {
                 shape: st.shape(v),
@@ -611,7 +615,7 @@ fn fig_mu_i(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
     }
 }
 
-fn fig_spin(views: &[RunView], st: &Styler) -> FigSpec {
+fn fig_spin(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
     let mut a = Panel {
         title: "spin ω(y) (marks) and −½ dv_x/dy (lines)".into(),
         xlabel: "y [σ]".into(),
@@ -624,7 +628,7 @@ fn fig_spin(views: &[RunView], st: &Styler) -> FigSpec {
             .filter(|&i| v.col("nu").is_none_or(|n| n[i] >= 0.3))
             .collect();
         a.series.push(Series {
-            label: st.legend_marked(v),
+            label: st.legend_marked(v, &an.fits),
             color: col,
             kind: Kind::Marker {
                 shape: st.shape(v),
@@ -819,8 +823,8 @@ mod tests {
         assert!(!views[1].usable() && views[0].usable());
         let name = st.legend(&views[1]);
         let marked = format!("{name} (excluded)");
-        assert_eq!(st.legend_marked(&views[1]), marked);
         let an = crate::report::invariants::analyse(&study);
+        assert_eq!(st.legend_marked(&views[1], &an.fits), marked);
         let figs = draw_all(&study, &an, &TheoryParams::of(&study)).expect("figures");
         for f in &figs {
             let plain = svg_texts(&f.svg, &name) - svg_texts(&f.svg, &marked);
@@ -830,6 +834,42 @@ mod tests {
                 _ => 0,
             };
             assert_eq!(svg_texts(&f.svg, &marked), want, "{}: {marked:?}", f.name);
+        }
+    }
+
+    /// With no steady, fluid run the checks fit every run with a bulk as a diagnostic; every
+    /// figure then draws those runs, marked "(diagnostic)", and its caption says why. Before,
+    /// figs. 2, 3 (a) and 5 and panels (b)–(d) of fig. 1 were empty while the checks fitted the
+    /// runs they left out.
+    #[test]
+    fn with_no_usable_run_every_figure_draws_the_diagnostic_runs_marked() {
+        let study = synthetic_study(&SynthOptions {
+            thetas: vec![22.0],
+            depths: vec![50.0],
+            bcs: vec!["BC1".into()],
+            unsteady: Some(0),
+            ..Default::default()
+        });
+        let st = Styler::new(&study);
+        let v = RunView::new(&study.runs[0]);
+        assert!(!v.usable());
+        let an = crate::report::invariants::analyse(&study);
+        assert!(an.fits.diagnostic && an.fits.contains(&v));
+        let marked = format!("{} (diagnostic)", st.legend(&v));
+        assert_eq!(st.legend_marked(&v, &an.fits), marked);
+        let figs = draw_all(&study, &an, &TheoryParams::of(&study)).expect("figures");
+        assert_eq!(figs.len(), 6);
+        for f in &figs {
+            // Panels that draw the run: fig. 1 (a)–(d), fig. 2 (a)–(b), fig. 3 (a)–(b), one
+            // each in figs. 4–6. Unmarked entries would hide that no check can pass.
+            let want = match f.name.as_str() {
+                "fig1_profiles" => 4,
+                "fig2_f1_f2" | "fig3_f3_tan" => 2,
+                _ => 1,
+            };
+            assert_eq!(svg_texts(&f.svg, &marked), want, "{}: {marked:?}", f.name);
+            assert_eq!(svg_texts(&f.svg, &st.legend(&v)), want, "{}", f.name);
+            assert!(f.caption.contains("marked \"(diagnostic)\""), "{}", f.name);
         }
     }
 

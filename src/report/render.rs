@@ -21,6 +21,9 @@ pub enum Block {
     H(u8, String),
     P(String),
     Table(Vec<String>, Vec<Vec<String>>),
+    /// The claims table: a [`Block::Table`] whose HTML sets the share of the width of each column
+    /// ([`CLAIMS_COLUMNS`]), so a long margin cannot squeeze the claims into narrow strips.
+    Claims(Vec<String>, Vec<Vec<String>>),
     /// A figure of the report, by name.
     Fig(String),
     /// A flow picture, by index into [`Report::pictures`].
@@ -32,7 +35,7 @@ pub enum Block {
 
 /// The claims summary: claim | granstudy ± 1σ | paper | verdict and margin.
 fn claims_table(rep: &Report) -> Block {
-    Block::Table(
+    Block::Claims(
         vec![
             "claim (Mitarai & Nakanishi 2005)".into(),
             super::replicas::error_kind(rep.study).map_or("granstudy (± 1σ)".into(), |k| {
@@ -188,11 +191,11 @@ fn no_result_note(study: &StudyResults) -> String {
     let stopped = study.missing.iter().filter(|m| m.stopped()).count();
     let why = if n > 0 && stopped == n {
         format!(
-            "the engine stopped every one of its {n} point(s), so re-running gives the same \
-             stops: change the spec"
+            "every one of its {n} point(s) stopped, so re-running gives the same stops: change \
+             the spec"
         )
     } else {
-        format!("{stopped} of its {n} point(s) were stopped by the engine")
+        format!("{stopped} of its {n} point(s) stopped")
     };
     format!(
         "NO RESULT: no point of this study produced a result; {why}. The reason for each point is \
@@ -247,6 +250,7 @@ fn md_block(s: &mut String, rep: &Report, bl: Block) {
             }
             *s += "\n";
         }
+        Block::Claims(h, rows) => md_block(s, rep, Block::Table(h, rows)),
         Block::Fig(name) => {
             if let Some(f) = rep.figs.iter().find(|f| f.name == name) {
                 *s += &format!(
@@ -300,6 +304,38 @@ fn esc_text(s: &str) -> String {
     }
     out.push_str(rest);
     out
+}
+
+/// Percent of the claims table's width per column (claim, granstudy, paper, verdict, margin):
+/// the measured numbers and the margin get the most room, the verdict its longest word.
+pub const CLAIMS_COLUMNS: [u32; 5] = [17, 29, 13, 10, 31];
+
+/// A table; `sized`: its CSS class and the percent of its width per column.
+fn html_table(s: &mut String, h: &[String], rows: &[Vec<String>], sized: Option<(&str, &[u32])>) {
+    *s += "<div class=\"wide\">";
+    match sized {
+        None => *s += "<table>",
+        Some((class, cols)) => {
+            *s += &format!("<table class=\"{class}\"><colgroup>");
+            for w in cols {
+                *s += &format!("<col style=\"width:{w}%\">");
+            }
+            *s += "</colgroup>";
+        }
+    }
+    *s += "<tr>";
+    for c in h {
+        *s += &format!("<th>{}</th>", esc_text(c));
+    }
+    *s += "</tr>\n";
+    for r in rows {
+        *s += "<tr>";
+        for c in r {
+            *s += &format!("<td{}>{}</td>", class_of(c), esc_text(c));
+        }
+        *s += "</tr>\n";
+    }
+    *s += "</table></div>\n";
 }
 
 fn class_of(c: &str) -> &'static str {
@@ -357,6 +393,7 @@ pub fn html(rep: &Report) -> String {
     s += "<style>body{font-family:sans-serif;max-width:1450px;margin:1em auto;padding:0 1em;color:#222}\
 table{border-collapse:collapse;margin:0.5em 0 1.2em;font-size:0.9em}td,th{border:1px solid #ccc;padding:3px 6px;vertical-align:top;overflow-wrap:anywhere}\
 th{background:#f2f2f2}td.PASS,td.FAIL,td.NOT{white-space:nowrap}td.PASS{background:#dff0d8}td.FAIL{background:#f2dede}td.NOT{background:#fcf8e3}\
+table.claims{table-layout:fixed;width:100%;min-width:960px}\
 .wide{max-width:100%;overflow-x:auto}details{margin:0.3em 0}summary{cursor:pointer}summary.PASS{color:#2b6a2b}summary.FAIL{color:#a02020}summary.NOT{color:#7a6a10}\
 figure{margin:1em 0}figure svg,figure img{max-width:100%;height:auto}figcaption{font-size:0.9em;color:#444}pre{background:#f7f7f7;padding:0.6em;overflow:auto;white-space:pre-wrap}</style>\n</head><body>\n";
     for bl in blocks(rep) {
@@ -371,21 +408,8 @@ fn html_block(s: &mut String, rep: &Report, bl: Block) {
         Block::H(l, t) => *s += &format!("<h{l}>{}</h{l}>\n", esc(&t)),
         Block::P(t) => *s += &format!("<p>{}</p>\n", esc_text(&t)),
         Block::Pre(t) => *s += &format!("<pre>{}</pre>\n", esc(&t)),
-        Block::Table(h, rows) => {
-            *s += "<div class=\"wide\"><table><tr>";
-            for c in &h {
-                *s += &format!("<th>{}</th>", esc_text(c));
-            }
-            *s += "</tr>\n";
-            for r in rows {
-                *s += "<tr>";
-                for c in &r {
-                    *s += &format!("<td{}>{}</td>", class_of(c), esc_text(c));
-                }
-                *s += "</tr>\n";
-            }
-            *s += "</table></div>\n";
-        }
+        Block::Table(h, rows) => html_table(s, &h, &rows, None),
+        Block::Claims(h, rows) => html_table(s, &h, &rows, Some(("claims", &CLAIMS_COLUMNS))),
         Block::Fig(name) => {
             let inline = inlined_figures(&rep.figs);
             if let Some((k, f)) = rep.figs.iter().enumerate().find(|(_, f)| f.name == name) {
@@ -647,6 +671,35 @@ mod tests {
         );
         st.runs.clear();
         assert_eq!(error_kind(&st), None, "no result: no error is shown");
+    }
+
+    /// The claims table alone sets its column widths, one per header cell, summing to the
+    /// page's width: before, the browser gave a long margin column most of the width and set
+    /// the claims in strips of two words (reports/flowrule).
+    #[test]
+    fn the_claims_table_sets_one_width_per_column() {
+        let st = synthetic_study(&SynthOptions::default());
+        let rep = Report::build(&st).unwrap();
+        let page = html(&rep);
+        assert_eq!(
+            page.matches("<table class=\"claims\"><colgroup>").count(),
+            1
+        );
+        let Block::Claims(head, _) = claims_table(&rep) else {
+            panic!("the claims table is a Block::Claims")
+        };
+        assert_eq!(CLAIMS_COLUMNS.len(), head.len());
+        assert_eq!(CLAIMS_COLUMNS.iter().sum::<u32>(), 100);
+        let start = page.find("<table class=\"claims\">").unwrap();
+        let table = &page[start..start + page[start..].find("</table>").unwrap()];
+        assert_eq!(table.matches("<col style=").count(), head.len());
+        assert_eq!(
+            page.matches("<colgroup>").count(),
+            1,
+            "other tables keep the browser's widths"
+        );
+        // The Markdown is an ordinary table.
+        assert!(markdown(&rep).contains("| claim (Mitarai & Nakanishi 2005) |"));
     }
 
     /// Each reason reads as the CLI and the tables print it, and only the engine's stops (of the

@@ -1,6 +1,7 @@
 //! How runs look in the paper's figures: colour, marker and legend text per run, and when the
 //! run entries go to one strip under the panels ([`super::super::plot::strip`]).
 use super::super::data::RunView;
+use super::super::invariants::FitSet;
 use super::super::plot::{FigSpec, LegendEntry, Panel, Shape, PALETTE};
 use super::super::{RunResult, StudyResults};
 use plotters::style::RGBColor;
@@ -137,13 +138,16 @@ impl Styler {
         }
     }
     /// [`Self::legend`], marked "(excluded)" for a run the fits leave out (crystallised,
-    /// unsteady, accelerating), so that every figure drawing it says so.
-    pub(super) fn legend_marked(&self, v: &RunView) -> String {
+    /// unsteady, accelerating), and "(diagnostic)" for a run they use only because no run is
+    /// steady and fluid, so that every figure drawing it says so.
+    pub(super) fn legend_marked(&self, v: &RunView, fits: &FitSet) -> String {
         let lab = self.legend(v);
-        if v.usable() {
-            lab
-        } else {
+        if !fits.contains(v) {
             format!("{lab} (excluded)")
+        } else if fits.diagnostic {
+            format!("{lab} (diagnostic)")
+        } else {
+            lab
         }
     }
     pub(super) fn color(&self, v: &RunView) -> RGBColor {

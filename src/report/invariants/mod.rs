@@ -14,7 +14,7 @@ use super::stats::{self, LineFit};
 use super::theory_params::TheoryParams;
 use super::{CheckRow, Invariant, ReportSettings, StudyResults};
 use crate::theory::kinetic::{self, KineticParams, PAPER_TROT_FACTORS};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 mod bagnold;
 mod balance;
@@ -30,10 +30,29 @@ use mismatch::*;
 use plateau::*;
 use state::*;
 
+/// The runs the fits use, one set for the invariants and the figures, so that a figure draws
+/// exactly the runs its check fitted: the steady, fluid runs, or, when there is none, every run
+/// with a bulk as a diagnostic ([`fit_runs`]).
+#[derive(Debug, Clone, Default)]
+pub struct FitSet {
+    keys: BTreeSet<String>,
+    /// No run is steady and fluid: the set is every run with a bulk, and no check can pass.
+    pub diagnostic: bool,
+}
+
+impl FitSet {
+    /// Whether the fits use this run.
+    pub fn contains(&self, v: &RunView) -> bool {
+        self.keys.contains(&v.run.key)
+    }
+}
+
 /// Everything the figures and text need beyond the invariants themselves.
 #[derive(Debug, Clone, Default)]
 pub struct Analysis {
     pub invariants: Vec<Invariant>,
+    /// The runs the fits use.
+    pub fits: FitSet,
     /// Runs kept out of the fits: (name, reason).
     pub excluded: Vec<(String, String)>,
     /// Fitted T̃/T factor per run key (least squares T̃ ≈ f T over the bulk) with its error.
@@ -208,6 +227,10 @@ pub fn analyse(study: &StudyResults) -> Analysis {
     let views: Vec<RunView> = study.runs.iter().map(RunView::new).collect();
     let (usable, diagnostic) = fit_runs(&views);
     let mut an = Analysis {
+        fits: FitSet {
+            keys: usable.iter().map(|v| v.run.key.clone()).collect(),
+            diagnostic,
+        },
         excluded: views
             .iter()
             .filter_map(|v| v.exclusion().map(|w| (v.name(), w)))
