@@ -289,18 +289,36 @@ fn esc(s: &str) -> String {
 /// [`esc`], with the plain-text exponents `^{…}` of the claims and captions ("H^{3/2}") as
 /// superscripts; an unclosed `^{` stays as it is.
 fn esc_text(s: &str) -> String {
-    let e = esc(s);
+    sup_braced(&esc(s))
+}
+
+/// `^{…}` → `<sup>…</sup>`, to any depth (`e^{x^{2}}`); a `^{` without its closing brace stays
+/// as text.
+fn sup_braced(e: &str) -> String {
     let mut out = String::with_capacity(e.len());
-    let mut rest = e.as_str();
+    let mut rest = e;
     while let Some(i) = rest.find("^{") {
-        let Some(j) = rest[i + 2..].find('}') else {
-            break;
+        let inner = &rest[i + 2..];
+        let mut depth = 1usize;
+        let close = inner.char_indices().find_map(|(k, c)| {
+            match c {
+                '{' => depth += 1,
+                '}' => depth -= 1,
+                _ => {}
+            }
+            (depth == 0).then_some(k)
+        });
+        let Some(j) = close else {
+            // Unclosed: kept as text; exponents inside it are still set.
+            out.push_str(&rest[..i + 2]);
+            rest = inner;
+            continue;
         };
         out.push_str(&rest[..i]);
         out.push_str("<sup>");
-        out.push_str(&rest[i + 2..i + 2 + j]);
+        out.push_str(&sup_braced(&inner[..j]));
         out.push_str("</sup>");
-        rest = &rest[i + 3 + j..];
+        rest = &inner[j + 1..];
     }
     out.push_str(rest);
     out
@@ -618,6 +636,13 @@ mod tests {
         );
         assert_eq!(esc_text("a^{2 and b"), "a^{2 and b");
         assert_eq!(esc_text("T^½"), "T^½");
+        // Nested exponents: before, the first "}" closed the outer one ("e<sup>x^{2</sup>}").
+        assert_eq!(esc_text("e^{x^{2}} + 1"), "e<sup>x<sup>2</sup></sup> + 1");
+        assert_eq!(
+            esc_text("a^{b^{c} d}^{2}"),
+            "a<sup>b<sup>c</sup> d</sup><sup>2</sup>"
+        );
+        assert_eq!(esc_text("a^{b^{c}"), "a^{b<sup>c</sup>");
     }
 
     /// The claims table names the errors it shows: "calibrated" only where replicas calibrate
