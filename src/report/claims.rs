@@ -293,18 +293,45 @@ fn decided(i: &Invariant) -> bool {
         || (i.threshold.is_nan() && !i.pass))
 }
 
+/// Characters of a not-evaluated check's reason the claims table shows (the details show all).
+const MARGIN_REASON_MAX: usize = 110;
+
+/// The leading "; "-separated clauses of `d` that fit in `max` characters, whole, then "; …" if
+/// some are left out; the first clause cut at `max` with "…" if it alone is longer. A cut in
+/// mid-word ("nothing t…") read as garbage in the table.
+fn leading_clauses(d: &str, max: usize) -> String {
+    let d = d.trim_end_matches('.');
+    let clauses: Vec<&str> = d.split("; ").collect();
+    let mut out = String::new();
+    let mut taken = 0;
+    for c in &clauses {
+        let n = out.chars().count() + if out.is_empty() { 0 } else { 2 } + c.chars().count();
+        if n > max {
+            break;
+        }
+        if !out.is_empty() {
+            out += "; ";
+        }
+        out += c;
+        taken += 1;
+    }
+    if taken == 0 {
+        let cut: String = d.chars().take(max.saturating_sub(1)).collect();
+        format!("{}…", cut.trim_end())
+    } else if taken < clauses.len() {
+        out + "; …"
+    } else {
+        out
+    }
+}
+
 fn margin(i: &Invariant, expect: bool, judge: Judge) -> String {
     if !decided(i) {
         let why = if i.detail.starts_with("DIAGNOSTIC") {
             "diagnostic only: no run is steady and fluid".to_string()
         } else {
             let d = i.detail.trim_start_matches("not evaluated: ");
-            let cut: String = d.chars().take(90).collect();
-            if cut.len() < d.len() {
-                format!("not evaluated: {}…", cut.trim_end())
-            } else {
-                format!("not evaluated: {}", cut.trim_end_matches('.'))
-            }
+            format!("not evaluated: {}", leading_clauses(d, MARGIN_REASON_MAX))
         };
         return why;
     }
@@ -563,6 +590,31 @@ mod tests {
             detail: "not a sheared fluid: …".into(),
             rows,
         }
+    }
+
+    /// A not-evaluated check's reason is shown by whole clauses: before, the T̃/T check at a θ
+    /// without a paper factor read "… no paper factor outside 20–23° (nothing t…".
+    #[test]
+    fn a_reason_is_cut_between_clauses_not_in_a_word() {
+        assert_eq!(leading_clauses("a b; c d.", 110), "a b; c d");
+        assert_eq!(leading_clauses("aaaa; bbbb; cccc", 10), "aaaa; bbbb; …");
+        assert_eq!(leading_clauses("abcdefghij; k", 5), "abcd…");
+        let trot = Invariant {
+            name: "T_rot_over_T_theta_18.5".into(),
+            value: 0.5457,
+            uncertainty: 0.0064,
+            threshold: f64::NAN,
+            pass: false,
+            detail: "not evaluated: no paper factor at θ = 18.5° (the paper gives 20–23°); fitted bulk T̃/T = 0.5457 ± 0.0064".into(),
+            rows: Vec::new(),
+        };
+        let c = claims(&[trot]);
+        let c = c.iter().find(|c| c.short == "T̃/T").unwrap();
+        assert_eq!(c.verdict, Verdict::NotEvaluated);
+        assert_eq!(
+            c.margin,
+            "not evaluated: no paper factor at θ = 18.5° (the paper gives 20–23°); fitted bulk T̃/T = 0.5457 ± 0.0064"
+        );
     }
 
     fn row(run: &str, allowed: &str, pass: bool) -> CheckRow {

@@ -318,7 +318,7 @@ pub(super) fn check_trot(runs: &[RunView], an: &mut Analysis) -> Vec<Invariant> 
                 e,
                 f64::NAN,
                 false,
-                format!("fitted bulk T̃/T = {} ± {} at θ = {}°; no paper factor outside 20–23° (nothing to compare)", g(m), g(e), fmt_num(th)),
+                format!("not evaluated: no paper factor at θ = {}° (the paper gives 20–23°); fitted bulk T̃/T = {} ± {}", fmt_num(th), g(m), g(e)),
             )),
             Some(pf) => {
                 let thr = tol.max(2.0 * e);
