@@ -359,6 +359,15 @@ fn smoke_study_end_to_end_with_report() {
         warm < Duration::from_secs(2),
         "cached re-run with report took {warm:?}"
     );
+    // The plain log says where the study stands (throttled, and always at the last point).
+    let o = env.run(&["run", "study.toml", "--plain", "--no-report"]);
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        err.matches("study: 2 of 2 points done (").count(),
+        1,
+        "{err}"
+    );
     // `report` from the cache alone, strict: everything is there.
     std::fs::remove_dir_all(&dir).unwrap();
     env.ok(&["report", "study.toml", "--strict"]);

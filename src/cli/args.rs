@@ -97,7 +97,9 @@ pub struct RunArgs {
     /// Skip the report stage (the Parquet files are still written).
     #[arg(long)]
     pub no_report: bool,
-    /// Plain log lines instead of progress bars, even on a terminal.
+    /// Plain log lines instead of progress bars, even on a terminal (also when stderr is not a
+    /// terminal): each point's progress every 10 s, and "study: k of n points done" at most
+    /// every 10 s and at the last point.
     #[arg(long)]
     pub plain: bool,
     /// No progress output.

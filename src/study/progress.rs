@@ -11,9 +11,14 @@ pub struct Reporter {
     multi: Option<MultiProgress>,
     overall: Option<ProgressBar>,
     total: usize,
-    done: Mutex<usize>,
+    /// Points done, and when the plain log last said how many.
+    done: Mutex<(usize, Option<Instant>)>,
     quiet: bool,
+    start: Instant,
 }
+
+/// Plain mode: the least time between two "study: k of n points done" lines (and the last one).
+const OVERALL_LOG_EVERY: Duration = Duration::from_secs(10);
 
 /// Progress of one point.
 pub struct PointProgress<'a> {
@@ -44,16 +49,18 @@ impl Reporter {
                 multi: Some(multi),
                 overall: Some(overall),
                 total,
-                done: Mutex::new(0),
+                done: Mutex::new((0, None)),
                 quiet,
+                start: Instant::now(),
             }
         } else {
             Reporter {
                 multi: None,
                 overall: None,
                 total,
-                done: Mutex::new(0),
+                done: Mutex::new((0, None)),
                 quiet,
+                start: Instant::now(),
             }
         }
     }
@@ -95,12 +102,25 @@ impl Reporter {
         }
     }
 
-    /// A point finished (computed, reused or failed).
+    /// A point finished (computed, reused or failed). In plain mode a line says how many of the
+    /// study's points are done, at most every [`OVERALL_LOG_EVERY`] and at the last point, so a
+    /// long study's log shows where it stands without one line per cached point.
     pub fn point_done(&self) {
         let mut d = self.done.lock().unwrap_or_else(|e| e.into_inner());
-        *d += 1;
+        d.0 += 1;
         if let Some(o) = &self.overall {
-            o.set_position(*d as u64);
+            o.set_position(d.0 as u64);
+        } else if d.0 == self.total || d.1.is_none_or(|t| t.elapsed() >= OVERALL_LOG_EVERY) {
+            d.1 = Some(Instant::now());
+            let el = self.start.elapsed().as_secs();
+            self.log(&format!(
+                "study: {} of {} points done ({}:{:02}:{:02} elapsed)",
+                d.0,
+                self.total,
+                el / 3600,
+                el / 60 % 60,
+                el % 60
+            ));
         }
     }
 
