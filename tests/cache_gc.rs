@@ -182,3 +182,30 @@ fn a_dry_run_lists_exactly_what_gc_removes() {
     // A second gc finds nothing more.
     assert!(c.gc_plan(&keep).is_empty(), "{:?}", c.gc_plan(&keep));
 }
+
+/// Names in a shard that are not keys, with non-ASCII characters, do not panic `gc`, its dry
+/// run or `verify` (probe of session 15: "end byte index 2 is not a char boundary"), and a kept
+/// entry beside them stays.
+#[test]
+fn stray_non_ascii_names_in_a_shard_do_not_panic_gc_or_verify() {
+    let d = tempfile::tempdir().unwrap();
+    let c = Cache::new(d.path());
+    let kept = cache::sha256_parts(&["kept"]);
+    entry(&c, Stage::Sim, &kept);
+    let sh = shard(&c, Stage::Sim, &kept);
+    std::fs::create_dir_all(sh.join("aéééé")).unwrap();
+    std::fs::write(sh.join("aé.lock"), "x").unwrap();
+    std::fs::write(sh.join("é"), "x").unwrap();
+    let keep: HashSet<(Stage, String)> = [(Stage::Sim, kept.clone())].into_iter().collect();
+    let dry = c.gc_plan(&keep);
+    let _ = c.verify_all();
+    let removed = c.gc(&keep).unwrap();
+    assert_eq!(
+        removed.iter().map(|i| &i.path).collect::<Vec<_>>(),
+        dry.iter().map(|i| &i.path).collect::<Vec<_>>()
+    );
+    assert!(
+        c.entry_dir(Stage::Sim, &kept).is_dir(),
+        "the kept entry stays"
+    );
+}

@@ -1257,3 +1257,44 @@ fn bench_refuses_a_code_path_this_cpu_does_not_run_before_building_the_scene() {
         );
     }
 }
+
+/// `GRANSTUDY_CHECKPOINT_INTERVAL` outside 0–1e9 s (or `off`) is refused before anything runs,
+/// naming the variable and its range (probe of session 15: `1e20` panicked, "cannot convert
+/// float seconds to Duration"; `abc`, `nan`, `-1` silently became 300 s). Valid values run.
+#[test]
+fn a_bad_checkpoint_interval_is_refused_naming_the_variable() {
+    let env = Env::new(&smoke_text());
+    for bad in [
+        "1e20",
+        "18446744073709551616",
+        "abc",
+        "nan",
+        "inf",
+        "-1",
+        "",
+    ] {
+        let o = command_with_interval(env.path(), &["run", "study.toml", "--plain"], bad)
+            .output()
+            .unwrap();
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}: {e}");
+        assert!(
+            e.contains(checkpoint::INTERVAL_ENV)
+                && e.contains("from 0 to 1e9")
+                && e.contains("`off`"),
+            "{bad:?}: {e}"
+        );
+        assert!(!e.contains("panicked"), "{bad:?}: {e}");
+        assert!(env.sim_entries().is_empty(), "{bad:?}: nothing may run");
+    }
+    for good in ["off", "0.5", " 300 "] {
+        let o = command_with_interval(
+            env.path(),
+            &["run", "study.toml", "--plain", "--no-report"],
+            good,
+        )
+        .output()
+        .unwrap();
+        assert!(o.status.success(), "{good:?}: {}", stderr(&o));
+    }
+}

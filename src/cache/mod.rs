@@ -246,8 +246,11 @@ impl Cache {
         Cache { root: root.into() }
     }
 
+    /// `<stage>/<first two characters of key>`. Characters, not bytes: `gc` and `verify` reach
+    /// this with any name found in a shard, and a stray `aé…` panicked at a byte index.
     fn shard(&self, stage: Stage, key: &str) -> PathBuf {
-        self.root.join(stage.dir()).join(&key[..2.min(key.len())])
+        let n = key.char_indices().nth(2).map_or(key.len(), |(i, _)| i);
+        self.root.join(stage.dir()).join(&key[..n])
     }
     /// Final directory of an entry.
     pub fn entry_dir(&self, stage: Stage, key: &str) -> PathBuf {

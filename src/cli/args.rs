@@ -36,8 +36,8 @@ pub enum Command {
         long_about = "Plan the study, compute the points whose results are not cached (one \
 single-threaded simulation per worker, --jobs workers), then write reports/<study>/profiles.parquet, \
 series.parquet and the report. Cached points are reused; an interrupted run (Ctrl-C, SIGTERM) keeps every \
-finished point, checkpoints the running ones (also every GRANSTUDY_CHECKPOINT_INTERVAL seconds, \
-default 300) and leaves no partial entry; the next run resumes from the checkpoint, bit-identically. Several `granstudy run` processes may share one cache: \
+finished point, checkpoints the running ones (also every GRANSTUDY_CHECKPOINT_INTERVAL seconds of \
+wall time: 0 to 1e9, default 300, `off` for signals only) and leaves no partial entry; the next run resumes from the checkpoint, bit-identically. Several `granstudy run` processes may share one cache: \
 each point is computed once, the others wait and reuse it.",
         after_long_help = include_str!("../../docs/manifest.md")
     )]

@@ -104,6 +104,9 @@ pub(super) struct Ctx<'a> {
     pub(super) threads: usize,
     /// The plan's points (a continuing point's parent is one of them).
     pub(super) points: &'a [Point],
+    /// Periodic checkpoint interval ([`super::sim_stage::checkpoint_every`]; `None`: only on a
+    /// stop signal).
+    pub(super) checkpoint_every: Option<std::time::Duration>,
 }
 
 impl Ctx<'_> {

@@ -314,6 +314,7 @@ fn compute(plan: &Plan, opts: &RunOptions, stop: &AtomicBool) -> Result<RunOutco
         stop,
         threads: opts.threads,
         points: &plan.points,
+        checkpoint_every: super::sim_stage::checkpoint_every()?,
     };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs.max(1))

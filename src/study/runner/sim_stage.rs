@@ -98,9 +98,40 @@ fn origin_record(start: &Start) -> Option<serde_json::Value> {
     (!o.is_empty()).then_some(serde_json::Value::Object(o))
 }
 
+/// Largest periodic checkpoint interval [s] (`GRANSTUDY_CHECKPOINT_INTERVAL`): 10⁹ s, 32 years;
+/// beyond about 1.8e19 s a `Duration` cannot hold it.
+pub const CHECKPOINT_EVERY_MAX: f64 = 1e9;
+
+/// The periodic checkpoint interval from [`checkpoint::INTERVAL_ENV`]: seconds of wall time in
+/// 0 to [`CHECKPOINT_EVERY_MAX`] (0: at every time-series sample), `off` (only on a stop signal),
+/// or unset (the default, 300 s). Anything else is refused, naming the variable: before, a value
+/// such as `abc` or `nan` silently became 300 s and `1e20` panicked.
+pub fn checkpoint_every() -> Result<Option<std::time::Duration>, RunError> {
+    let v = match std::env::var(checkpoint::INTERVAL_ENV) {
+        Err(std::env::VarError::NotPresent) => return Ok(Some(checkpoint::DEFAULT_INTERVAL)),
+        Err(std::env::VarError::NotUnicode(_)) => String::from("(not UTF-8)"),
+        Ok(v) => v,
+    };
+    let t = v.trim();
+    if t == "off" {
+        return Ok(None);
+    }
+    match t.parse::<f64>() {
+        Ok(s) if (0.0..=CHECKPOINT_EVERY_MAX).contains(&s) => {
+            Ok(Some(std::time::Duration::from_secs_f64(s)))
+        }
+        _ => Err(RunError::Usage(format!(
+            "{} = {v:?}: expected seconds of wall time from 0 to {CHECKPOINT_EVERY_MAX:e} (0: at every \
+             time-series sample) or `off` (only on SIGTERM/SIGINT); unset means {} s",
+            checkpoint::INTERVAL_ENV,
+            checkpoint::DEFAULT_INTERVAL.as_secs()
+        ))),
+    }
+}
+
 /// Compute the simulation stage into `dir` (the caller holds the entry's lock), resuming from the
 /// entry's checkpoint when there is a valid one. Checkpoints are written every
-/// [`checkpoint::interval`] of wall time and when the stop flag is set (SIGTERM/SIGINT); a corrupt
+/// [`Ctx::checkpoint_every`] of wall time and when the stop flag is set (SIGTERM/SIGINT); a corrupt
 /// or foreign checkpoint is reported and ignored (the run starts over).
 pub(super) fn compute_sim(
     point: &Point,
@@ -118,7 +149,7 @@ pub(super) fn compute_sim(
     let origin = origin_record(&start);
     let mut pp = ctx.rep.start(&label);
     let stop = ctx.stop;
-    let every = checkpoint::interval();
+    let every = ctx.checkpoint_every;
     let mut last_ck = Instant::now();
     let mut n_ck = 0u64;
     let rep = ctx.rep;
