@@ -222,6 +222,24 @@ fn a_tighter_target_extends_the_cached_run_bit_identically() {
         plan.contains(&format!("extends cached run {}", &key_a[..12])),
         "{plan}"
     );
+    // `cache gc` keeps the run the point will extend (probe of session 15: it removed it, and
+    // the averaging would have restarted from t = 0).
+    let (ok, gc) = granstudy(
+        d,
+        &[
+            "cache",
+            "gc",
+            "--dry-run",
+            "study.toml",
+            "--cache-dir",
+            "cache",
+        ],
+    );
+    assert!(ok, "{gc}");
+    assert!(
+        !gc.contains(&key_a[..12]),
+        "gc would remove the extendable run: {gc}"
+    );
 
     let out = run(d, "cache", &tight);
     assert!(

@@ -1,9 +1,12 @@
 //! Which cache entries the studies keep, for `granstudy cache gc`: the simulation and profile
-//! keys of every point of the given manifests at the current code. The cache removes the rest
+//! keys of every point of the given manifests at the current code, and, for a point not yet
+//! computed that averages to error targets, every cached run of its family it could extend
+//! (losing one would restart its averaging from t = 0). The cache removes the rest
 //! ([`crate::cache::Cache::gc`]); it knows keys, not studies.
 use super::keys;
 use super::manifest::ManifestError;
 use super::plan::Plan;
+use super::targets;
 use crate::cache::{Cache, CacheError, GcItem, Stage};
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
@@ -42,12 +45,20 @@ pub fn default_manifests(dir: &Path) -> Vec<PathBuf> {
     v
 }
 
-/// The (stage, key) of every entry the points of `plans` use at the current code.
-pub fn kept_keys(plans: &[Plan]) -> HashSet<(Stage, String)> {
+/// The (stage, key) of every entry the points of `plans` use at the current code, and the
+/// cached runs a point not yet computed would extend ([`targets::extension_sources`]).
+pub fn kept_keys(plans: &[Plan], cache: &Cache) -> HashSet<(Stage, String)> {
+    let entries = targets::sim_entries(cache);
+    let complete: HashSet<&str> = entries.iter().map(|(k, _)| k.as_str()).collect();
     let mut keep = HashSet::new();
     for plan in plans {
         for p in &plan.points {
             let sk = keys::sim_key(&p.spec);
+            if !complete.contains(sk.as_str()) {
+                for src in targets::extension_sources(&p.spec, &sk, &entries) {
+                    keep.insert((Stage::Sim, src));
+                }
+            }
             keep.insert((Stage::Profile, keys::profile_key(&sk, &p.spec)));
             keep.insert((Stage::Sim, sk));
         }
@@ -71,7 +82,7 @@ pub fn collect(cache: &Cache, manifests: &[PathBuf], dry_run: bool) -> Result<Gc
         .iter()
         .map(|m| Plan::load(m))
         .collect::<Result<Vec<_>, _>>()?;
-    let keep = kept_keys(&plans);
+    let keep = kept_keys(&plans, cache);
     let items = if dry_run {
         cache.gc_plan(&keep)
     } else {

@@ -334,6 +334,23 @@ pub fn find_extendable(
     (best, why)
 }
 
+/// Every cached run of `spec`'s family that a run of `spec` could extend (what `cache gc` must
+/// keep while the point is not computed: the runner takes the longest whose checksums hold, the
+/// next if it is corrupt). `entries`: [`sim_entries`].
+pub fn extension_sources(spec: &RunSpec, key: &str, entries: &[(String, Meta)]) -> Vec<String> {
+    if !is_auto(spec) {
+        return Vec::new();
+    }
+    family_members(spec, key, entries)
+        .into_iter()
+        .filter(|m| {
+            extension_refusal(spec, &m.record).is_none()
+                && m.meta.files.contains_key(RESUME_STATE_FILE)
+        })
+        .map(|m| m.key)
+        .collect()
+}
+
 /// The targets as written in a log line ("nu = 0.001, T_over_gdot2 = 2 %").
 pub fn show_targets(t: &BTreeMap<String, f64>) -> String {
     t.iter()
