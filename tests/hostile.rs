@@ -1298,3 +1298,126 @@ fn a_bad_checkpoint_interval_is_refused_naming_the_variable() {
         assert!(o.status.success(), "{good:?}: {}", stderr(&o));
     }
 }
+
+/// Every `[report]` threshold is refused when NaN, infinite or negative, and `psi6_max` above 1,
+/// naming the key and its range (probe of session 15: seven of the ten were accepted, and the
+/// report then showed "ψ6 ≤ n/a … PASS"). In-range values parse.
+#[test]
+fn every_report_threshold_is_range_checked() {
+    let keys = [
+        "density_tol",
+        "dq_ratio_max",
+        "stress_ratio_tol",
+        "bagnold_tol",
+        "collapse_tol",
+        "f3_tol",
+        "spin_tol",
+        "psi6_max",
+        "bagnold_profile_tol",
+        "energy_tol",
+    ];
+    for k in keys {
+        for bad in ["nan", "inf", "-1.0", "-5"] {
+            let e = parse(&format!("[report]\n{k} = {bad}\n"))
+                .expect_err(&format!("{k} = {bad} accepted"))
+                .to_string();
+            assert!(e.contains(&format!("report.{k}")), "{k} = {bad}: {e}");
+            assert!(e.contains("must be"), "{k} = {bad}: {e}");
+        }
+        parse(&format!("[report]\n{k} = 0.5\n")).unwrap_or_else(|e| panic!("{k} = 0.5: {e}"));
+    }
+    let e = parse("[report]\npsi6_max = 5.0\n").unwrap_err().to_string();
+    assert!(e.contains("report.psi6_max") && e.contains("[0, 1]"), "{e}");
+}
+
+/// A negative number for a counting option is refused with the option's range, not clap's
+/// "unexpected argument '-1' found" (probe of session 15).
+#[test]
+fn a_negative_count_names_the_option_and_its_range() {
+    let (d, _) = study(&smoke_text());
+    for (cmd, flag) in [
+        (&["plan", "study.toml", "--jobs", "-1"][..], "--jobs"),
+        (&["run", "study.toml", "--point", "-1"][..], "--point"),
+        (&["run", "study.toml", "--threads", "-1"][..], "--threads"),
+        (
+            &["slurm", "study.toml", "--throttle", "-1"][..],
+            "--throttle",
+        ),
+        (&["plan", "study.toml", "--limit", "-1"][..], "--limit"),
+        (&["bench", "--repeats", "-1"][..], "--repeats"),
+    ] {
+        let o = gs(d.path(), cmd);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{cmd:?}: {e}");
+        assert!(
+            e.contains(&format!("invalid value '-1' for '{flag}"))
+                && !e.contains("unexpected argument"),
+            "{cmd:?}: {e}"
+        );
+        assert!(
+            e.contains("allowed") || e.contains("is not in"),
+            "{cmd:?}: {e}"
+        );
+    }
+}
+
+/// A FIFO given as the manifest is refused at once instead of blocking until a writer appears
+/// (probe of session 15: `plan fifo` hung until its timeout); so is a directory.
+#[test]
+fn a_fifo_or_directory_as_manifest_is_refused_without_blocking() {
+    let d = tempfile::tempdir().unwrap();
+    let fifo = d.path().join("fifo.toml");
+    let ok = Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "mkfifo");
+    std::fs::create_dir(d.path().join("dir.toml")).unwrap();
+    for name in ["fifo.toml", "dir.toml"] {
+        let mut child = command(d.path(), &["plan", name])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let t0 = Instant::now();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break Some(s);
+            }
+            if t0.elapsed() > Duration::from_secs(30) {
+                let _ = child.kill();
+                break None;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let o = child.wait_with_output().unwrap();
+        assert!(status.is_some(), "{name}: still blocked after 30 s");
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{name}: {e}");
+        assert!(
+            e.contains(name) && e.contains("not a regular file"),
+            "{name}: {e}"
+        );
+    }
+}
+
+/// The `study.max_cpu_hours` check counts the parents a selection continues from, since the run
+/// computes them too (probe of session 15: `--point 4` of a chain 0 → 3 → 4 started 3
+/// simulations without `--yes` under a limit one of them fits in).
+#[test]
+fn the_cost_check_counts_the_parents_a_selection_pulls_in() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/continuation.toml"),
+    )
+    .unwrap()
+    .replace("[study]\n", "[study]\nmax_cpu_hours = 0.2\n");
+    let (d, _) = study(&text);
+    let o = gs(d.path(), &["run", "study.toml", "--point", "4", "--plain"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("in 3 simulation(s)") && e.contains("above study.max_cpu_hours = 0.2"),
+        "{e}"
+    );
+}

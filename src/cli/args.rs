@@ -84,7 +84,7 @@ pub struct RunArgs {
     /// Study manifest (TOML).
     pub manifest: PathBuf,
     /// Parallel workers (points computed at once), 1 to 1024; default: the number of CPUs.
-    #[arg(long, short, value_parser = parse_jobs)]
+    #[arg(long, short, allow_negative_numbers = true, value_parser = parse_jobs)]
     pub jobs: Option<usize>,
     /// Only points matching key=value[,key=value…], e.g. `theta_deg=22,bc=BC1` (keys: a dotted
     /// path such as scene.H, or its last part).
@@ -92,7 +92,7 @@ pub struct RunArgs {
     pub only: Option<String>,
     /// Only the point with this index (as listed by `granstudy plan`); skips the report
     /// (used by Slurm array tasks).
-    #[arg(long, value_name = "INDEX")]
+    #[arg(long, value_name = "INDEX", allow_negative_numbers = true, value_parser = parse_index)]
     pub point: Option<usize>,
     /// Skip the report stage (the Parquet files are still written).
     #[arg(long)]
@@ -119,7 +119,7 @@ pub struct RunArgs {
     /// part of any cache key. Pays off for large scenes only: on 2 cores, 2 threads ran at
     /// 1.6× one thread for N = 16 000 and 64 000 disks, but 0.8× for N = 1000
     /// (benches/README.md); for many small points use --jobs.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
     pub threads: u32,
 }
 
@@ -129,10 +129,10 @@ pub struct PlanArgs {
     /// Study manifest (TOML).
     pub manifest: PathBuf,
     /// Workers assumed for the wall-time estimate, 1 to 1024; default: the number of CPUs.
-    #[arg(long, short, value_parser = parse_jobs)]
+    #[arg(long, short, allow_negative_numbers = true, value_parser = parse_jobs)]
     pub jobs: Option<usize>,
     /// List at most this many points (the summary line counts all of them).
-    #[arg(long, default_value_t = 100, value_name = "N")]
+    #[arg(long, default_value_t = 100, value_name = "N", allow_negative_numbers = true, value_parser = parse_index)]
     pub limit: usize,
     /// List every point (overrides --limit).
     #[arg(long)]
@@ -161,14 +161,14 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 2e7, allow_negative_numbers = true, value_parser = parse_bench_work)]
     pub particle_steps: f64,
     /// Timed repeats (best and median reported), 1 to 100.
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=100))]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub repeats: u32,
     /// Warm-up before timing [τ], in [0, 10000].
     #[arg(long, default_value_t = 20.0, allow_negative_numbers = true, value_parser = parse_bench_warmup)]
     pub warmup: f64,
     /// Threads of the one simulation timed, 1 to 256 (results are bit-identical for every
     /// count: compare the printed state digests).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
     pub threads: u32,
     /// Force-loop code path: reference (one loop, plain), scalar (contact sweep), avx2,
     /// avx512; default the fastest this CPU runs. All give the same bits. A path this CPU does
@@ -241,7 +241,7 @@ pub struct SlurmArgs {
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// At most this many array tasks at once, 1 to 100000.
-    #[arg(long, default_value_t = 16, value_parser = parse_throttle)]
+    #[arg(long, default_value_t = 16, allow_negative_numbers = true, value_parser = parse_throttle)]
     pub throttle: usize,
     /// Safety factor on the estimated time of the costliest point (time limit per task),
     /// in [0.1, 100].
@@ -271,6 +271,17 @@ pub enum CacheAction {
         dry_run: bool,
     },
 }
+/// A whole number ≥ 0 (`--point`, `--limit`): "-1" gets this range, not clap's "unexpected
+/// argument '-1'" (probe of session 15).
+fn parse_index(s: &str) -> Result<usize, String> {
+    s.parse().map_err(|_| {
+        format!(
+            "`{s}` is not a whole number ≥ 0 (allowed: 0 to {})",
+            usize::MAX
+        )
+    })
+}
+
 /// `--jobs`: 1 to 1024 workers (each a thread with a simulation in memory).
 fn parse_jobs(s: &str) -> Result<usize, String> {
     let n: usize = s

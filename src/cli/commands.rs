@@ -75,7 +75,9 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
         threads: threads as usize,
     };
     let selected = runner::selection(&plan, &opts).map_err(run_err)?;
-    let cost = todo_cost(&plan, cache, Some(&selected));
+    // The run computes the parents a selection continues from too: their cost counts.
+    let (with_parents, _) = crate::study::continuation::with_ancestors(&plan, &selected);
+    let cost = todo_cost(&plan, cache, Some(&with_parents));
     let limit = plan.manifest.study.max_cpu_hours;
     if cost.cpu_hours > limit && !yes {
         return Err(Failure {

@@ -99,6 +99,13 @@ impl Manifest {
             file: file_name(path),
             source,
         };
+        // Before opening: opening a FIFO blocks until some writer appears (probe of session 15).
+        if !std::fs::metadata(path).map_err(io)?.is_file() {
+            return Err(io(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "not a regular file (a directory, FIFO, socket or device): a manifest is a TOML file",
+            )));
+        }
         let f = std::fs::File::open(path).map_err(io)?;
         let len = f.metadata().map_err(io)?.len();
         if len > caps::FILE_BYTES {
@@ -236,19 +243,37 @@ fn check_header(file: &str, doc: &Doc<'_>, mf: &ManifestFile) -> Result<(), Mani
             msg: format!("{mch}: must be > 0 and finite (CPU-hours)"),
         });
     }
-    for (key, x) in [
-        ("report.density_tol", mf.report.density_tol),
-        ("report.dq_ratio_max", mf.report.dq_ratio_max),
-        ("report.stress_ratio_tol", mf.report.stress_ratio_tol),
+    // Every threshold of the report: a NaN or negative one made its check read "≤ n/a … PASS"
+    // (probe of session 15); |ψ6| lies in [0, 1].
+    let r = &mf.report;
+    for (key, x, max) in [
+        ("report.density_tol", r.density_tol, f64::INFINITY),
+        ("report.dq_ratio_max", r.dq_ratio_max, f64::INFINITY),
+        ("report.stress_ratio_tol", r.stress_ratio_tol, f64::INFINITY),
+        ("report.bagnold_tol", r.bagnold_tol, f64::INFINITY),
+        ("report.collapse_tol", r.collapse_tol, f64::INFINITY),
+        ("report.f3_tol", r.f3_tol, f64::INFINITY),
+        ("report.spin_tol", r.spin_tol, f64::INFINITY),
+        ("report.psi6_max", r.psi6_max, 1.0),
+        (
+            "report.bagnold_profile_tol",
+            r.bagnold_profile_tol,
+            f64::INFINITY,
+        ),
+        ("report.energy_tol", r.energy_tol, f64::INFINITY),
     ] {
         let Some(x) = x else { continue };
-        if !(x >= 0.0 && x.is_finite()) {
+        if !(x >= 0.0 && x.is_finite() && x <= max) {
             let parts: Vec<&str> = key.split('.').collect();
             return Err(ManifestError::At {
                 file: file.into(),
                 line: doc.line(&parts),
                 key: key.into(),
-                msg: format!("{x}: must be ≥ 0"),
+                msg: if max.is_finite() {
+                    format!("{x}: must be in [0, {max}]")
+                } else {
+                    format!("{x}: must be ≥ 0 and finite")
+                },
             });
         }
     }
