@@ -451,13 +451,18 @@ fn a_failed_or_stopped_parent_is_refused_naming_both_points() {
 
     // A parent from the random start at θ = 8°, far below θ_stop ≈ 17°: the pile settles,
     // orders and stops (a crystal at rest: the solid branch).
+    // Point 2 continues from the refused point 1 (probe of session 15: it was "not computed" in
+    // the outputs and "must run" with a cost in `plan`, and `slurm` submitted it on every run).
     let p = plan(
         "[grid]\n\"scene.theta_deg\" = [8.0]\n\"scene.start\" = [\"random\"]\ninclude = [\n  \
          { \"scene.theta_deg\" = 23.0, \"scene.start\" = \"continue\", \
-         \"scene.parent\" = { \"scene.theta_deg\" = 8.0, \"scene.start\" = \"random\" } },\n]",
+         \"scene.parent\" = { \"scene.theta_deg\" = 8.0, \"scene.start\" = \"random\" } },\n  \
+         { \"scene.theta_deg\" = 24.0, \"scene.start\" = \"continue\", \
+         \"scene.parent\" = { \"scene.theta_deg\" = 23.0, \"scene.start\" = \"continue\" } },\n]",
     );
-    assert_eq!(p.points.len(), 2);
+    assert_eq!(p.points.len(), 3);
     assert_eq!(p.points[1].parent, Some(0));
+    assert_eq!(p.points[2].parent, Some(1));
     let d = tempfile::tempdir().unwrap();
     let o = run_study(&p, &opts(d.path(), 1, Some(1)), &stop).expect("run");
     assert_eq!(o.run.sim_computed, 1, "{o:?}");
@@ -479,10 +484,86 @@ fn a_failed_or_stopped_parent_is_refused_naming_both_points() {
     // The outputs name the child as refused, a stop (the runner refuses it on every run), not
     // as "not computed"; the parent has its result.
     let missing = outputs(&p, d.path(), false);
-    assert_eq!(missing.len(), 1, "{missing:?}");
+    assert_eq!(missing.len(), 2, "{missing:?}");
     assert!(
         matches!(&missing[0].why, Missing::Refused { parent: 0, reason, .. } if reason.contains("crystallised")),
         "{missing:?}"
     );
-    assert!(missing[0].stopped());
+    // The grandchild: a stop through its refused parent, naming both reasons.
+    assert!(
+        matches!(&missing[1].why, Missing::AncestorStopped { ancestor: 1, error, .. }
+            if error.contains("cannot continue from point 0") && error.contains("crystallised")),
+        "{missing:?}"
+    );
+    assert!(missing.iter().all(|m| m.stopped()));
+    // `plan` says the same of both, with no cost.
+    let st = granstudy::study::status::plan_status(
+        &p,
+        &granstudy::cache::Cache::new(d.path().join("cache")),
+    );
+    use granstudy::study::status::Status;
+    assert!(
+        matches!(&st[1].status, Status::Stopped(e) if e.contains("cannot continue from point 0") && e.contains("crystallised")),
+        "{:?}",
+        st[1].status
+    );
+    assert!(
+        matches!(&st[2].status, Status::Stopped(e) if e.contains("continues from point 1") && e.contains("which has no result")),
+        "{:?}",
+        st[2].status
+    );
+}
+
+/// A parent whose entry is complete by its checksums but whose end state does not restore (here
+/// truncated and re-sealed) is damage, not a stop of the spec: the child's run fails (non-zero
+/// exit) and names what to remove, and the outputs list the child as corrupt, not as a stop that
+/// re-running repeats (probe of session 15: a "stop", exit 0, repeated on every run).
+#[test]
+fn a_damaged_parent_end_state_is_a_failure_naming_the_entry_not_a_stop() {
+    let p = plan2(RULE, "[grid]\n\"scene.theta_deg\" = [22.0, 23.0]");
+    let stop = AtomicBool::new(false);
+    let d = tempfile::tempdir().unwrap();
+    run_study(&p, &opts(d.path(), 1, Some(0)), &stop).expect("parent");
+    let pk = keys::sim_key(&p.points[0].spec);
+    let dir = entry(d.path(), &pk);
+    let f = dir.join("end_state.bin");
+    let mut bytes = std::fs::read(&f).unwrap();
+    bytes.truncate(bytes.len() / 2);
+    std::fs::write(&f, &bytes).unwrap();
+    let mut m = meta(d.path(), &pk);
+    let sum = {
+        use sha2::Digest;
+        sha2::Sha256::digest(&bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect::<String>()
+    };
+    m["files"]["end_state.bin"]["sha256"] = sum.into();
+    m["files"]["end_state.bin"]["bytes"] = (bytes.len() as u64).into();
+    let text = serde_json::to_string_pretty(&m).unwrap();
+    std::fs::write(dir.join("meta.json"), &text).unwrap();
+    std::fs::write(
+        dir.join(granstudy::cache::META_SUM),
+        granstudy::cache::meta_sum(text.as_bytes()),
+    )
+    .unwrap();
+    assert!(matches!(
+        granstudy::cache::Cache::new(d.path().join("cache"))
+            .lookup(granstudy::cache::Stage::Sim, &pk),
+        granstudy::cache::Lookup::Complete(_)
+    ));
+    let err = run_study(&p, &opts(d.path(), 1, Some(1)), &stop)
+        .expect_err("the child cannot start")
+        .to_string();
+    assert!(
+        err.contains("1 point(s) failed") && err.contains("damaged") && err.contains(&pk),
+        "{err}"
+    );
+    let missing = outputs(&p, d.path(), false);
+    assert_eq!(missing.len(), 1, "{missing:?}");
+    assert!(
+        matches!(&missing[0].why, Missing::Corrupt(e) if e.contains("cannot continue from point 0") && e.contains("damaged")),
+        "{missing:?}"
+    );
+    assert!(!missing[0].stopped());
 }

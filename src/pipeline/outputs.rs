@@ -5,10 +5,11 @@ use crate::cache::{Cache, Lookup, Stage};
 use crate::measure::RunSummary;
 use crate::report::{Missing, MissingPoint, RunResult};
 use crate::store;
+use crate::study::continuation;
 use crate::study::plan::{Coord, Plan, Point};
 use crate::study::runner::{read_series, RunError};
+use crate::study::stops::{self, ChainStop};
 use crate::study::tables;
-use crate::study::{continuation, stops};
 use crate::table::{Column, Table};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -16,21 +17,22 @@ use std::path::Path;
 const VERSION: &str = env!("CARGO_PKG_VERSION");
 
 /// The cached results of every point of the plan, and the points without them, each with its
-/// reason: a corrupt entry, the engine's stop of it, the stop of a point it continues from, or
-/// not computed.
+/// reason: a corrupt entry, the engine's stop of it, a refusal of its parent's end state, the stop
+/// or refusal of a point up its chain, a damaged parent entry, or not computed.
 pub fn load_results(
     plan: &Plan,
     cache: &Cache,
 ) -> Result<(Vec<RunResult>, Vec<MissingPoint>), RunError> {
     let mut runs = Vec::new();
     let mut missing = Vec::new();
+    let mut chain = stops::ChainStops::new(plan, cache);
     for p in &plan.points {
         match load_point(plan, p, cache)? {
             Some(r) => runs.push(r),
             None => missing.push(MissingPoint {
                 index: p.index,
                 label: p.label(),
-                why: why_missing(plan, p, cache),
+                why: why_missing(plan, p, cache, &mut chain),
             }),
         }
     }
@@ -39,7 +41,7 @@ pub fn load_results(
 
 /// Why `p` has no result (see [`load_results`]): the same rules as the runner's, so that what
 /// `run` names as a stop the outputs name so too.
-fn why_missing(plan: &Plan, p: &Point, cache: &Cache) -> Missing {
+fn why_missing(plan: &Plan, p: &Point, cache: &Cache, chain: &mut stops::ChainStops) -> Missing {
     let sk = crate::study::keys::sim_key(&p.spec);
     let pk = crate::study::keys::profile_key(&sk, &p.spec);
     for (stage, key) in [(Stage::Sim, &sk), (Stage::Profile, &pk)] {
@@ -57,24 +59,37 @@ fn why_missing(plan: &Plan, p: &Point, cache: &Cache) -> Missing {
     if let Some(e) = stops::recorded_failure(cache, Stage::Profile, &pk) {
         return Missing::ProfileFailed(e);
     }
-    if let Some((ancestor, error)) = stops::stopped_ancestor(plan, cache, p) {
-        return Missing::AncestorStopped {
-            ancestor,
-            ancestor_label: plan.points[ancestor].label(),
-            error,
-        };
-    }
     // A computed parent whose end state a child may not continue from (crystallised, at rest,
-    // a plug, accelerating): the runner refuses the child on every run.
+    // a plug, accelerating), or a point up the chain that never gets a result: the runner
+    // refuses the point on every run.
+    match chain.of(p) {
+        Some(ChainStop::Refused { parent, reason }) => {
+            return Missing::Refused {
+                parent,
+                parent_label: plan.points[parent].label(),
+                reason,
+            }
+        }
+        Some(ChainStop::Ancestor { ancestor, error }) => {
+            return Missing::AncestorStopped {
+                ancestor,
+                ancestor_label: plan.points[ancestor].label(),
+                error,
+            }
+        }
+        None => {}
+    }
+    // A parent whose entry is damaged: recomputing the parent mends it (not a stop).
     if let Some(parent) = p.parent.and_then(|j| plan.points.get(j)) {
         let pk = crate::study::keys::sim_key(&parent.spec);
         if matches!(cache.lookup(Stage::Sim, &pk), Lookup::Complete(_)) {
             if let Err(r) = continuation::parent_state(cache, p, parent) {
-                return Missing::Refused {
-                    parent: parent.index,
-                    parent_label: parent.label(),
-                    reason: r.reason,
-                };
+                return Missing::Corrupt(format!(
+                    "it cannot continue from point {} ({}): {}",
+                    parent.index,
+                    parent.label(),
+                    r.reason
+                ));
             }
         }
     }

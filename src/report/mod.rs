@@ -173,8 +173,9 @@ pub enum Missing {
     /// The engine stopped it (its `<key>.failed.json`): a result of its spec, so re-running
     /// repeats the stop.
     Stopped(String),
-    /// It continues (directly or through other continuations) from point `ancestor`, which the
-    /// engine stopped: it has no state to start from, and re-running repeats that.
+    /// It continues (directly or through other continuations) from point `ancestor`, which has
+    /// no result and never will (`error`: the engine stopped it, or it was refused its parent's
+    /// end state): it has no state to start from, and re-running repeats that.
     AncestorStopped {
         ancestor: usize,
         ancestor_label: String,
@@ -209,7 +210,7 @@ impl MissingPoint {
                 ancestor_label,
                 error,
             } => format!(
-                "it continues from point {ancestor} ({ancestor_label}), which the engine stopped: {error}"
+                "it continues from point {ancestor} ({ancestor_label}), which has no result: {error}"
             ),
             Missing::ProfileFailed(e) => format!("its measurement (profile stage) failed: {e}"),
             Missing::Refused {

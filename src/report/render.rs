@@ -750,7 +750,7 @@ mod tests {
         assert!(child.stopped());
         assert_eq!(
             child.reason(),
-            "it continues from point 1 (theta_deg=20 H=50), which the engine stopped: overlap"
+            "it continues from point 1 (theta_deg=20 H=50), which has no result: overlap"
         );
         let todo = m(Missing::NotComputed);
         assert!(!todo.stopped());

@@ -652,6 +652,9 @@ pub struct Refused {
     pub parent: String,
     pub key: String,
     pub reason: String,
+    /// The parent's entry is damaged (corrupt, unreadable or not restorable end state), not its
+    /// physics: recomputing the parent mends it, so this is a failure, not a stop of the spec.
+    pub corrupt: bool,
 }
 
 /// Relative rise of the mean velocity over the last [`ACCEL_WINDOW`] τ of a parent's averaging
@@ -689,15 +692,26 @@ pub fn parent_state(
         .parent_key
         .clone()
         .unwrap_or_else(|| super::keys::sim_key(&parent.spec));
-    let refuse = |reason: String| Refused {
+    let refused = |reason: String, corrupt: bool| Refused {
         child: child.label(),
         parent: parent.label(),
         key: key[..12.min(key.len())].to_string(),
         reason,
+        corrupt,
+    };
+    let refuse = |reason: String| refused(reason, false);
+    let damaged = |reason: String| {
+        refused(
+            format!(
+                "{reason}: the parent's entry is damaged; remove {} and re-run to recompute it",
+                cache.entry_dir(Stage::Sim, &key).display()
+            ),
+            true,
+        )
     };
     let meta = match cache.lookup(Stage::Sim, &key) {
         Lookup::Complete(m) => m,
-        Lookup::Corrupt(m) => return Err(refuse(format!("the parent's entry is corrupt ({m})"))),
+        Lookup::Corrupt(m) => return Err(damaged(format!("the parent's entry is corrupt ({m})"))),
         Lookup::Missing => {
             let why = match cache.failure(Stage::Sim, &key) {
                 Some(r) => format!(
@@ -711,7 +725,7 @@ pub fn parent_state(
     };
     let dir = cache.entry_dir(Stage::Sim, &key);
     let bytes = std::fs::read(dir.join(END_STATE_FILE))
-        .map_err(|e| refuse(format!("cannot read its {END_STATE_FILE}: {e}")))?;
+        .map_err(|e| damaged(format!("cannot read its {END_STATE_FILE}: {e}")))?;
     // The look-up verified the checksums; check these very bytes against the record too.
     let sum = {
         use sha2::Digest;
@@ -721,15 +735,15 @@ pub fn parent_state(
     match meta.files.get(END_STATE_FILE) {
         Some(f) if f.sha256 == sum => {}
         Some(_) => {
-            return Err(refuse(format!(
+            return Err(damaged(format!(
                 "its {END_STATE_FILE} does not match its checksum"
             )))
         }
-        None => return Err(refuse(format!("its entry has no {END_STATE_FILE}"))),
+        None => return Err(damaged(format!("its entry has no {END_STATE_FILE}"))),
     }
     let ck = Checkpoint { data: bytes };
     let sim = crate::dem::Simulation::restore(&ck)
-        .map_err(|e| refuse(format!("its end state does not read back: {e}")))?;
+        .map_err(|e| damaged(format!("its end state does not read back: {e}")))?;
     let c = crate::dem::start::order_check(sim.time(), sim.particles(), sim.scene().length);
     let state = simulate::flow_state(&c, simulate::watchdog::CRYSTAL_PSI6);
     let what = match state {

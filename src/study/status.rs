@@ -63,9 +63,12 @@ pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
     st
 }
 
-/// A point that must run but continues from a point the engine stopped cannot start: it is that
-/// stop, as `run` and the report name it (`stops::stopped_ancestor`), and costs nothing.
+/// A point that must run but cannot start because of its continuation chain (its computed
+/// parent's end state is refused, or a point up the chain is stopped or refused) is that stop,
+/// as `run` and the report name it (`stops::ChainStops`), and costs nothing: `slurm` does not
+/// submit it.
 pub fn stopped_by_ancestor(plan: &Plan, cache: &Cache, st: &mut [PointStatus]) {
+    let mut chain = super::stops::ChainStops::new(plan, cache);
     for s in st.iter_mut() {
         if !matches!(s.status, Status::MustRun(_)) {
             continue;
@@ -73,11 +76,20 @@ pub fn stopped_by_ancestor(plan: &Plan, cache: &Cache, st: &mut [PointStatus]) {
         let Some(p) = plan.points.get(s.index) else {
             continue;
         };
-        if let Some((a, e)) = super::stops::stopped_ancestor(plan, cache, p) {
-            s.status = Status::Stopped(format!(
-                "it continues from point {a} ({}), which the engine stopped: {e}",
-                plan.points[a].label()
-            ));
+        match chain.of(p) {
+            Some(super::stops::ChainStop::Refused { parent, reason }) => {
+                s.status = Status::Stopped(format!(
+                    "it cannot continue from point {parent} ({}): {reason}",
+                    plan.points[parent].label()
+                ));
+            }
+            Some(super::stops::ChainStop::Ancestor { ancestor, error }) => {
+                s.status = Status::Stopped(format!(
+                    "it continues from point {ancestor} ({}), which has no result: {error}",
+                    plan.points[ancestor].label()
+                ));
+            }
+            None => {}
         }
     }
 }

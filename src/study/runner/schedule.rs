@@ -224,6 +224,15 @@ impl Tally {
                 self.done.fetch_add(1, Ordering::SeqCst);
             }
             Err(RunError::Interrupted { .. }) => self.interrupted.store(true, Ordering::SeqCst),
+            // A damaged parent entry is a failure (recomputing the parent mends it), not a stop.
+            Err(RunError::Continuation(r)) if r.corrupt => {
+                let e = RunError::Continuation(r);
+                rep.log(&format!("point {} ({}): FAILED: {e}", i, p.label()));
+                self.failures
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .push(format!("point {i} ({}): {e}", p.label()));
+            }
             Err(
                 e @ (RunError::EngineStopped { .. }
                 | RunError::Recorded { .. }
