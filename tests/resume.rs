@@ -149,6 +149,13 @@ fn sigterm_checkpoints_and_the_next_run_resumes_bit_identically() {
         "no sim entry may exist yet"
     );
     assert_eq!(checkpoints(&cache).len(), 1, "{text}");
+    // `plan` says the run will resume (probe of session 15: "must run: new point" with the
+    // whole cost, while `run` resumed).
+    let plan = granstudy_ok(env.path(), &["plan", "study.toml"]);
+    assert!(
+        plan.contains("resumes from its checkpoint at t =") && plan.contains("resume(s) so far"),
+        "{plan}"
+    );
 
     let o = command_with_interval(env.path(), RUN, "off")
         .output()
@@ -273,6 +280,11 @@ fn a_corrupt_checkpoint_is_ignored_and_the_run_starts_over() {
     let ck = checkpoint::path(&cache, &key);
     std::fs::create_dir_all(ck.parent().unwrap()).unwrap();
     std::fs::write(&ck, b"granstudy-sim-checkpoint-v1\0 garbage").unwrap();
+    let plan = granstudy_ok(env.path(), &["plan", "study.toml"]);
+    assert!(
+        plan.contains("its checkpoint is unusable") && plan.contains("starts from t = 0"),
+        "{plan}"
+    );
     let o = command_with_interval(env.path(), RUN, "off")
         .output()
         .unwrap();

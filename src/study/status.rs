@@ -213,6 +213,17 @@ pub fn points_status(points: &[Point], cache: &Cache, index: &StatusIndex) -> Ve
                 }
                 other => other,
             };
+            // A checkpoint the next run resumes from: say so, and count only what is left.
+            let status = match status {
+                Status::MustRun(why) if in_sim => match checkpoint_note(cache, &sk, &p.spec) {
+                    Some((note, done)) => {
+                        particle_steps = (particle_steps - done).max(0.0);
+                        Status::MustRun(format!("{why}; {note}"))
+                    }
+                    None => Status::MustRun(why),
+                },
+                other => other,
+            };
             PointStatus {
                 index: p.index,
                 label: p.label(),
@@ -222,6 +233,27 @@ pub fn points_status(points: &[Point], cache: &Cache, index: &StatusIndex) -> Ve
             }
         })
         .collect()
+}
+
+/// The checkpoint of simulation `key`, as `granstudy run` will find it: "resumes from its
+/// checkpoint at t = … τ" and the particle-steps already done, or why it cannot be used (then
+/// the run starts from t = 0 and nothing is done). `None` without a checkpoint file.
+fn checkpoint_note(cache: &Cache, key: &str, spec: &RunSpec) -> Option<(String, f64)> {
+    let path = super::checkpoint::path(cache, key);
+    let bytes = std::fs::read(&path).ok()?;
+    Some(match super::checkpoint::parse_file(&bytes, key) {
+        Ok((h, _)) => (
+            format!(
+                "resumes from its checkpoint at t = {:.1} τ (step {}, {} resume(s) so far)",
+                h.t, h.steps, h.resumes
+            ),
+            h.steps as f64 * spec.n_flow() as f64,
+        ),
+        Err(e) => (
+            format!("its checkpoint is unusable ({e}): starts from t = 0"),
+            0.0,
+        ),
+    })
 }
 
 /// For `granstudy run`: the selected points whose simulation or profile entry is missing because
