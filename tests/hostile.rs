@@ -1421,3 +1421,21 @@ fn the_cost_check_counts_the_parents_a_selection_pulls_in() {
         "{e}"
     );
 }
+
+/// `theory` names the parameter that makes a state meaningless and prints numbers in a short
+/// form (probe of session 15: `--nu 0.5 --e 1` blamed ν for an underflow; ν = 1e-300 was
+/// printed with 300 digits).
+#[test]
+fn theory_blames_the_right_parameter_in_short_numbers() {
+    let d = tempfile::tempdir().unwrap();
+    let o = gs(d.path(), &["theory", "--nu", "0.5", "--e", "1"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("parameter e = 1 is invalid") && e.contains("e_p < 1"),
+        "{e}"
+    );
+    let o = gs(d.path(), &["theory", "--nu", "1e-300"]);
+    let e = stderr(&o);
+    assert!(e.contains("nu = 1e-300 is invalid") && e.len() < 200, "{e}");
+}

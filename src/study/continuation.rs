@@ -31,7 +31,7 @@ pub const END_STATE_FILE: &str = "end_state.bin";
 const FIXED: &[(&str, &str)] = &[
     (
         "scene.H",
-        "a different N = H·L (the end state holds the parent's disks)",
+        "a different depth H (the end state holds the parent's disks, N = H·L of them, at its depth)",
     ),
     ("scene.L", "a different strip length L"),
     ("scene.bc", "a different base"),

@@ -23,11 +23,21 @@ pub const PAPER_TROT_FACTORS: [(f64, f64); 4] =
     [(20.0, 0.456), (21.0, 0.513), (22.0, 0.571), (23.0, 0.696)];
 
 /// Errors of the kinetic-theory functions.
+/// A number as an error message shows it: in full between 1e-4 and 1e6, else in exponent form
+/// (ν = 1e-300 printed 300 digits).
+fn short(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() || (1e-4..1e6).contains(&x.abs()) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
+}
+
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum TheoryError {
-    #[error("packing fraction ν = {0} is outside (0, ν_c = {NU_C}) where g0 is defined")]
+    #[error("packing fraction ν = {} is outside (0, ν_c = {NU_C}) where g0 is defined", short(*.0))]
     NuOutOfRange(f64),
-    #[error("parameter {name} = {value} is invalid: {why}")]
+    #[error("parameter {name} = {} is invalid: {why}", short(*value))]
     BadParam {
         name: &'static str,
         value: f64,
@@ -341,7 +351,10 @@ struct CliOut {
 /// e_p = 0.92), or a value that is not finite (underflow at ν → 0), so that tan θ, θ and a root
 /// are never printed from them.
 pub fn usable(c: &Coefficients, p: &KineticParams) -> Result<(), TheoryError> {
-    let underflow = c.f2 == 0.0 || c.f3 == 0.0;
+    // Underflow only where ν² g0 can underflow: an exact zero at a moderate ν is the physics
+    // (e_p = 1 at T̃/T = 1 dissipates nothing), whose knob is e_p or t, not ν (probe of session
+    // 15: `--nu 0.5 --e 1` blamed ν).
+    let underflow = (c.f2 == 0.0 || c.f3 == 0.0) && c.nu < 1e-100;
     let finite = [
         c.g0,
         c.f1,
@@ -361,6 +374,8 @@ pub fn usable(c: &Coefficients, p: &KineticParams) -> Result<(), TheoryError> {
         )
     } else if !(c.f2 > 0.0) {
         ("t", p.t, "gives f2 ≤ 0 (no positive shear viscosity): tan θ = √(f2 f3)/f1 and T/γ̇² = f2/f3 mean nothing")
+    } else if !(c.f3 > 0.0) && p.e_p >= 1.0 {
+        ("e", p.e_p, "gives f3 ≤ 0 (elastic disks, e_p = 1, dissipate nothing in collisions at this T̃/T): tan θ = √(f2 f3)/f1 and T/γ̇² = f2/f3 mean nothing: use e_p < 1")
     } else if !(c.f3 > 0.0) {
         ("t", p.t, "gives f3 ≤ 0 (no collisional dissipation): tan θ = √(f2 f3)/f1 and T/γ̇² = f2/f3 mean nothing")
     } else if !finite {
