@@ -1439,3 +1439,28 @@ fn theory_blames_the_right_parameter_in_short_numbers() {
     let e = stderr(&o);
     assert!(e.contains("nu = 1e-300 is invalid") && e.len() < 200, "{e}");
 }
+
+/// Duplicates of the grid are dropped as documented, and `plan` and `run` say so, naming each
+/// (probe of session 15: dropped in silence).
+#[test]
+fn dropped_grid_duplicates_are_named() {
+    let text = smoke_text().replace(
+        "\"scene.theta_deg\" = [22.0, 24.0]",
+        "\"scene.theta_deg\" = [22.0, 24.0, 22]\n\"scene.bc\" = [\"BC1\", \"BC1\"]\ninclude = [{ \"scene.theta_deg\" = 24.0 }]",
+    );
+    let (d, _) = study(&text);
+    let o = gs(d.path(), &["plan", "study.toml"]);
+    let out = stdout(&o);
+    assert!(o.status.success(), "{out}{}", stderr(&o));
+    assert!(out.contains("2 point(s)"), "{out}");
+    assert!(
+        out.contains("note: 3 duplicate(s) of the grid dropped")
+            && out.contains("\"scene.theta_deg\" value 22 (line")
+            && out.contains("\"scene.bc\" value BC1")
+            && out.contains("include #1"),
+        "{out}"
+    );
+    // Without duplicates, no note.
+    let (d, _) = study(&smoke_text());
+    assert!(!stdout(&gs(d.path(), &["plan", "study.toml"])).contains("duplicate"));
+}

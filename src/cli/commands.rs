@@ -48,6 +48,18 @@ fn fmt_secs(s: f64) -> String {
     }
 }
 
+/// "note: N duplicate(s) of the grid dropped: …" (documented, but silent before: probe of
+/// session 15).
+fn dropped_note(dropped: &[String]) -> Option<String> {
+    (!dropped.is_empty()).then(|| {
+        format!(
+            "note: {} duplicate(s) of the grid dropped (each point runs once): {}",
+            dropped.len(),
+            dropped.join("; ")
+        )
+    })
+}
+
 /// `granstudy run`: the cost check, the run, what it did.
 pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failure> {
     let RunArgs {
@@ -63,6 +75,11 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
         threads,
     } = a;
     let plan = Plan::load(&manifest)?;
+    if let Some(d) = dropped_note(plan.manifest.grid.dropped()) {
+        if !quiet {
+            eprintln!("{d}");
+        }
+    }
     let opts = RunOptions {
         cache_dir: cli.cache_dir.clone(),
         reports_dir: cli.reports_dir.clone(),
@@ -170,6 +187,7 @@ pub(super) fn plan(cache: &Cache, a: PlanArgs) -> Result<(), Failure> {
     } = a;
     let m = crate::study::Manifest::load(&manifest)?;
     let (name, max_cpu_hours) = (m.study.name.clone(), m.study.max_cpu_hours);
+    let dropped = m.grid.dropped().to_vec();
     let shown = if all { usize::MAX } else { limit };
     let tp = TodoCost::new(0, 0.0, 0.0, cache).throughput;
     // Lines are written as the points are classified; a closed pipe (`| head`) ends the
@@ -179,6 +197,7 @@ pub(super) fn plan(cache: &Cache, a: PlanArgs) -> Result<(), Failure> {
     let mut open = true;
     let header = |out: &mut std::io::StdoutLock, n: usize| {
         writeln!(out, "study {name} ({}): {n} point(s)", manifest.display()).is_ok()
+            && dropped_note(&dropped).is_none_or(|d| writeln!(out, "{d}").is_ok())
     };
     let mut headed = false;
     let sum = crate::study::plan_summary::summarize_with(

@@ -132,6 +132,9 @@ pub struct Grid {
     includes: Vec<RawPoint>,
     /// Parent of each point (continuation); `None` when no point continues.
     parents: Option<Vec<Option<usize>>>,
+    /// The duplicates dropped, one line each (a repeated axis value, an include equal to a
+    /// product point or an earlier include), for `plan` and `run` to say so.
+    dropped: Vec<String>,
 }
 
 /// Points validated per parallel block (bounded extra memory: one flag per point of a block).
@@ -161,6 +164,18 @@ impl Grid {
                     .collect()
             })
             .collect::<Vec<Vec<usize>>>();
+        let mut dropped = Vec::new();
+        for (a, per) in axes.iter().zip(&distinct) {
+            let kept: HashSet<usize> = per.iter().copied().collect();
+            for j in (0..a.values.len()).filter(|j| !kept.contains(j)) {
+                dropped.push(format!(
+                    "grid \"{}\" value {} (line {}) repeats an earlier value",
+                    a.path,
+                    value_text(&a.values[j]),
+                    a.lines.get(j).copied().unwrap_or(0)
+                ));
+            }
+        }
         let fast = axes
             .iter()
             .all(|a| copy_field(&mut base.clone(), &base, &a.path));
@@ -177,6 +192,7 @@ impl Grid {
             n_product,
             includes: Vec::new(),
             parents: None,
+            dropped,
         };
         let n_includes = includes.len();
         g.validate_product(doc, &excludes)?;
@@ -312,7 +328,7 @@ impl Grid {
             base_value.as_ref()?.get(sec)?.get(key).cloned()
         };
         let mut seen: HashSet<[u8; 16]> = HashSet::new();
-        for set in includes {
+        for (k, set) in includes.into_iter().enumerate() {
             let value_of = |p: &str| {
                 set.iter()
                     .find(|(q, _, _)| q == p)
@@ -329,6 +345,11 @@ impl Grid {
             let sections = located_sections(&self.file, doc, &self.raw, &set)?;
             let d = digest(&sections);
             if self.in_product(&sections, d) || !seen.insert(d) {
+                let line = set.first().map_or(0, |(_, _, l)| *l);
+                self.dropped.push(format!(
+                    "grid include #{} (line {line}) equals a product point or an earlier include",
+                    k + 1
+                ));
                 continue;
             }
             self.includes.push(RawPoint {
@@ -404,6 +425,11 @@ impl Grid {
     }
 
     /// The grid axes as written.
+    /// The duplicates dropped from the grid, one line each.
+    pub fn dropped(&self) -> &[String] {
+        &self.dropped
+    }
+
     pub fn axes(&self) -> &[Axis] {
         &self.axes
     }
