@@ -372,7 +372,7 @@ impl<'a> Report<'a> {
                 pictures: Vec::new(),
             });
         }
-        let an = invariants::analyse(&fitted);
+        let an = invariants::analyse_runs(&fitted, study);
         let conv = convergence::analyse(study);
         let claims = claims::claims(&an.invariants);
         let mut rep = Report {
@@ -446,7 +446,7 @@ pub fn write_report(study: &StudyResults, out_dir: &Path) -> Result<Vec<Invarian
 
 /// Compute the invariants only (no files), e.g. for `--strict` checks or tests.
 pub fn compute_invariants(study: &StudyResults) -> Vec<Invariant> {
-    invariants::analyse(&replicas::aggregate(study)).invariants
+    invariants::analyse_runs(&replicas::aggregate(study), study).invariants
 }
 
 fn io_err(path: &Path, source: std::io::Error) -> ReportError {

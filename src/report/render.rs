@@ -698,6 +698,47 @@ mod tests {
         assert_eq!(error_kind(&st), None, "no result: no error is shown");
     }
 
+    /// Every replica counts in the state checks and the list of excluded runs: with fewer than 2
+    /// usable replicas a point's fits use one of them, but the others must not vanish (probe of
+    /// session 15: "3 finished runs", yet "1 of 1 runs not steady").
+    #[test]
+    fn every_unusable_replica_is_counted_and_named() {
+        let single = synthetic_study(&SynthOptions {
+            unsteady: Some(0),
+            ..Default::default()
+        });
+        let mut st = single.clone();
+        st.runs = single
+            .runs
+            .iter()
+            .flat_map(|r| {
+                (0..3).map(move |k| {
+                    let mut q = r.clone();
+                    q.key = format!("{}{k}", q.key);
+                    q.coords
+                        .push((super::super::replicas::REPLICA_COORD.into(), k.to_string()));
+                    q
+                })
+            })
+            .collect();
+        let rep = Report::build(&st).unwrap();
+        let steady = rep
+            .an
+            .invariants
+            .iter()
+            .find(|i| i.name == "runs_steady")
+            .unwrap();
+        assert_eq!(steady.value, 3.0, "{}", steady.detail);
+        assert_eq!(rep.an.excluded.len(), 3, "{:?}", rep.an.excluded);
+        assert!((0..3).all(|k| rep
+            .an
+            .excluded
+            .iter()
+            .any(|(n, _)| n.contains(&format!("replica={k}")))));
+        // The fits still see one run per point.
+        assert_eq!(rep.fitted.runs.len(), single.runs.len());
+    }
+
     /// The claims table alone sets its column widths, one per header cell, summing to the
     /// page's width: before, the browser gave a long margin column most of the width and set
     /// the claims in strips of two words (reports/flowrule).

@@ -221,17 +221,27 @@ fn bulk_of(v: &RunView, name: &str) -> Option<(f64, f64)> {
     stats::weighted_mean(&vals, errs.as_deref())
 }
 
-/// Compute every invariant (and the fitted quantities the figures show).
+/// Compute every invariant (and the fitted quantities the figures show) of a study whose runs
+/// are both the ones fitted and the ones run (no replicas merged).
 pub fn analyse(study: &StudyResults) -> Analysis {
+    analyse_runs(study, study)
+}
+
+/// [`analyse`] with the fits over `study` (replicas merged, [`super::replicas::aggregate`]) and
+/// the state checks and the list of excluded runs over `every` run as run: an unsteady or
+/// crystallised replica is named, not hidden behind its point's merged run (probe of session
+/// 15: with fewer than 2 usable replicas, replicas 1 and 2 vanished from the report).
+pub fn analyse_runs(study: &StudyResults, every: &StudyResults) -> Analysis {
     let set = &study.settings;
     let views: Vec<RunView> = study.runs.iter().map(RunView::new).collect();
+    let all: Vec<RunView> = every.runs.iter().map(RunView::new).collect();
     let (usable, diagnostic) = fit_runs(&views);
     let mut an = Analysis {
         fits: FitSet {
             keys: usable.iter().map(|v| v.run.key.clone()).collect(),
             diagnostic,
         },
-        excluded: views
+        excluded: all
             .iter()
             .filter_map(|v| v.exclusion().map(|w| (v.name(), w)))
             .collect(),
@@ -239,7 +249,7 @@ pub fn analyse(study: &StudyResults) -> Analysis {
     };
     let excl_note = excluded_note(&an.excluded);
     let tp = TheoryParams::of(study);
-    let mut out = vec![check_steady(&views), check_fluid(&views, set)];
+    let mut out = vec![check_steady(&all), check_fluid(&all, set)];
     out.extend(paper_checks(&usable, set, &tp, &excl_note, &mut an));
     out.push(check_momentum(&views, set, diagnostic));
     out.push(check_energy(&views, set, diagnostic));
@@ -250,7 +260,7 @@ pub fn analyse(study: &StudyResults) -> Analysis {
     if diagnostic {
         mark_diagnostic(&mut out);
     }
-    name_excluded(&mut out, &an.excluded, views.len());
+    name_excluded(&mut out, &an.excluded, all.len());
     an.invariants = out;
     an
 }
