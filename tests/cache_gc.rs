@@ -209,3 +209,38 @@ fn stray_non_ascii_names_in_a_shard_do_not_panic_gc_or_verify() {
         "the kept entry stays"
     );
 }
+
+/// A file where an entry directory belongs is a corrupt entry: `verify` counts it, `gc` of an
+/// unkept key removes it once, and removing it under its lock (what a re-run does before it
+/// recomputes) works (probe of session 15: verify said "0 corrupt", and the first run failed
+/// with "<key>.trash-PID: Not a directory").
+#[test]
+fn a_file_in_place_of_an_entry_is_corrupt_and_removable() {
+    let d = tempfile::tempdir().unwrap();
+    let c = Cache::new(d.path());
+    let (kept, old) = (
+        cache::sha256_parts(&["kept"]),
+        cache::sha256_parts(&["old"]),
+    );
+    for k in [&kept, &old] {
+        let p = c.entry_dir(Stage::Sim, k);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(&p, "not a directory").unwrap();
+    }
+    let bad = c.verify_all();
+    assert_eq!(bad.len(), 2, "{bad:?}");
+    assert!(matches!(
+        c.lookup(Stage::Sim, &kept),
+        cache::Lookup::Corrupt(_)
+    ));
+    let keep: HashSet<(Stage, String)> = [(Stage::Sim, kept.clone())].into_iter().collect();
+    let dry: Vec<PathBuf> = c.gc_plan(&keep).into_iter().map(|i| i.path).collect();
+    assert_eq!(dry, vec![c.entry_dir(Stage::Sim, &old)], "listed once");
+    let removed: Vec<PathBuf> = c.gc(&keep).unwrap().into_iter().map(|i| i.path).collect();
+    assert_eq!(removed, dry);
+    assert!(!c.entry_dir(Stage::Sim, &old).exists());
+    let lock = c.try_lock(Stage::Sim, &kept).unwrap().expect("free");
+    c.remove(&lock)
+        .expect("a file in place of the entry is removed");
+    assert!(!c.entry_dir(Stage::Sim, &kept).exists());
+}

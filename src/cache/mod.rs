@@ -495,6 +495,11 @@ impl Cache {
     /// Remove an entry (caller holds its lock).
     pub fn remove(&self, lock: &EntryLock) -> Result<(), CacheError> {
         let d = self.entry_dir(lock.stage, &lock.key);
+        // A file (or link) where the entry directory belongs: a damaged cache, removed as such
+        // (renaming it to a trash name and removing that as a directory failed, leaving it).
+        if std::fs::symlink_metadata(&d).is_ok_and(|m| !m.is_dir()) {
+            return std::fs::remove_file(&d).map_err(io(&d));
+        }
         if d.exists() {
             let trash = d.with_extension(format!("trash-{}", std::process::id()));
             std::fs::rename(&d, &trash).map_err(io(&d))?;
@@ -521,10 +526,17 @@ impl Cache {
                 let Ok(rd) = std::fs::read_dir(&sh) else {
                     continue;
                 };
+                // Directories, and anything else named like a key: a file where an entry
+                // belongs is a corrupt entry, which `verify` must count (it was skipped).
                 let mut dirs: Vec<_> = rd
                     .flatten()
                     .map(|e| e.path())
-                    .filter(|p| p.is_dir())
+                    .filter(|p| {
+                        p.is_dir()
+                            || p.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
+                                n.len() == 64 && n.bytes().all(|b| b.is_ascii_hexdigit())
+                            })
+                    })
                     .collect();
                 dirs.sort();
                 for d in dirs {
