@@ -567,3 +567,37 @@ fn a_damaged_parent_end_state_is_a_failure_naming_the_entry_not_a_stop() {
     );
     assert!(!missing[0].stopped());
 }
+
+/// A chain's points run one after the other: `plan`'s wall time adds its waves, and a task of
+/// the chain's last point (`--point`, a Slurm array task) is charged for the ancestors it
+/// computes first (probe of session 15: a 3-point chain was planned as 1 run time, and Slurm's
+/// limit covered the costliest single point).
+#[test]
+fn a_chain_is_costed_as_its_points_one_after_the_other() {
+    let p = plan2(RULE, ALONG);
+    assert_eq!(p.points.len(), 3);
+    let d = tempfile::tempdir().unwrap();
+    let cache = granstudy::cache::Cache::new(d.path().join("cache"));
+    let st = granstudy::study::status::plan_status(&p, &cache);
+    let one = st[0].particle_steps;
+    assert!(one > 0.0 && st.iter().all(|s| s.particle_steps == one));
+    let chains = granstudy::study::cost::chain_particle_steps(&p, &st);
+    assert_eq!(chains, vec![one, 2.0 * one, 3.0 * one]);
+    let m = granstudy::study::Manifest::parse(
+        Path::new("c.toml"),
+        format!("{}{ALONG}", BASE.replace("@SCENE@", RULE)),
+    )
+    .unwrap();
+    let sum = granstudy::study::plan_summary::summarize(m, &cache, 0, 64);
+    assert_eq!(sum.waves.len(), 3, "{:?}", sum.waves);
+    let cost =
+        granstudy::study::cost::TodoCost::new(sum.n_todo, sum.particle_steps, sum.longest, &cache)
+            .with_waves(sum.waves.clone());
+    // Three waves of one run each: three run times on any number of workers.
+    let run_time = one / cost.throughput;
+    assert!(
+        (cost.wall_s(8) - 3.0 * run_time).abs() < 1e-6 * run_time,
+        "{}",
+        cost.wall_s(8)
+    );
+}

@@ -247,7 +247,8 @@ pub(super) fn plan(cache: &Cache, a: PlanArgs) -> Result<(), Failure> {
     if !headed {
         open = header(&mut out, sum.n_points);
     }
-    let cost = TodoCost::new(sum.n_todo, sum.particle_steps, sum.longest, cache);
+    let cost = TodoCost::new(sum.n_todo, sum.particle_steps, sum.longest, cache)
+        .with_waves(sum.waves.clone());
     let jobs = jobs_default(jobs);
     let mut lines = Vec::new();
     if sum.n_listed < sum.n_points {

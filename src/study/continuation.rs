@@ -583,8 +583,8 @@ pub fn link_keys(points: &mut [Point]) {
     }
 }
 
-/// Depth of every point in its chain (0: no parent).
-fn depths(plan: &Plan) -> Vec<usize> {
+/// Depth of every point in its chain (0: no parent): the wave `granstudy run` computes it in.
+pub fn depths(plan: &Plan) -> Vec<usize> {
     let n = plan.points.len();
     let mut d: Vec<Option<usize>> = vec![None; n];
     for i in 0..n {

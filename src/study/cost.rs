@@ -45,16 +45,76 @@ pub struct TodoCost {
     pub cpu_hours: f64,
     /// [particle-steps/s per job]
     pub throughput: f64,
+    /// The same per wave of a study whose points continue from each other (`granstudy run`
+    /// finishes wave k, the points k steps down their chains, before it starts wave k + 1);
+    /// empty: one wave, the totals above.
+    pub waves: Vec<WaveCost>,
     /// Where the throughput comes from ("measured from cached runs" or "assumed; no run cached yet").
     pub source: &'static str,
 }
 
-impl TodoCost {
-    /// Wall time [s] on `jobs` workers taking the runs longest first: at least the longest run.
-    pub fn wall_s(&self, jobs: usize) -> f64 {
+/// The simulations of one wave that must run.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WaveCost {
+    pub n_todo: usize,
+    pub particle_steps: f64,
+    pub longest: f64,
+}
+
+impl WaveCost {
+    fn wall_ps(&self, jobs: usize) -> f64 {
         let par = jobs.min(self.n_todo.max(1)) as f64;
-        (self.particle_steps / par).max(self.longest) / self.throughput
+        (self.particle_steps / par).max(self.longest)
     }
+}
+
+impl TodoCost {
+    /// Wall time [s] on `jobs` workers taking the runs longest first: per wave at least its
+    /// longest run, and the waves one after the other (a chain of k points takes at least k run
+    /// times; before, a chain counted as if its points ran side by side).
+    pub fn wall_s(&self, jobs: usize) -> f64 {
+        let one = [WaveCost {
+            n_todo: self.n_todo,
+            particle_steps: self.particle_steps,
+            longest: self.longest,
+        }];
+        let waves = if self.waves.is_empty() {
+            &one[..]
+        } else {
+            &self.waves
+        };
+        waves.iter().map(|w| w.wall_ps(jobs)).sum::<f64>() / self.throughput
+    }
+
+    /// With the per-wave costs of a study whose points continue from each other.
+    pub fn with_waves(mut self, waves: Vec<WaveCost>) -> Self {
+        self.waves = waves;
+        self
+    }
+}
+
+/// Particle-steps of each point's chain that a run of that point alone (`--point`, a Slurm
+/// array task) computes: the point and every ancestor that must run, each bound from `st`.
+pub fn chain_particle_steps(plan: &Plan, st: &[PointStatus]) -> Vec<f64> {
+    let own: Vec<f64> = st
+        .iter()
+        .map(|s| match s.status {
+            Status::MustRun(_) | Status::ProfileOnly(_) => s.particle_steps,
+            _ => 0.0,
+        })
+        .collect();
+    (0..st.len())
+        .map(|i| {
+            let mut sum = own.get(i).copied().unwrap_or(0.0);
+            let mut at = plan.points.get(i).and_then(|p| p.parent);
+            for _ in 0..plan.points.len() {
+                let Some(j) = at else { break };
+                sum += own.get(j).copied().unwrap_or(0.0);
+                at = plan.points.get(j).and_then(|p| p.parent);
+            }
+            sum
+        })
+        .collect()
 }
 
 /// [`todo_cost_of`] the plan's current status.
@@ -96,6 +156,7 @@ impl TodoCost {
             cpu_hours: particle_steps / throughput / 3600.0,
             throughput,
             source,
+            waves: Vec::new(),
         }
     }
 }

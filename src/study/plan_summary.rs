@@ -30,6 +30,9 @@ pub struct PlanSummary {
     pub n_todo: usize,
     pub particle_steps: f64,
     pub longest: f64,
+    /// The same per wave of continuation (empty: the points do not continue from each other,
+    /// one wave); see [`super::cost::TodoCost::waves`].
+    pub waves: Vec<super::cost::WaveCost>,
     /// Most points held resolved at once: one block, or every point when the study's points
     /// depend on each other (continuation, replica counts along an axis).
     pub peak_points: usize,
@@ -44,6 +47,7 @@ impl PlanSummary {
         limit: usize,
         todo: &mut HashSet<u128>,
         first_listed: &mut HashMap<u128, usize>,
+        depths: Option<&[usize]>,
         list: &mut dyn FnMut(usize, &PointStatus, Option<usize>),
     ) {
         for s in st {
@@ -66,6 +70,15 @@ impl PlanSummary {
                     self.n_todo += 1;
                     self.particle_steps += s.particle_steps;
                     self.longest = self.longest.max(s.particle_steps);
+                    if let Some(d) = depths.and_then(|d| d.get(s.index)) {
+                        if self.waves.len() <= *d {
+                            self.waves.resize(d + 1, Default::default());
+                        }
+                        let w = &mut self.waves[*d];
+                        w.n_todo += 1;
+                        w.particle_steps += s.particle_steps;
+                        w.longest = w.longest.max(s.particle_steps);
+                    }
                 }
                 Status::Cached => self.n_cached += 1,
                 Status::Running => self.n_running += 1,
@@ -129,7 +142,7 @@ pub fn summarize_with(
             sum.peak_points = sum.peak_points.max(points.len());
             let st = points_status(&points, cache, &index);
             drop(points);
-            sum.add(st, limit, &mut todo, &mut first_listed, list);
+            sum.add(st, limit, &mut todo, &mut first_listed, None, list);
             start = end;
         }
         return sum;
@@ -137,10 +150,11 @@ pub fn summarize_with(
     let plan = Plan::from_manifest(manifest);
     sum.n_points = plan.points.len();
     sum.peak_points = plan.points.len();
+    let depths = super::continuation::depths(&plan);
     for chunk in plan.points.chunks(block) {
         let mut st = points_status(chunk, cache, &index);
         super::status::stopped_by_ancestor(&plan, cache, &mut st);
-        sum.add(st, limit, &mut todo, &mut first_listed, list);
+        sum.add(st, limit, &mut todo, &mut first_listed, Some(&depths), list);
     }
     sum
 }

@@ -151,12 +151,14 @@ pub fn write_scripts(
         .filter(|s| matches!(s.status, Status::MustRun(_) | Status::ProfileOnly(_)))
         .map(|s| s.index)
         .collect();
-    let max_ps = st
+    // A task of a point that continues from others computes the ancestors that must run first.
+    let chains = super::cost::chain_particle_steps(plan, &st);
+    let max_ps = points
         .iter()
-        .filter(|s| points.contains(&s.index))
-        .map(|s| s.particle_steps)
+        .map(|&i| chains.get(i).copied().unwrap_or(0.0))
         .fold(0.0, f64::max);
-    // Time limit: the costliest point at the given throughput, times the safety factor, + 10 min.
+    // Time limit: the costliest task (a point and the ancestors it computes first) at the given
+    // throughput, times the safety factor, + 10 min.
     let time_limit = hms(max_ps / opts.throughput * opts.time_factor + 600.0);
     let dir = abs(&opts.out_dir);
     std::fs::create_dir_all(dir.join("logs"))?;
