@@ -1264,15 +1264,7 @@ fn bench_refuses_a_code_path_this_cpu_does_not_run_before_building_the_scene() {
 #[test]
 fn a_bad_checkpoint_interval_is_refused_naming_the_variable() {
     let env = Env::new(&smoke_text());
-    for bad in [
-        "1e20",
-        "18446744073709551616",
-        "abc",
-        "nan",
-        "inf",
-        "-1",
-        "",
-    ] {
+    for bad in ["1e20", "18446744073709551616", "abc", "nan", "inf", "-1"] {
         let o = command_with_interval(env.path(), &["run", "study.toml", "--plain"], bad)
             .output()
             .unwrap();
@@ -1287,7 +1279,7 @@ fn a_bad_checkpoint_interval_is_refused_naming_the_variable() {
         assert!(!e.contains("panicked"), "{bad:?}: {e}");
         assert!(env.sim_entries().is_empty(), "{bad:?}: nothing may run");
     }
-    for good in ["off", "0.5", " 300 "] {
+    for good in ["off", "0.5", " 300 ", ""] {
         let o = command_with_interval(
             env.path(),
             &["run", "study.toml", "--plain", "--no-report"],

@@ -478,7 +478,7 @@ fn engine_stopped_point_is_recorded_reported_and_not_rerun() {
     assert!(again.contains("recorded earlier"), "{again}");
     let plan = env.ok(&["plan", "study.toml"]);
     assert!(
-        plan.contains("stopped by the engine in an earlier run"),
+        plan.contains("stopped, not re-run: the engine stopped it in an earlier run"),
         "{plan}"
     );
     let o = env.run(&["run", "study.toml", "--plain", "--strict"]);

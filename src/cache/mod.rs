@@ -526,17 +526,13 @@ impl Cache {
                 let Ok(rd) = std::fs::read_dir(&sh) else {
                     continue;
                 };
-                // Directories, and anything else named like a key: a file where an entry
-                // belongs is a corrupt entry, which `verify` must count (it was skipped).
+                // Only names that are keys (a directory, or a file where an entry belongs: a
+                // corrupt entry `verify` must count). Anything else is not the cache's: neither
+                // listed nor removed (a stray `aé…` was "removed" through the wrong shard).
                 let mut dirs: Vec<_> = rd
                     .flatten()
                     .map(|e| e.path())
-                    .filter(|p| {
-                        p.is_dir()
-                            || p.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
-                                n.len() == 64 && n.bytes().all(|b| b.is_ascii_hexdigit())
-                            })
-                    })
+                    .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(is_key))
                     .collect();
                 dirs.sort();
                 for d in dirs {
@@ -605,6 +601,15 @@ impl Cache {
                 files.sort_by_key(|f| f.file_name());
                 for f in files {
                     let name = f.file_name().to_string_lossy().to_string();
+                    // Only names of a key's files: gc leaves what it does not know alone
+                    // (a stray `aé.lock` made it lock, and create, a shard `aé/`).
+                    let key_part = match name.strip_prefix(".tmp-") {
+                        Some(rest) => rest.split('-').next().unwrap_or(""),
+                        None => name.split('.').next().unwrap_or(""),
+                    };
+                    if !is_key(key_part) {
+                        continue;
+                    }
                     let stale = if let Some(rest) = name.strip_prefix(".tmp-") {
                         // Only when nobody holds that key's lock.
                         let key = rest.split('-').next().unwrap_or("");
@@ -699,6 +704,11 @@ pub struct GcItem {
     pub entry: Option<(Stage, String)>,
     /// For a lock file: its stage and key (removed only while nobody holds it).
     pub lock_of: Option<(Stage, String)>,
+}
+
+/// Whether `s` is a cache key: 64 hexadecimal digits (a sha256).
+fn is_key(s: &str) -> bool {
+    s.len() == 64 && s.bytes().all(|b| b.is_ascii_hexdigit())
 }
 
 fn dir_size(d: &Path) -> u64 {

@@ -141,7 +141,7 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
     }
     if !failed.is_empty() {
         println!(
-                "FAILED: {} point(s) stopped, and re-running repeats each stop (a result of its spec, recorded in the cache and named in the report): {}",
+                "FAILED: {} point(s) stopped, and re-running repeats each stop (a result of its spec, named in the report): {}",
                 failed.len(),
                 failed.join(", ")
             );
@@ -220,10 +220,7 @@ pub(super) fn plan(cache: &Cache, a: PlanArgs) -> Result<(), Failure> {
                 ),
                 (Status::Cached, _) => ("cached".to_string(), String::new()),
                 (Status::Running, _) => ("running elsewhere (locked)".to_string(), String::new()),
-                (Status::Stopped(e), _) => (
-                    format!("stopped by the engine in an earlier run, not re-run: {e}"),
-                    String::new(),
-                ),
+                (Status::Stopped(e), _) => (format!("stopped, not re-run: {e}"), String::new()),
                 (Status::ProfileOnly(why), _) => {
                     (format!("profile stage only: {why}"), " (seconds)".into())
                 }

@@ -5,7 +5,6 @@ use crate::cache::{Cache, Lookup, Stage};
 use crate::measure::RunSummary;
 use crate::report::{Missing, MissingPoint, RunResult};
 use crate::store;
-use crate::study::continuation;
 use crate::study::plan::{Coord, Plan, Point};
 use crate::study::runner::{read_series, RunError};
 use crate::study::stops::{self, ChainStop};
@@ -80,18 +79,11 @@ fn why_missing(plan: &Plan, p: &Point, cache: &Cache, chain: &mut stops::ChainSt
         None => {}
     }
     // A parent whose entry is damaged: recomputing the parent mends it (not a stop).
-    if let Some(parent) = p.parent.and_then(|j| plan.points.get(j)) {
-        let pk = crate::study::keys::sim_key(&parent.spec);
-        if matches!(cache.lookup(Stage::Sim, &pk), Lookup::Complete(_)) {
-            if let Err(r) = continuation::parent_state(cache, p, parent) {
-                return Missing::Corrupt(format!(
-                    "it cannot continue from point {} ({}): {}",
-                    parent.index,
-                    parent.label(),
-                    r.reason
-                ));
-            }
-        }
+    if let Some((parent, reason)) = chain.damaged(p) {
+        return Missing::Corrupt(format!(
+            "it cannot continue from point {parent} ({}): {reason}",
+            plan.points[parent].label()
+        ));
     }
     Missing::NotComputed
 }

@@ -718,7 +718,7 @@ pub fn parent_state(
                     "the parent failed: {}",
                     r.get("error").and_then(|v| v.as_str()).unwrap_or("?")
                 ),
-                None => "the parent has no result (it must be computed first)".into(),
+                None => "the parent has no result (it was stopped or could not start: see its own line; else it must be computed first)".into(),
             };
             return Err(refuse(why));
         }

@@ -151,9 +151,11 @@ pub fn summarize_with(
     sum.n_points = plan.points.len();
     sum.peak_points = plan.points.len();
     let depths = super::continuation::depths(&plan);
+    // One set of chain verdicts for every block: a chain crosses blocks.
+    let mut chain = super::stops::ChainStops::new(&plan, cache);
     for chunk in plan.points.chunks(block) {
         let mut st = points_status(chunk, cache, &index);
-        super::status::stopped_by_ancestor(&plan, cache, &mut st);
+        super::status::stopped_by_ancestor(&plan, &mut chain, &mut st);
         sum.add(st, limit, &mut todo, &mut first_listed, Some(&depths), list);
     }
     sum

@@ -13,7 +13,8 @@ pub enum Status {
     /// The simulation is cached; only the (cheap) profile stage must run.
     ProfileOnly(String),
     MustRun(String),
-    /// The engine stopped this simulation in an earlier run (recorded; not re-run).
+    /// A stop a re-run repeats, not re-run: the engine stopped this simulation in an earlier
+    /// run (recorded), or its continuation chain keeps it from starting; the text says which.
     Stopped(String),
 }
 
@@ -59,7 +60,11 @@ impl CacheIndex {
 /// Classify every point of the plan against the cache.
 pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
     let mut st = points_status(&plan.points, cache, &StatusIndex::read(cache));
-    stopped_by_ancestor(plan, cache, &mut st);
+    stopped_by_ancestor(
+        plan,
+        &mut super::stops::ChainStops::new(plan, cache),
+        &mut st,
+    );
     st
 }
 
@@ -67,8 +72,11 @@ pub fn plan_status(plan: &Plan, cache: &Cache) -> Vec<PointStatus> {
 /// parent's end state is refused, or a point up the chain is stopped or refused) is that stop,
 /// as `run` and the report name it (`stops::ChainStops`), and costs nothing: `slurm` does not
 /// submit it.
-pub fn stopped_by_ancestor(plan: &Plan, cache: &Cache, st: &mut [PointStatus]) {
-    let mut chain = super::stops::ChainStops::new(plan, cache);
+pub fn stopped_by_ancestor(
+    plan: &Plan,
+    chain: &mut super::stops::ChainStops,
+    st: &mut [PointStatus],
+) {
     for s in st.iter_mut() {
         if !matches!(s.status, Status::MustRun(_)) {
             continue;
@@ -186,12 +194,10 @@ pub fn points_status(points: &[Point], cache: &Cache, index: &StatusIndex) -> Ve
                     }
                     (Lookup::Missing, _) => {
                         match in_sim.then(|| cache.failure(Stage::Sim, &sk)).flatten() {
-                            Some(r) => Status::Stopped(
-                                r.get("error")
-                                    .and_then(|v| v.as_str())
-                                    .unwrap_or("?")
-                                    .to_string(),
-                            ),
+                            Some(r) => Status::Stopped(format!(
+                                "the engine stopped it in an earlier run: {}",
+                                r.get("error").and_then(|v| v.as_str()).unwrap_or("?")
+                            )),
                             None if idx.sims.is_empty() => Status::MustRun("new point".into()),
                             None => Status::MustRun(why_missing(&p.spec, idx)),
                         }
@@ -242,13 +248,28 @@ fn checkpoint_note(cache: &Cache, key: &str, spec: &RunSpec) -> Option<(String, 
     let path = super::checkpoint::path(cache, key);
     let bytes = std::fs::read(&path).ok()?;
     Some(match super::checkpoint::parse_file(&bytes, key) {
-        Ok((h, _)) => (
-            format!(
-                "resumes from its checkpoint at t = {:.1} τ (step {}, {} resume(s) so far)",
-                h.t, h.steps, h.resumes
-            ),
-            h.steps as f64 * spec.n_flow() as f64,
-        ),
+        Ok((h, _)) => {
+            // Steps count on from where the run started: a cached run it extends, or its
+            // parent's end state; the cost to subtract is what this run itself did (the plan
+            // charges an extension only for its extra averaging).
+            let origin_steps = |k: &str| {
+                h.origin
+                    .as_ref()
+                    .and_then(|o| o.get(k))
+                    .and_then(|r| r.get("steps"))
+                    .and_then(|v| v.as_u64())
+            };
+            let base = origin_steps("extended_from")
+                .or_else(|| origin_steps("continued_from"))
+                .unwrap_or(0);
+            (
+                format!(
+                    "resumes from its checkpoint at t = {:.1} τ (step {}, {} resume(s) so far)",
+                    h.t, h.steps, h.resumes
+                ),
+                h.steps.saturating_sub(base) as f64 * spec.n_flow() as f64,
+            )
+        }
         Err(e) => (
             format!("its checkpoint is unusable ({e}): starts from t = 0"),
             0.0,

@@ -22,7 +22,6 @@ pub const M_0: f64 = 0.0111;
 pub const PAPER_TROT_FACTORS: [(f64, f64); 4] =
     [(20.0, 0.456), (21.0, 0.513), (22.0, 0.571), (23.0, 0.696)];
 
-/// Errors of the kinetic-theory functions.
 /// A number as an error message shows it: in full between 1e-4 and 1e6, else in exponent form
 /// (ν = 1e-300 printed 300 digits).
 fn short(x: f64) -> String {
@@ -33,6 +32,7 @@ fn short(x: f64) -> String {
     }
 }
 
+/// Errors of the kinetic-theory functions.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum TheoryError {
     #[error("packing fraction ν = {} is outside (0, ν_c = {NU_C}) where g0 is defined", short(*.0))]

@@ -430,7 +430,12 @@ fn name_excluded(out: &mut [Invariant], excluded: &[(String, String)], n_runs: u
     let names: Vec<String> = excluded.iter().map(|(n, _)| n.clone()).collect();
     for i in out
         .iter_mut()
-        .filter(|i| i.detail.starts_with("not evaluated") && !i.detail.contains("Excluded"))
+        // Not where the reason is the paper's missing value, whatever the exclusions.
+        .filter(|i| {
+            i.detail.starts_with("not evaluated")
+                && !i.detail.contains("Excluded")
+                && !i.detail.contains("no paper factor")
+        })
     {
         i.detail += &format!(
             " ({} of {} runs excluded from the fits, see runs_steady and bulk_sheared_fluid: {})",

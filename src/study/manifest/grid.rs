@@ -424,12 +424,12 @@ impl Grid {
         }
     }
 
-    /// The grid axes as written.
     /// The duplicates dropped from the grid, one line each.
     pub fn dropped(&self) -> &[String] {
         &self.dropped
     }
 
+    /// The grid axes as written.
     pub fn axes(&self) -> &[Axis] {
         &self.axes
     }

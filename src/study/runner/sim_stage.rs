@@ -104,7 +104,7 @@ pub const CHECKPOINT_EVERY_MAX: f64 = 1e9;
 
 /// The periodic checkpoint interval from [`checkpoint::INTERVAL_ENV`]: seconds of wall time in
 /// 0 to [`CHECKPOINT_EVERY_MAX`] (0: at every time-series sample), `off` (only on a stop signal),
-/// or unset (the default, 300 s). Anything else is refused, naming the variable: before, a value
+/// or unset or empty (the default, 300 s). Anything else is refused, naming the variable: before, a value
 /// such as `abc` or `nan` silently became 300 s and `1e20` panicked.
 pub fn checkpoint_every() -> Result<Option<std::time::Duration>, RunError> {
     let v = match std::env::var(checkpoint::INTERVAL_ENV) {
@@ -113,6 +113,10 @@ pub fn checkpoint_every() -> Result<Option<std::time::Duration>, RunError> {
         Ok(v) => v,
     };
     let t = v.trim();
+    // Empty (`GRANSTUDY_CHECKPOINT_INTERVAL= granstudy run`): as unset.
+    if t.is_empty() {
+        return Ok(Some(checkpoint::DEFAULT_INTERVAL));
+    }
     if t == "off" {
         return Ok(None);
     }
