@@ -645,6 +645,25 @@ mod tests {
         assert_eq!(esc_text("a^{b^{c}"), "a^{b<sup>c</sup>");
     }
 
+    /// `single` with every run repeated as replicas 0..n (keys made distinct).
+    fn with_replicas(single: &StudyResults, n: usize) -> StudyResults {
+        let mut st = single.clone();
+        st.runs = single
+            .runs
+            .iter()
+            .flat_map(|r| {
+                (0..n).map(move |k| {
+                    let mut q = r.clone();
+                    q.key = format!("{}{k}", q.key);
+                    q.coords
+                        .push((super::super::replicas::REPLICA_COORD.into(), k.to_string()));
+                    q
+                })
+            })
+            .collect();
+        st
+    }
+
     /// The claims table names the errors it shows: "calibrated" only where replicas calibrate
     /// them (before, a study of single runs read "calibrated" too).
     #[test]
@@ -655,20 +674,7 @@ mod tests {
             error_kind(&single).as_deref(),
             Some("within-run errors, not calibrated by replicas")
         );
-        let mut st = single.clone();
-        st.runs = single
-            .runs
-            .iter()
-            .flat_map(|r| {
-                (0..2).map(move |k| {
-                    let mut q = r.clone();
-                    q.key = format!("{}{k}", q.key);
-                    q.coords
-                        .push((super::super::replicas::REPLICA_COORD.into(), k.to_string()));
-                    q
-                })
-            })
-            .collect();
+        let mut st = with_replicas(&single, 2);
         assert_eq!(error_kind(&st).as_deref(), Some("calibrated by replicas"));
         st.runs.pop();
         let n = single.runs.len();
@@ -707,20 +713,7 @@ mod tests {
             unsteady: Some(0),
             ..Default::default()
         });
-        let mut st = single.clone();
-        st.runs = single
-            .runs
-            .iter()
-            .flat_map(|r| {
-                (0..3).map(move |k| {
-                    let mut q = r.clone();
-                    q.key = format!("{}{k}", q.key);
-                    q.coords
-                        .push((super::super::replicas::REPLICA_COORD.into(), k.to_string()));
-                    q
-                })
-            })
-            .collect();
+        let st = with_replicas(&single, 3);
         let rep = Report::build(&st).unwrap();
         let steady = rep
             .an
