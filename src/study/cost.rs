@@ -19,13 +19,31 @@ pub fn measured_throughput(cache: &Cache) -> Option<f64> {
     let (mut ps, mut w) = (0.0, 0.0);
     for e in cache.entries() {
         if let (Stage::Sim, Some(m)) = (e.stage, e.meta) {
-            if let Some(p) = m.info.get("particle_steps").and_then(|v| v.as_f64()) {
+            if let Some(p) = computed_particle_steps(&m.info) {
                 ps += p;
                 w += m.wall_s;
             }
         }
     }
     (w > 0.0 && ps > 0.0).then(|| ps / w)
+}
+
+/// The particle-steps a simulation entry's wall time paid for (its `meta.json` `info`): its
+/// `particle_steps` less the steps it started from, when it extended a cached run or continued
+/// from a parent (`extended_from.steps`, `continued_from.steps`: the step counter runs on from
+/// them). A +0 τ extension of a 9500 τ run took 1 s and counted as 9.1e10 particle-steps/s,
+/// overrating the cache's throughput by ≈ 10 % (2026-12-24).
+pub fn computed_particle_steps(info: &serde_json::Value) -> Option<f64> {
+    let ps = info.get("particle_steps")?.as_f64()?;
+    let steps = info.get("steps").and_then(|v| v.as_u64()).unwrap_or(0);
+    let origin = ["extended_from", "continued_from"]
+        .iter()
+        .find_map(|k| info.get(k)?.get("steps")?.as_u64())
+        .unwrap_or(0);
+    if steps == 0 {
+        return Some(ps);
+    }
+    Some(ps * (steps - origin.min(steps)) as f64 / steps as f64)
 }
 
 /// The throughput of the cache's runs, or [`ASSUMED_THROUGHPUT`] when it has none.
@@ -173,6 +191,27 @@ mod tests {
             status,
             particle_steps: ps,
         }
+    }
+
+    /// An entry that extended a cached run or continued from a parent paid only for its own
+    /// steps; one without an origin for all of them.
+    #[test]
+    fn only_the_steps_an_entry_computed_count_for_its_throughput() {
+        let info = |origin: Option<(&str, u64)>| {
+            let mut v = serde_json::json!({"particle_steps": 9.5e10, "steps": 95_000_000u64});
+            if let Some((k, s)) = origin {
+                v[k] = serde_json::json!({ "steps": s });
+            }
+            v
+        };
+        assert_eq!(computed_particle_steps(&info(None)), Some(9.5e10));
+        assert_eq!(
+            computed_particle_steps(&info(Some(("extended_from", 95_000_000)))),
+            Some(0.0)
+        );
+        let c = computed_particle_steps(&info(Some(("continued_from", 85_000_000)))).unwrap();
+        assert!((c - 1.0e10).abs() < 1.0, "{c}");
+        assert_eq!(computed_particle_steps(&serde_json::json!({})), None);
     }
 
     #[test]

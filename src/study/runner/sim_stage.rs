@@ -207,7 +207,7 @@ pub(super) fn compute_sim(
     if let Some(c) = start.continued {
         info["continued_from"] = c;
     }
-    info["throughput"] = serde_json::json!(out.particle_steps / wall.max(1e-9));
+
     // Error-targeted averaging: its record, its family, where this computation started (steps
     // simulated before it, by a resumed checkpoint or an extended cached run) and the end state.
     info["steps_start"] = serde_json::json!(steps_start);
@@ -219,6 +219,9 @@ pub(super) fn compute_sim(
     if let Some(x) = start.extended_from {
         info["extended_from"] = x;
     }
+    // What this entry's wall time paid for: not the steps of a run it extended or continued.
+    let computed = crate::study::cost::computed_particle_steps(&info).unwrap_or(out.particle_steps);
+    info["throughput"] = serde_json::json!(computed / wall.max(1e-9));
     if let Some(b) = &out.resume_state {
         let h = checkpoint::Header {
             key: key.into(),
@@ -241,12 +244,14 @@ pub(super) fn compute_sim(
     // Run control only (meta.json is not result data): how this entry was computed.
     info["resumes"] = serde_json::json!(resumes);
     info["checkpoints_written"] = serde_json::json!(n_ck);
-    pp.finish(&done_line(&label, spec, &out, wall));
+    pp.finish(&done_line(&label, spec, &out, computed, wall));
     Ok((wall, info, crate::study::keys::sim_fingerprint(spec)))
 }
 
 /// The log line of a finished simulation: length, wall time, throughput, steadiness, averaging.
-fn done_line(label: &str, spec: &RunSpec, out: &SimOutput, wall: f64) -> String {
+/// `computed`: the particle-steps this entry's wall time paid for
+/// ([`crate::study::cost::computed_particle_steps`]).
+fn done_line(label: &str, spec: &RunSpec, out: &SimOutput, computed: f64, wall: f64) -> String {
     let steady = match out.transient.steady_reached {
         Some(true) => format!(", steady after {:.0} τ", out.transient.length),
         Some(false) => format!(
@@ -261,7 +266,7 @@ fn done_line(label: &str, spec: &RunSpec, out: &SimOutput, wall: f64) -> String 
     format!(
         "{label}: simulated {:.0} τ in {wall:.1} s ({:.2e} particle-steps/s{steady}{target})",
         out.steps as f64 * spec.run.dt,
-        out.particle_steps / wall.max(1e-9)
+        computed / wall.max(1e-9)
     )
 }
 
