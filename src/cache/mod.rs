@@ -610,10 +610,9 @@ impl Cache {
                     if !is_key(key_part) {
                         continue;
                     }
-                    let stale = if let Some(rest) = name.strip_prefix(".tmp-") {
+                    let stale = if name.starts_with(".tmp-") {
                         // Only when nobody holds that key's lock.
-                        let key = rest.split('-').next().unwrap_or("");
-                        !self.is_locked(stage, key)
+                        !self.is_locked(stage, key_part)
                     } else if let Some((key, rest)) = name.split_once(".ckpt") {
                         // Checkpoints (`<key>.ckpt`) of points no manifest keeps, and temporary
                         // checkpoint files (`<key>.ckpt.tmp-<pid>`) left by a killed run; never

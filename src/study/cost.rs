@@ -36,14 +36,20 @@ pub fn measured_throughput(cache: &Cache) -> Option<f64> {
 pub fn computed_particle_steps(info: &serde_json::Value) -> Option<f64> {
     let ps = info.get("particle_steps")?.as_f64()?;
     let steps = info.get("steps").and_then(|v| v.as_u64()).unwrap_or(0);
-    let origin = ["extended_from", "continued_from"]
-        .iter()
-        .find_map(|k| info.get(k)?.get("steps")?.as_u64())
-        .unwrap_or(0);
+    let origin = origin_steps(info);
     if steps == 0 {
         return Some(ps);
     }
     Some(ps * (steps - origin.min(steps)) as f64 / steps as f64)
+}
+
+/// The step a run started from, from a record holding `extended_from` or `continued_from` (an
+/// entry's `info`, a checkpoint header's `origin`): that record's `steps`, else 0.
+pub fn origin_steps(record: &serde_json::Value) -> u64 {
+    ["extended_from", "continued_from"]
+        .iter()
+        .find_map(|k| record.get(k)?.get("steps")?.as_u64())
+        .unwrap_or(0)
 }
 
 /// The throughput of the cache's runs, or [`ASSUMED_THROUGHPUT`] when it has none.

@@ -252,16 +252,7 @@ fn checkpoint_note(cache: &Cache, key: &str, spec: &RunSpec) -> Option<(String, 
             // Steps count on from where the run started: a cached run it extends, or its
             // parent's end state; the cost to subtract is what this run itself did (the plan
             // charges an extension only for its extra averaging).
-            let origin_steps = |k: &str| {
-                h.origin
-                    .as_ref()
-                    .and_then(|o| o.get(k))
-                    .and_then(|r| r.get("steps"))
-                    .and_then(|v| v.as_u64())
-            };
-            let base = origin_steps("extended_from")
-                .or_else(|| origin_steps("continued_from"))
-                .unwrap_or(0);
+            let base = h.origin.as_ref().map_or(0, super::cost::origin_steps);
             (
                 format!(
                     "resumes from its checkpoint at t = {:.1} τ (step {}, {} resume(s) so far)",
