@@ -200,6 +200,27 @@ fn manifest_values_out_of_range_or_too_costly_are_refused_with_file_line_key_and
             &["8000000", "at most 2000000"],
         ),
         (
+            "seed = -1: the range, not serde's u64 (probe of session 15)",
+            "[scene]\nseed = -1\n",
+            4,
+            "scene.seed",
+            &["-1", "a whole number in 0..="],
+        ),
+        (
+            "a list in a grid list: its place counted from 1, not an index",
+            "[grid]\n\"scene.theta_deg\" = [20.0, [1.0]]\n",
+            4,
+            "scene.theta_deg",
+            &["value 2 of the list", "not array"],
+        ),
+        (
+            "a table key swept as a list: where a table may be given",
+            "[grid]\n\"scene.theta_deg\" = [20.0]\n\"run.target\" = [\"a\"]\n",
+            5,
+            "run.target",
+            &["is a table", "include entry"],
+        ),
+        (
             "NUL byte",
             "[scene]\nH = 1\0\n",
             4,
@@ -1455,4 +1476,81 @@ fn dropped_grid_duplicates_are_named() {
     // Without duplicates, no note.
     let (d, _) = study(&smoke_text());
     assert!(!stdout(&gs(d.path(), &["plan", "study.toml"])).contains("duplicate"));
+}
+
+/// The probe's small messages of session 15: a plan of a second's work says "≤ 1 s" and
+/// CPU-seconds, not "≤ 0 s" and "0.0 CPU-hours"; `--only` with an empty value, or matching no
+/// point, says so and lists the study's values, and it knows the replica coordinate; `slurm
+/// --out` at a file names the option.
+#[test]
+fn small_plans_selections_and_slurm_paths_are_worded_for_what_they_are() {
+    let text = smoke_text().replace("dt = 1e-4\n", "dt = 1e-4\nreplicas = 2\n");
+    let (d, _) = study(&text);
+    let o = gs(d.path(), &["plan", "study.toml"]);
+    let out = stdout(&o);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        out.contains("≤ 1 s)") && out.contains("CPU-seconds") && !out.contains("0.0 CPU-hours"),
+        "{out}"
+    );
+    assert!(!out.contains("≤ 0 s"), "{out}");
+    let cases: &[(&str, &[&str])] = &[
+        ("replica=", &["`replica=` needs a key and a value"]),
+        (
+            "theta_deg=30",
+            &[
+                "matches --only theta_deg=30",
+                "theta_deg 22, 24",
+                "replica 0, 1",
+            ],
+        ),
+    ];
+    for (only, words) in cases {
+        let o = gs(d.path(), &["run", "study.toml", "--only", only]);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{only}: {e}");
+        for w in *words {
+            assert!(e.contains(w), "{only}: `{w}` missing from {e}");
+        }
+    }
+    // The replica coordinate selects: replica 1 of both θ, 2 of the 4 points.
+    let plan = Plan::load(&d.path().join("study.toml")).unwrap();
+    assert_eq!(plan.filter("replica=1").unwrap().len(), 2);
+    assert_eq!(plan.filter("replica=1,theta_deg=24").unwrap().len(), 1);
+    std::fs::write(d.path().join("afile"), "").unwrap();
+    let o = gs(d.path(), &["slurm", "study.toml", "--out", "afile"]);
+    let e = stderr(&o);
+    assert!(!o.status.success(), "{e}");
+    assert!(e.contains("--out afile"), "{e}");
+}
+
+/// Keys without effect do not split the cache (probe of session 15): `run.transient_max` under
+/// a fixed transient, `scene.bagnold_amplitude` under `start = "auto"`; and a coordinate the
+/// resolved spec does not hold is shown as given (`run.target` as "nu:0.01"), never empty.
+#[test]
+fn keys_without_effect_share_one_key_and_every_label_has_a_value() {
+    let base = smoke_text()
+        .replace("start = \"bagnold\"", "start = \"auto\"")
+        .replace(
+            "\"scene.theta_deg\" = [22.0, 24.0]",
+            "\"scene.theta_deg\" = [22.0]\ninclude = [ { \"scene.theta_deg\" = 22.0, \"run.transient_max\" = 100.0 }, { \"scene.theta_deg\" = 22.0, \"scene.bagnold_amplitude\" = 0.05 } ]",
+        );
+    let plan = Plan::from_manifest(Manifest::parse(Path::new("t.toml"), base).unwrap());
+    assert_eq!(plan.points.len(), 3);
+    let keys: Vec<String> = plan.points.iter().map(|p| p.spec.json()).collect();
+    assert!(keys.iter().all(|k| *k == keys[0]), "{keys:#?}");
+    let auto = smoke_text().replace(
+        "\"scene.theta_deg\" = [22.0, 24.0]",
+        "\"scene.theta_deg\" = [22.0]\ninclude = [ { \"scene.theta_deg\" = 24.0, \"run.average\" = \"auto\", \"run.target\" = { nu = 0.01 } } ]",
+    );
+    let plan = Plan::from_manifest(Manifest::parse(Path::new("t.toml"), auto).unwrap());
+    let labels: Vec<String> = plan.points.iter().map(|p| p.label()).collect();
+    assert!(labels[0].contains("target=none"), "{labels:?}");
+    assert!(labels[1].contains("target=nu:0.01"), "{labels:?}");
+    assert!(
+        labels
+            .iter()
+            .all(|l| !l.contains("= ") && !l.ends_with('=')),
+        "{labels:?}"
+    );
 }

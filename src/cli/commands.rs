@@ -38,13 +38,28 @@ fn jobs_default(j: Option<usize>) -> usize {
     })
 }
 
+/// A wall-time bound, rounded up below a second ("≤ 1 s", not "≤ 0 s").
 fn fmt_secs(s: f64) -> String {
-    if s < 120.0 {
+    if s > 0.0 && s < 1.0 {
+        "1 s".into()
+    } else if s < 120.0 {
         format!("{s:.0} s")
     } else if s < 7200.0 {
         format!("{:.0} min", s / 60.0)
     } else {
         format!("{:.1} h", s / 3600.0)
+    }
+}
+
+/// CPU time in the unit that shows it: "2.3 CPU-hours", "12 CPU-minutes", "40 CPU-seconds"
+/// (a small study said "0.0 CPU-hours": probe of session 15).
+fn fmt_cpu(hours: f64) -> String {
+    if hours >= 0.1 {
+        format!("{hours:.1} CPU-hours")
+    } else if hours * 60.0 >= 1.0 {
+        format!("{:.0} CPU-minutes", hours * 60.0)
+    } else {
+        format!("{:.0} CPU-seconds", (hours * 3600.0).max(0.0).ceil())
     }
 }
 
@@ -100,11 +115,11 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
         return Err(Failure {
                 code: 2,
                 msg: format!(
-                    "{}: the missing work is ≤ {:.3e} particle-steps in {} simulation(s), about {:.1} CPU-hours at {:.2e} particle-steps/s ({}), above study.max_cpu_hours = {limit}: pass --yes to start anyway (or raise study.max_cpu_hours)",
+                    "{}: the missing work is ≤ {:.3e} particle-steps in {} simulation(s), about {} at {:.2e} particle-steps/s ({}), above study.max_cpu_hours = {limit}: pass --yes to start anyway (or raise study.max_cpu_hours)",
                     manifest.display(),
                     cost.particle_steps,
                     cost.n_todo,
-                    cost.cpu_hours,
+                    fmt_cpu(cost.cpu_hours),
                     cost.throughput,
                     cost.source
                 ),
@@ -256,14 +271,14 @@ pub(super) fn plan(cache: &Cache, a: PlanArgs) -> Result<(), Failure> {
     }
     let wall = cost.wall_s(jobs);
     lines.push(format!(
-        "{} cached, {} running elsewhere, {} stopped earlier, {} profile-only, {} simulation(s) to run: ≤ {:.2e} particle-steps, ≤ {:.1} CPU-hours, ≤ {} wall time with {jobs} job(s) at {tp:.2e} particle-steps/s per job ({})",
+        "{} cached, {} running elsewhere, {} stopped earlier, {} profile-only, {} simulation(s) to run: ≤ {:.2e} particle-steps, ≤ {}, ≤ {} wall time with {jobs} job(s) at {tp:.2e} particle-steps/s per job ({})",
         sum.n_cached,
         sum.n_running,
         sum.n_stopped,
         sum.n_profile,
         cost.n_todo,
         cost.particle_steps,
-        cost.cpu_hours,
+        fmt_cpu(cost.cpu_hours),
         fmt_secs(wall),
         cost.source
     ));

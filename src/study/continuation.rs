@@ -329,13 +329,21 @@ impl StudyPoints<'_> {
     /// The parent of every continuing point, in point order (the first refusal is the first's).
     fn parents(&self, all: &ByDigest, groups: &Groups) -> Checked<Vec<Option<usize>>> {
         let mut parent = vec![None; self.points.len()];
+        // Every point's place along each axis a point continues along, found once: a
+        // 1000-point chain looked each place up once per pair of points (16 s; probe of session
+        // 15).
+        let mut places: HashMap<&str, Vec<Option<usize>>> = HashMap::new();
         for (i, p) in self.points.iter().enumerate() {
             let s = &p.sections.scene;
             if s.start != Start::Continue {
                 continue;
             }
             if let Some(a) = &s.continue_along {
-                parent[i] = self.neighbour_before(p, a, groups)?;
+                let at = places.entry(a.as_str()).or_insert_with(|| {
+                    let axis = self.axis(a);
+                    self.points.iter().map(|q| position(q, axis)).collect()
+                });
+                parent[i] = self.neighbour_before(p, at[i], a, at, groups)?;
                 continue;
             }
             let Some(subs) = &s.parent else { continue };
@@ -344,14 +352,25 @@ impl StudyPoints<'_> {
         Ok(parent)
     }
 
-    /// The grid rule: the nearest point before `p` along `a`, all else equal (none if first).
-    fn neighbour_before(&self, p: &RawPoint, a: &str, groups: &Groups) -> Checked<Option<usize>> {
-        let axis = self
-            .axes
+    /// The axis a `continue_along` names (checked to be one by `check_keys`).
+    fn axis(&self, a: &str) -> &Axis {
+        self.axes
             .iter()
             .find(|x| x.path == a)
-            .expect("checked above");
-        let Some(mine) = position(p, axis) else {
+            .expect("checked above")
+    }
+
+    /// The grid rule: the nearest point before `p` along `a`, all else equal (none if first).
+    /// `place` is `p`'s position along the axis, `places` every point's.
+    fn neighbour_before(
+        &self,
+        p: &RawPoint,
+        place: Option<usize>,
+        a: &str,
+        places: &[Option<usize>],
+        groups: &Groups,
+    ) -> Checked<Option<usize>> {
+        let Some(mine) = place else {
             return Err(self.err(
                 p,
                 "scene.continue_along",
@@ -368,7 +387,7 @@ impl StudyPoints<'_> {
         let members = &groups[a][&digest(&n)];
         let best = members
             .iter()
-            .filter_map(|&j| position(&self.points[j], axis).map(|k| (k, j)))
+            .filter_map(|&j| places[j].map(|k| (k, j)))
             .filter(|&(k, _)| k < mine)
             .map(|(k, _)| k)
             .max();
@@ -376,7 +395,7 @@ impl StudyPoints<'_> {
             let c: Vec<usize> = members
                 .iter()
                 .copied()
-                .filter(|&j| position(&self.points[j], axis) == Some(k))
+                .filter(|&j| places[j] == Some(k))
                 .collect();
             return Ok(Some(self.pick(p, "scene.continue_along", c)?));
         }

@@ -4,7 +4,7 @@
 //! restitution e_p it gives), so its canonical JSON (sorted keys, shortest round-trip floats, see
 //! [`canonical_json`]) is a faithful cache key input.
 use super::manifest::{
-    Average, Manifest, ManifestError, PointSections, RawPoint, Start, Transient,
+    Average, Manifest, ManifestError, PointSections, RawPoint, RunSection, Start, Transient,
 };
 use crate::dem::{BaseKind, ContactLaw};
 use serde::{Deserialize, Serialize};
@@ -229,7 +229,12 @@ impl RunSpec {
             run: RunControls {
                 dt: r.dt,
                 transient: r.transient,
-                transient_max: r.transient_max,
+                // Without effect under a fixed transient: the default then, so that a manifest
+                // value does not split the cache (probe of session 15).
+                transient_max: match r.transient {
+                    Transient::Auto => r.transient_max,
+                    Transient::Fixed(_) => RunSection::default().transient_max,
+                },
                 steady_window: r.steady_window,
                 steady_check: r.steady_check,
                 average: r.average,
@@ -428,8 +433,29 @@ fn coord_in(v: &serde_json::Value, path: &str) -> Option<Coord> {
         serde_json::Value::Number(n) if path == "scene.seed" => n.as_i64().map(Coord::I64),
         serde_json::Value::Number(n) => n.as_f64().map(Coord::F64),
         serde_json::Value::Bool(b) => Some(Coord::Str(b.to_string())),
-        _ => None,
+        serde_json::Value::Null => Some(Coord::Str("none".into())),
+        serde_json::Value::Object(m) => Some(Coord::Str(compact_table(m))),
+        serde_json::Value::Array(_) => None,
     }
+}
+
+/// A table coordinate (`run.target = { nu = 0.001 }`) as one word of a label: "nu:0.001",
+/// entries joined by ",", the last part of a dotted name only.
+fn compact_table(m: &serde_json::Map<String, serde_json::Value>) -> String {
+    if m.is_empty() {
+        return "none".into();
+    }
+    m.iter()
+        .map(|(k, v)| {
+            let name = k.rsplit('.').next().unwrap_or(k);
+            let value = match v {
+                serde_json::Value::String(s) => s.clone(),
+                other => other.to_string(),
+            };
+            format!("{name}:{value}")
+        })
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 /// Coordinate paths of a study: theta_deg, H, bc (the contract's columns), then its other axes.
@@ -466,7 +492,9 @@ impl Point {
                             });
                             coord_in(j, p)
                         })
-                        .unwrap_or(Coord::Str(String::new()))
+                        // A key the resolved spec does not keep: as the manifest gave it.
+                        .or_else(|| coord_in(&serde_json::to_value(&rp.sections).ok()?, p))
+                        .unwrap_or(Coord::Str("none".into()))
                 };
                 (p.clone(), c)
             })
@@ -643,6 +671,43 @@ impl Plan {
         }
     }
 
+    /// "theta_deg 20, 21, 22; bc BC1, BC2": each coordinate's distinct values in plan order (at
+    /// most 8 shown), for a selection that matched nothing.
+    pub fn coordinate_values(&self) -> String {
+        let Some(first) = self.points.first() else {
+            return "(none: the study has no points)".into();
+        };
+        first
+            .coords
+            .iter()
+            .enumerate()
+            .map(|(j, (path, _))| {
+                let mut seen: Vec<String> = Vec::new();
+                for p in &self.points {
+                    if let Some((_, c)) = p.coords.get(j) {
+                        let c = c.to_string();
+                        if !seen.contains(&c) {
+                            seen.push(c);
+                        }
+                    }
+                }
+                let more = seen.len().saturating_sub(8);
+                seen.truncate(8);
+                let tail = if more > 0 {
+                    format!(", … {more} more")
+                } else {
+                    String::new()
+                };
+                format!(
+                    "{} {}{tail}",
+                    path.rsplit('.').next().unwrap_or(path),
+                    seen.join(", ")
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+
     /// Points matching `--only` (`key=value[,key=value…]`; key = dotted path or its last part).
     pub fn filter(&self, only: &str) -> Result<Vec<usize>, String> {
         let mut conds = Vec::new();
@@ -650,19 +715,46 @@ impl Plan {
             let (k, v) = part.split_once('=').ok_or_else(|| {
                 format!("--only: `{part}` is not key=value (e.g. theta_deg=22,bc=BC1)")
             })?;
+            if k.trim().is_empty() || v.trim().is_empty() {
+                return Err(format!(
+                    "--only: `{part}` needs a key and a value (e.g. theta_deg=22,bc=BC1)"
+                ));
+            }
             conds.push((k.trim().to_string(), v.trim().to_string()));
         }
+        let unknown = |k: &str| {
+            let mut names: Vec<&str> = self
+                .points
+                .first()
+                .map(|p| p.coords.iter().map(|(q, _)| q.as_str()).collect())
+                .unwrap_or_default();
+            names.dedup();
+            format!(
+                "--only: unknown parameter `{k}`: give a coordinate of the study ({}) or any \
+                 manifest key, as its dotted path or last part",
+                names.join(", ")
+            )
+        };
         let mut out = Vec::new();
         for p in &self.points {
             let mut all = true;
             for (k, v) in &conds {
-                let path = if k.contains('.') {
-                    k.clone()
-                } else {
-                    find_path(k).ok_or_else(|| format!("--only: unknown parameter `{k}`"))?
-                };
-                let Some(c) = coord_of(&p.spec, &path) else {
-                    return Err(format!("--only: unknown parameter `{k}`"));
+                // A coordinate of the point first: it includes `run.replica`, which no spec holds.
+                let own = p
+                    .coords
+                    .iter()
+                    .find(|(q, _)| q == k || q.rsplit('.').next() == Some(k.as_str()))
+                    .map(|(_, c)| c.clone());
+                let c = match own {
+                    Some(c) => c,
+                    None => {
+                        let path = if k.contains('.') {
+                            k.clone()
+                        } else {
+                            find_path(k).ok_or_else(|| unknown(k))?
+                        };
+                        coord_of(&p.spec, &path).ok_or_else(|| unknown(k))?
+                    }
                 };
                 let ok = match (&c, v.parse::<f64>()) {
                     (Coord::F64(x), Ok(y)) => *x == y,

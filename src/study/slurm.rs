@@ -93,6 +93,11 @@ fn sbatch_word(s: &str) -> String {
     }
 }
 
+/// Write a script, naming it when that fails.
+fn write_script(path: &Path, text: &str) -> std::io::Result<()> {
+    std::fs::write(path, text).map_err(|e| invalid(format!("cannot write {}: {e}", path.display())))
+}
+
 fn invalid(msg: String) -> std::io::Error {
     std::io::Error::new(std::io::ErrorKind::InvalidInput, msg)
 }
@@ -161,7 +166,13 @@ pub fn write_scripts(
     // throughput, times the safety factor, + 10 min.
     let time_limit = hms(max_ps / opts.throughput * opts.time_factor + 600.0);
     let dir = abs(&opts.out_dir);
-    std::fs::create_dir_all(dir.join("logs"))?;
+    // Name the option and the path: a bare "Not a directory (os error 20)" did not.
+    std::fs::create_dir_all(dir.join("logs")).map_err(|e| {
+        invalid(format!(
+            "--out {}: cannot create the script directory and its logs/ there: {e}",
+            opts.out_dir.display()
+        ))
+    })?;
     let common = format!(
         "--cache-dir {} --reports-dir {}",
         q(&abs(&opts.cache_dir).to_string_lossy()),
@@ -203,7 +214,7 @@ pub fn write_scripts(
             exe = q(&exe.to_string_lossy()),
         );
         let p = dir.join("array.sh");
-        std::fs::write(&p, text)?;
+        write_script(&p, &text)?;
         Some(p)
     };
     let report = format!(
@@ -225,7 +236,7 @@ pub fn write_scripts(
         exe = q(&exe.to_string_lossy()),
     );
     let rp = dir.join("report.sh");
-    std::fs::write(&rp, report)?;
+    write_script(&rp, &report)?;
     Ok(SlurmScripts {
         array,
         report: rp,

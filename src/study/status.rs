@@ -32,8 +32,17 @@ pub struct PointStatus {
 /// What the cache holds, to explain why a point must run: every simulation entry's spec and
 /// meta, and every profile entry's meta (read once; no checksums).
 struct CacheIndex {
-    sims: Vec<(RunSpec, Meta)>,
+    sims: Vec<CachedSim>,
     profiles: Vec<Meta>,
+}
+
+/// A cached simulation with what [`why_missing`] compares, serialised once: a plan of 200 000
+/// points against 40 entries serialised each entry per point and took 123 s (probe of session
+/// 15).
+struct CachedSim {
+    meta: Meta,
+    sim_json: String,
+    leaves: Vec<(String, serde_json::Value)>,
 }
 
 impl CacheIndex {
@@ -47,7 +56,11 @@ impl CacheIndex {
             match e.stage {
                 Stage::Sim => {
                     if let Ok(s) = serde_json::from_value::<RunSpec>(m.spec.clone()) {
-                        idx.sims.push((s, m));
+                        idx.sims.push(CachedSim {
+                            sim_json: s.sim_json(),
+                            leaves: s.leaves(),
+                            meta: m,
+                        });
                     }
                 }
                 Stage::Profile => idx.profiles.push(m),
@@ -118,7 +131,7 @@ impl StatusIndex {
         let sim_entries = idx
             .sims
             .iter()
-            .map(|(_, m)| (m.key.clone(), m.clone()))
+            .map(|c| (c.meta.key.clone(), c.meta.clone()))
             .collect();
         let present = Stage::ALL.map(|stage| {
             let mut keys = std::collections::HashSet::new();
@@ -309,11 +322,12 @@ const MEASURE_CODE_CHANGED: &str = "measurement code changed";
 fn why_missing(spec: &RunSpec, idx: &CacheIndex) -> String {
     let sim = spec.sim_json();
     let fp = crate::study::keys::sim_fingerprint(spec);
-    if let Some((_, m)) = idx
+    if let Some(m) = idx
         .sims
         .iter()
-        .filter(|(s, m)| s.sim_json() == sim && m.fingerprint != fp)
-        .max_by_key(|(_, m)| m.created_unix)
+        .filter(|c| c.sim_json == sim && c.meta.fingerprint != fp)
+        .map(|c| &c.meta)
+        .max_by_key(|m| m.created_unix)
     {
         return format!(
             "{CODE_CHANGED}: {}",
@@ -327,32 +341,41 @@ fn why_missing(spec: &RunSpec, idx: &CacheIndex) -> String {
     // code first; else among entries of other code (the code may have changed a parameter it
     // derives, such as γ_n from the restitution).
     let mine = spec.leaves();
+    let differing = |leaves: &'_ [(String, serde_json::Value)]| {
+        mine.iter()
+            .zip(leaves)
+            .filter(|(a, b)| a.0 == b.0 && a.1 != b.1 && sim_relevant(&a.0))
+            .map(|(a, b)| format!("{}: {} → {}", a.0, b.1, a.1))
+            .collect::<Vec<_>>()
+    };
+    // The entry with the fewest differing leaves (the newest of a tie), counted up to 4 without
+    // formatting them: only 1 to 3 differences are worth naming.
     let nearest = |same_code: bool| -> Option<(Vec<String>, &Meta)> {
-        let mut best: Option<(Vec<String>, &Meta)> = None;
-        for (s, m) in &idx.sims {
-            if (m.fingerprint == fp) != same_code {
+        let mut best: Option<(usize, &CachedSim)> = None;
+        for c in &idx.sims {
+            if (c.meta.fingerprint == fp) != same_code {
                 continue;
             }
-            let diffs: Vec<String> = mine
+            let n = mine
                 .iter()
-                .zip(&s.leaves())
-                .filter(|(a, b)| a.0 == b.0 && sim_relevant(&a.0) && a.1 != b.1)
-                .map(|(a, b)| format!("{}: {} → {}", a.0, b.1, a.1))
-                .collect();
-            let better = best.as_ref().is_none_or(|(d, bm)| {
-                diffs.len() < d.len()
-                    || (diffs.len() == d.len() && m.created_unix > bm.created_unix)
+                .zip(&c.leaves)
+                .filter(|(a, b)| a.0 == b.0 && a.1 != b.1 && sim_relevant(&a.0))
+                .take(4)
+                .count();
+            let better = best.is_none_or(|(bn, b)| {
+                n < bn || (n == bn && c.meta.created_unix > b.meta.created_unix)
             });
             if better {
-                best = Some((diffs, m));
+                best = Some((n, c));
             }
         }
-        best
+        best.filter(|(n, _)| (1..=3).contains(n))
+            .map(|(_, c)| (differing(&c.leaves), &c.meta))
     };
-    if let Some((d, _)) = nearest(true).filter(|(d, _)| !d.is_empty() && d.len() <= 3) {
+    if let Some((d, _)) = nearest(true) {
         return format!("changed parameter vs nearest cached run: {}", d.join(", "));
     }
-    match nearest(false).filter(|(d, _)| !d.is_empty() && d.len() <= 3) {
+    match nearest(false) {
         Some((d, m)) => format!(
             "{CODE_CHANGED}: {}; and vs that entry: {}",
             cache::fingerprint::changes_since(

@@ -173,7 +173,11 @@ fn axis(file: &str, doc: &Doc<'_>, grid: &toml::Table, k: &str) -> Result<Axis, 
                 file,
                 line,
                 k,
-                format!("grid value {i} must be a scalar, not {}", v.type_str()),
+                format!(
+                    "value {} of the list (counting from 1) must be a number, string or boolean, not {}",
+                    i + 1,
+                    v.type_str()
+                ),
             ));
         }
     }

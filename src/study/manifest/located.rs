@@ -153,6 +153,7 @@ pub(super) fn serde_err(
     let numeric = [
         "invalid type: integer",
         "invalid type: floating point",
+        "invalid value: integer",
         "value was too large",
     ]
     .iter()

@@ -281,13 +281,18 @@ fn check_header(file: &str, doc: &Doc<'_>, mf: &ManifestFile) -> Result<(), Mani
 }
 
 /// Coordinate paths: the grid axes, then the keys only `include` entries set, except those that
-/// do not place a point: `scene.parent` (how it starts) and `run.replicas` (how often it runs;
-/// the replica index is its own coordinate).
+/// do not place a point: `scene.parent` and `scene.continue_along` (where it starts from;
+/// `scene.start` tells the points apart) and `run.replicas` (how often it runs; the replica index
+/// is its own coordinate).
 fn coordinate_paths(spec: &grid_spec::GridSpec) -> Vec<String> {
     let mut paths: Vec<String> = spec.axes.iter().map(|a| a.path.clone()).collect();
     for inc in &spec.includes {
         for (p, _, _) in inc {
-            if p != "scene.parent" && p != "run.replicas" && !paths.contains(p) {
+            let placing = !matches!(
+                p.as_str(),
+                "scene.parent" | "scene.continue_along" | "run.replicas"
+            );
+            if placing && !paths.contains(p) {
                 paths.push(p.clone());
             }
         }

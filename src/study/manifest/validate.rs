@@ -375,7 +375,26 @@ pub(super) fn located_sections(
             .map_err(|e: toml::de::Error| {
                 // Values set by the grid carry no span: attribute the error to the grid value.
                 let msg = e.message().trim().to_string();
-                if let Some((p, v, line)) = set.last() {
+                // The value that fails alone (on the error path only), else the last one set.
+                let culprit = set
+                    .iter()
+                    .find(|(p, v, _)| {
+                        let mut one = raw.clone();
+                        set_path(&mut one, p, v.clone());
+                        toml::Value::Table(one).try_into::<PointSections>().is_err()
+                    })
+                    .or(set.last());
+                if let Some((p, v, line)) = culprit {
+                    // A table key (`run.target`) listed as an axis of values: say where a table
+                    // may be given instead.
+                    let msg = if msg.contains("expected a map") {
+                        format!(
+                            "`{p}` is a table, which a grid list cannot sweep: give each table in \
+                             an include entry, e.g. include = [{{ \"{p}\" = {{ … }} }}]"
+                        )
+                    } else {
+                        msg
+                    };
                     ManifestError::At {
                         file: file.into(),
                         line: *line,

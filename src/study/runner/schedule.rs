@@ -127,9 +127,15 @@ pub fn selection(plan: &Plan, opts: &RunOptions) -> Result<Vec<usize>, RunError>
         (None, None) => (0..plan.points.len()).collect(),
     };
     if selected.is_empty() {
-        return Err(RunError::Usage(
-            "no point of the study matches the selection".into(),
-        ));
+        let what = match (&opts.point, &opts.only) {
+            (Some(i), Some(only)) => format!("--point {i} with --only {only}"),
+            (_, Some(only)) => format!("--only {only}"),
+            _ => "the selection".into(),
+        };
+        return Err(RunError::Usage(format!(
+            "no point of the study matches {what}; its coordinates take the values {}",
+            plan.coordinate_values()
+        )));
     }
     Ok(selected)
 }
