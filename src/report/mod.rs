@@ -9,6 +9,7 @@
 //! [`conv_figures`] and [`snapshot`]; text in [`render`] and [`sections`]; numbers through
 //! [`format`]. A failed invariant is a finding, returned, never an error.
 use crate::measure::RunSummary;
+use crate::study::stops::ChainStop;
 use crate::table::Table;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -209,15 +210,21 @@ impl MissingPoint {
                 ancestor,
                 ancestor_label,
                 error,
-            } => format!(
-                "it continues from point {ancestor} ({ancestor_label}), which has no result: {error}"
-            ),
+            } => ChainStop::Ancestor {
+                ancestor: *ancestor,
+                error: error.clone(),
+            }
+            .text(ancestor_label),
             Missing::ProfileFailed(e) => format!("its measurement (profile stage) failed: {e}"),
             Missing::Refused {
                 parent,
                 parent_label,
                 reason,
-            } => format!("it cannot continue from point {parent} ({parent_label}): {reason}"),
+            } => ChainStop::Refused {
+                parent: *parent,
+                reason: reason.clone(),
+            }
+            .text(parent_label),
             Missing::Corrupt(m) => m.clone(),
         }
     }

@@ -97,20 +97,8 @@ pub fn stopped_by_ancestor(
         let Some(p) = plan.points.get(s.index) else {
             continue;
         };
-        match chain.of(p) {
-            Some(super::stops::ChainStop::Refused { parent, reason }) => {
-                s.status = Status::Stopped(format!(
-                    "it cannot continue from point {parent} ({}): {reason}",
-                    plan.points[parent].label()
-                ));
-            }
-            Some(super::stops::ChainStop::Ancestor { ancestor, error }) => {
-                s.status = Status::Stopped(format!(
-                    "it continues from point {ancestor} ({}), which has no result: {error}",
-                    plan.points[ancestor].label()
-                ));
-            }
-            None => {}
+        if let Some(stop) = chain.of(p) {
+            s.status = Status::Stopped(stop.describe(plan));
         }
     }
 }
@@ -413,5 +401,64 @@ fn why_profile_missing(sim_key: &str, spec: &RunSpec, idx: &CacheIndex) -> Strin
         ),
         None if of_sim.is_empty() => "never profiled".into(),
         None => "measurement settings changed".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::study::checkpoint;
+
+    /// `plan` credits a checkpoint with the steps its run did itself: all of them for a run from
+    /// t = 0, those past the origin for an extension of a cached run (its header's
+    /// `extended_from` steps; review of session 15, finding 4, which had no test).
+    #[test]
+    fn a_checkpoint_is_credited_with_the_steps_its_own_run_did() {
+        let text = std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/smoke.toml"),
+        )
+        .unwrap();
+        let plan = Plan::from_manifest(
+            crate::study::Manifest::parse(std::path::Path::new("smoke.toml"), text).unwrap(),
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Cache::new(dir.path());
+        let p = &plan.points[0];
+        let key = crate::study::keys::sim_key(&p.spec);
+        let n = p.spec.n_flow() as f64;
+        let bound = p.spec.particle_steps();
+        let write = |origin: Option<serde_json::Value>| {
+            let h = checkpoint::Header {
+                key: key.clone(),
+                granstudy_version: "test".into(),
+                codec: checkpoint::codec(),
+                wall_s: 1.0,
+                resumes: 0,
+                t: 3.0,
+                steps: 30_000,
+                created_unix: 0,
+                origin,
+            };
+            let path = checkpoint::path(&cache, &key);
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(&path, checkpoint::file_bytes(&h, b"")).unwrap();
+        };
+        let status = || plan_status(&plan, &cache).remove(0);
+        write(None);
+        let s = status();
+        assert!(
+            matches!(&s.status, Status::MustRun(w) if w.contains("resumes from its checkpoint at t = 3.0 τ")),
+            "{:?}",
+            s.status
+        );
+        assert_eq!(s.particle_steps, bound - 30_000.0 * n);
+        write(Some(
+            serde_json::json!({ "extended_from": { "key": "x", "steps": 20_000 } }),
+        ));
+        assert_eq!(status().particle_steps, bound - 10_000.0 * n);
+        write(Some(
+            serde_json::json!({ "continued_from": { "key": "x", "steps": 25_000 } }),
+        ));
+        assert_eq!(status().particle_steps, bound - 5_000.0 * n);
     }
 }

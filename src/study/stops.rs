@@ -37,6 +37,36 @@ pub enum ChainStop {
     Ancestor { ancestor: usize, error: String },
 }
 
+impl ChainStop {
+    /// The point the stop comes from: the refusing parent or the stopped ancestor.
+    pub fn point(&self) -> usize {
+        match self {
+            ChainStop::Refused { parent, .. } => *parent,
+            ChainStop::Ancestor { ancestor, .. } => *ancestor,
+        }
+    }
+
+    /// The stop in words, `label` being that of [`Self::point`]: one wording for `plan`, `run`
+    /// and the report.
+    pub fn text(&self, label: &str) -> String {
+        match self {
+            ChainStop::Refused { parent, reason } => {
+                format!("it cannot continue from point {parent} ({label}): {reason}")
+            }
+            ChainStop::Ancestor { ancestor, error } => {
+                format!(
+                    "it continues from point {ancestor} ({label}), which has no result: {error}"
+                )
+            }
+        }
+    }
+
+    /// [`Self::text`] with the label from the plan.
+    pub fn describe(&self, plan: &Plan) -> String {
+        self.text(&plan.points[self.point()].label())
+    }
+}
+
 /// The chain stops of a plan's points against a cache, each verdict computed once per point (a
 /// refusal restores the parent's end state: costly, and shared by every point below it).
 pub struct ChainStops<'a> {
