@@ -1554,3 +1554,46 @@ fn keys_without_effect_share_one_key_and_every_label_has_a_value() {
         "{labels:?}"
     );
 }
+
+/// A coordinate that is a number on one point and text on another (`run.average` = 10 or
+/// "auto", `run.average_min` set on one point only) is one text column of the study tables: the
+/// outputs failed with "column types differ" and wrote nothing (found in session 16).
+#[test]
+fn a_coordinate_both_number_and_text_is_one_text_column() {
+    let text = smoke_text().replace(
+        "\"scene.theta_deg\" = [22.0, 24.0]",
+        "\"scene.theta_deg\" = [22.0]\ninclude = [ { \"scene.theta_deg\" = 24.0, \"run.average\" = \"auto\", \"run.target\" = { nu = 0.05 }, \"run.average_min\" = 10.0, \"run.average_max\" = 20.0, \"run.average_check\" = 5.0 } ]",
+    );
+    let (d, _) = study(&text);
+    let o = gs(
+        d.path(),
+        &[
+            "run",
+            "study.toml",
+            "--cache-dir",
+            "c",
+            "--reports-dir",
+            "r",
+            "--plain",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t = granstudy::store::read_table(&d.path().join("r/smoke/profiles.parquet")).unwrap();
+    for (col, values) in [
+        ("average", ["10", "auto"]),
+        ("average_min", ["none", "10"]),
+        ("target", ["none", "nu:0.05"]),
+    ] {
+        let v = t
+            .str(col)
+            .unwrap_or_else(|| panic!("{col} is not a text column"));
+        for want in values {
+            assert!(
+                v.iter().any(|x| x == want),
+                "{col}: {want} not in its values"
+            );
+        }
+    }
+    // θ, a number on every point, stays a number.
+    assert!(t.f64("theta_deg").is_some());
+}

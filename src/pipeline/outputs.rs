@@ -25,8 +25,9 @@ pub fn load_results(
     let mut runs = Vec::new();
     let mut missing = Vec::new();
     let mut chain = stops::ChainStops::new(plan, cache);
+    let text = plan.text_coordinates();
     for p in &plan.points {
-        match load_point(plan, p, cache)? {
+        match load_point(plan, p, cache, &text)? {
             Some(r) => runs.push(r),
             None => missing.push(MissingPoint {
                 index: p.index,
@@ -135,8 +136,14 @@ pub fn write_tables(
     Ok(())
 }
 
-/// The loaded results of one point.
-fn load_point(plan: &Plan, p: &Point, cache: &Cache) -> Result<Option<RunResult>, RunError> {
+/// The loaded results of one point; the coordinates at `as_text` paths are text columns
+/// ([`Plan::text_coordinates`]).
+fn load_point(
+    plan: &Plan,
+    p: &Point,
+    cache: &Cache,
+    as_text: &std::collections::HashSet<String>,
+) -> Result<Option<RunResult>, RunError> {
     let sk = crate::study::keys::sim_key(&p.spec);
     let pk = crate::study::keys::profile_key(&sk, &p.spec);
     let (Lookup::Complete(sm), Lookup::Complete(_)) = (
@@ -158,6 +165,7 @@ fn load_point(plan: &Plan, p: &Point, cache: &Cache) -> Result<Option<RunResult>
         .iter()
         .map(|(path, c)| {
             let col = match c {
+                _ if as_text.contains(path) => Column::Str(vec![c.to_string()]),
                 Coord::F64(x) => Column::F64(vec![*x]),
                 Coord::I64(x) => Column::I64(vec![*x]),
                 Coord::Str(s) => Column::Str(vec![s.clone()]),

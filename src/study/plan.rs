@@ -671,6 +671,27 @@ impl Plan {
         }
     }
 
+    /// Coordinates that are text on some points and numbers on others (`run.average` = 10 or
+    /// `"auto"`, an option some points do not set): their table column is text on every point,
+    /// since one Parquet column has one type.
+    pub fn text_coordinates(&self) -> std::collections::HashSet<String> {
+        let mut kinds: std::collections::HashMap<&str, (bool, bool)> = Default::default();
+        for p in &self.points {
+            for (path, c) in &p.coords {
+                let k = kinds.entry(path.as_str()).or_default();
+                match c {
+                    Coord::Str(_) => k.0 = true,
+                    Coord::F64(_) | Coord::I64(_) => k.1 = true,
+                }
+            }
+        }
+        kinds
+            .into_iter()
+            .filter(|(_, (text, number))| *text && *number)
+            .map(|(p, _)| p.to_string())
+            .collect()
+    }
+
     /// "theta_deg 20, 21, 22; bc BC1, BC2": each coordinate's distinct values in plan order (at
     /// most 8 shown), for a selection that matched nothing.
     pub fn coordinate_values(&self) -> String {
