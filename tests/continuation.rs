@@ -373,6 +373,20 @@ fn meta_json_records_whether_the_contact_histories_were_carried() {
     );
     let parent = &p.points[same.parent.unwrap()];
     assert!(rec(parent).is_null(), "{}", rec(parent));
+    // A continuation's step counter starts at 0: every step it records is its own, so its
+    // throughput is that of a run from scratch (it was 0 when the parent's steps were
+    // subtracted: probe of session 16).
+    for q in [same, other] {
+        let info = meta(d.path(), &keys::sim_key(&q.spec))["info"].clone();
+        let own = q.spec.max_time() / q.spec.run.dt;
+        let steps = info["steps"].as_u64().unwrap() as f64;
+        assert!((steps - own).abs() <= 1.0, "steps {steps}, own {own}");
+        assert_eq!(
+            granstudy::study::cost::computed_particle_steps(&info),
+            info["particle_steps"].as_f64()
+        );
+        assert!(info["throughput"].as_f64().unwrap() > 0.0, "{info}");
+    }
 }
 
 /// The study's outputs from the cache under `dir` (with the report if `report`): the points

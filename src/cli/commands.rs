@@ -3,10 +3,11 @@ use super::args::{BenchArgs, CacheAction, PlanArgs, ReportArgs, RunArgs, SlurmAr
 use super::{run_err, Failure};
 use crate::cache::{self, Cache};
 use crate::pipeline;
+use crate::report::{Missing, MissingPoint};
 use crate::study::cost::{self, todo_cost, TodoCost};
 use crate::study::runner::{self, RunOptions};
 use crate::study::{gc, Plan, Status};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -59,7 +60,8 @@ fn fmt_cpu(hours: f64) -> String {
     } else if hours * 60.0 >= 1.0 {
         format!("{:.0} CPU-minutes", hours * 60.0)
     } else {
-        format!("{:.0} CPU-seconds", (hours * 3600.0).max(0.0).ceil())
+        let s = (hours * 3600.0).max(0.0).ceil();
+        format!("{s:.0} CPU-second{}", if s == 1.0 { "" } else { "s" })
     }
 }
 
@@ -161,14 +163,9 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
                 failed.join(", ")
             );
     }
-    let not_computed: Vec<String> = out
-        .missing
-        .iter()
-        .filter(|m| !m.stopped())
-        .map(ToString::to_string)
-        .collect();
-    if !not_computed.is_empty() {
-        println!("missing (not computed): {}", not_computed.join(", "));
+    let not_computed = missing_lines(&plan, &manifest, &out.missing);
+    for l in &not_computed {
+        println!("{l}");
     }
     if let Some(e) = out
         .report_dir
@@ -319,14 +316,72 @@ pub(super) fn report(cli: &Globals, cache: &Cache, a: ReportArgs) -> Result<(), 
             crate::report::join_missing(&stopped, ", ")
         );
     }
-    if !todo.is_empty() {
-        println!(
-            "missing (run `granstudy run {}`): {}",
-            manifest.display(),
-            crate::report::join_missing(&todo, ", ")
-        );
+    for l in missing_lines(&plan, &manifest, &todo) {
+        println!("{l}");
     }
     Ok(())
+}
+
+/// The points without a result that a run computes: those merely not computed are counted, and
+/// beyond 5 named as index ranges (a partial study listed 25 labels on one line); a corrupt
+/// entry keeps its reason.
+fn missing_lines(plan: &Plan, manifest: &Path, todo: &[MissingPoint]) -> Vec<String> {
+    let (corrupt, later): (Vec<&MissingPoint>, Vec<&MissingPoint>) = todo
+        .iter()
+        .filter(|m| !m.stopped())
+        .partition(|m| m.why != Missing::NotComputed);
+    let mut lines = Vec::new();
+    if !later.is_empty() {
+        // Up to 5 by their labels, more as index ranges.
+        let which = if later.len() <= 5 {
+            later
+                .iter()
+                .map(|m| m.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        } else {
+            let idx: Vec<usize> = later.iter().map(|m| m.index).collect();
+            format!("{}; `granstudy plan` lists them", index_ranges(&idx))
+        };
+        lines.push(format!(
+            "missing: {} of {} point(s) not computed yet: {which} (run `granstudy run {}`)",
+            later.len(),
+            plan.points.len(),
+            manifest.display()
+        ));
+    }
+    if !corrupt.is_empty() {
+        lines.push(format!(
+            "missing, recomputed by the next run (`granstudy run {}`): {}",
+            manifest.display(),
+            corrupt
+                .iter()
+                .map(|m| m.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    lines
+}
+
+/// "points 3, 5–9, 12" from ascending point indices.
+fn index_ranges(idx: &[usize]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && idx[j + 1] == idx[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j > i {
+            format!("{}–{}", idx[i], idx[j])
+        } else {
+            idx[i].to_string()
+        });
+        i = j + 1;
+    }
+    let word = if idx.len() == 1 { "point" } else { "points" };
+    format!("{word} {}", parts.join(", "))
 }
 
 /// `granstudy bench`: engine throughput, optionally against LAMMPS.
@@ -688,4 +743,27 @@ fn theory_command(
     p.validate()?;
     kinetic::usable(&kinetic::coefficients(nu, &p)?, &p)?;
     models::cli_report(&m, nu, theta, &p, json)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn point_indices_are_shown_as_ranges() {
+        assert_eq!(index_ranges(&[4]), "point 4");
+        assert_eq!(index_ranges(&[5, 7, 8, 9, 29]), "points 5, 7–9, 29");
+        assert_eq!(index_ranges(&[0, 1, 3, 4]), "points 0–1, 3–4");
+    }
+
+    #[test]
+    fn sub_second_bounds_and_small_cpu_times_keep_a_digit() {
+        assert_eq!(fmt_secs(0.0), "0 s");
+        assert_eq!(fmt_secs(0.3), "1 s");
+        assert_eq!(fmt_secs(90.0), "90 s");
+        assert_eq!(fmt_cpu(2.34), "2.3 CPU-hours");
+        assert_eq!(fmt_cpu(0.05), "3 CPU-minutes");
+        assert_eq!(fmt_cpu(0.1 / 3600.0), "1 CPU-second");
+        assert_eq!(fmt_cpu(40.0 / 3600.0), "40 CPU-seconds");
+    }
 }

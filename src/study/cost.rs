@@ -29,10 +29,9 @@ pub fn measured_throughput(cache: &Cache) -> Option<f64> {
 }
 
 /// The particle-steps a simulation entry's wall time paid for (its `meta.json` `info`): its
-/// `particle_steps` less the steps it started from, when it extended a cached run or continued
-/// from a parent (`extended_from.steps`, `continued_from.steps`: the step counter runs on from
-/// them). A +0 τ extension of a 9500 τ run took 1 s and counted as 9.1e10 particle-steps/s,
-/// overrating the cache's throughput by ≈ 10 % (2026-12-24).
+/// `particle_steps` less the steps of the cached run it extended (`extended_from.steps`: an
+/// extension's step counter runs on from them). A +0 τ extension of a 9500 τ run took 1 s and
+/// counted as 9.1e10 particle-steps/s, overrating the cache's throughput by ≈ 10 % (2026-12-24).
 pub fn computed_particle_steps(info: &serde_json::Value) -> Option<f64> {
     let ps = info.get("particle_steps")?.as_f64()?;
     let steps = info.get("steps").and_then(|v| v.as_u64()).unwrap_or(0);
@@ -43,12 +42,15 @@ pub fn computed_particle_steps(info: &serde_json::Value) -> Option<f64> {
     Some(ps * (steps - origin.min(steps)) as f64 / steps as f64)
 }
 
-/// The step a run started from, from a record holding `extended_from` or `continued_from` (an
-/// entry's `info`, a checkpoint header's `origin`): that record's `steps`, else 0.
+/// The step a run's counter started from, from a record holding `extended_from` (an entry's
+/// `info`, a checkpoint header's `origin`): the extended run's `steps`, else 0. A continuation
+/// (`continued_from`) counts its own steps from 0, whatever its parent's: subtracting the
+/// parent's steps recorded every continued run at 0 particle-steps/s and cut the cache's
+/// throughput 5× (probe of session 16).
 pub fn origin_steps(record: &serde_json::Value) -> u64 {
-    ["extended_from", "continued_from"]
-        .iter()
-        .find_map(|k| record.get(k)?.get("steps")?.as_u64())
+    record
+        .get("extended_from")
+        .and_then(|e| e.get("steps")?.as_u64())
         .unwrap_or(0)
 }
 
@@ -199,8 +201,8 @@ mod tests {
         }
     }
 
-    /// An entry that extended a cached run or continued from a parent paid only for its own
-    /// steps; one without an origin for all of them.
+    /// An entry that extended a cached run paid only for the steps past it; a continuation,
+    /// whose counter starts at 0, and an entry without an origin for all of theirs.
     #[test]
     fn only_the_steps_an_entry_computed_count_for_its_throughput() {
         let info = |origin: Option<(&str, u64)>| {
@@ -215,8 +217,10 @@ mod tests {
             computed_particle_steps(&info(Some(("extended_from", 95_000_000)))),
             Some(0.0)
         );
-        let c = computed_particle_steps(&info(Some(("continued_from", 85_000_000)))).unwrap();
-        assert!((c - 1.0e10).abs() < 1.0, "{c}");
+        assert_eq!(
+            computed_particle_steps(&info(Some(("continued_from", 95_000_000)))),
+            Some(9.5e10)
+        );
         assert_eq!(computed_particle_steps(&serde_json::json!({})), None);
     }
 

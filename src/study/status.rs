@@ -250,9 +250,9 @@ fn checkpoint_note(cache: &Cache, key: &str, spec: &RunSpec) -> Option<(String, 
     let bytes = std::fs::read(&path).ok()?;
     Some(match super::checkpoint::parse_file(&bytes, key) {
         Ok((h, _)) => {
-            // Steps count on from where the run started: a cached run it extends, or its
-            // parent's end state; the cost to subtract is what this run itself did (the plan
-            // charges an extension only for its extra averaging).
+            // An extension's steps count on from the cached run it extends; the cost to
+            // subtract is what this run itself did (the plan charges an extension only for its
+            // extra averaging). A continuation counts from 0.
             let base = h.origin.as_ref().map_or(0, super::cost::origin_steps);
             (
                 format!(
@@ -410,8 +410,9 @@ mod tests {
     use crate::study::checkpoint;
 
     /// `plan` credits a checkpoint with the steps its run did itself: all of them for a run from
-    /// t = 0, those past the origin for an extension of a cached run (its header's
-    /// `extended_from` steps; review of session 15, finding 4, which had no test).
+    /// t = 0 or a continuation (whose counter starts at 0), those past the origin for an
+    /// extension of a cached run (its header's `extended_from` steps; review of session 15,
+    /// finding 4, which had no test).
     #[test]
     fn a_checkpoint_is_credited_with_the_steps_its_own_run_did() {
         let text = std::fs::read_to_string(
@@ -456,9 +457,10 @@ mod tests {
             serde_json::json!({ "extended_from": { "key": "x", "steps": 20_000 } }),
         ));
         assert_eq!(status().particle_steps, bound - 10_000.0 * n);
+        // A continuation counts its steps from 0: all 30 000 are its own.
         write(Some(
             serde_json::json!({ "continued_from": { "key": "x", "steps": 25_000 } }),
         ));
-        assert_eq!(status().particle_steps, bound - 5_000.0 * n);
+        assert_eq!(status().particle_steps, bound - 30_000.0 * n);
     }
 }
