@@ -221,6 +221,20 @@ fn manifest_values_out_of_range_or_too_costly_are_refused_with_file_line_key_and
             &["is a table", "include entry"],
         ),
         (
+            "an include equal to a product point but for run.replicas: its replica 0 counted twice (probe of session 16)",
+            "[grid]\n\"scene.theta_deg\" = [22.0]\ninclude = [{ \"scene.theta_deg\" = 22.0, \"run.replicas\" = 2 }]\n",
+            5,
+            "grid.include",
+            &["include #1 equals a product point", "run.replicas (2 against 1)"],
+        ),
+        (
+            "two includes equal but for run.replicas",
+            "[grid]\n\"scene.theta_deg\" = [22.0]\ninclude = [{ \"scene.theta_deg\" = 23.0 }, { \"scene.theta_deg\" = 23.0, \"run.replicas\" = 3 }]\n",
+            5,
+            "grid.include",
+            &["include #2 equals include #1", "(3 against 1)"],
+        ),
+        (
             "NUL byte",
             "[scene]\nH = 1\0\n",
             4,

@@ -328,6 +328,8 @@ impl Grid {
             base_value.as_ref()?.get(sec)?.get(key).cloned()
         };
         let mut seen: HashSet<[u8; 16]> = HashSet::new();
+        // Replica-blind digest → the include (1-based) that has it, and its run.replicas.
+        let mut seen_blind: std::collections::HashMap<[u8; 16], (usize, i64)> = Default::default();
         for (k, set) in includes.into_iter().enumerate() {
             let value_of = |p: &str| {
                 set.iter()
@@ -344,14 +346,45 @@ impl Grid {
             }
             let sections = located_sections(&self.file, doc, &self.raw, &set)?;
             let d = digest(&sections);
+            let line = set.first().map_or(0, |(_, _, l)| *l);
             if self.in_product(&sections, d) || !seen.insert(d) {
-                let line = set.first().map_or(0, |(_, _, l)| *l);
                 self.dropped.push(format!(
                     "grid include #{} (line {line}) equals a product point or an earlier include",
                     k + 1
                 ));
                 continue;
             }
+            // Equal but for `run.replicas` (not a coordinate): one point, listed twice, whose
+            // replica 0 the outputs counted twice (probe of session 16). A point has one count.
+            let mut blind = sections.clone();
+            blind.run.replicas = self.base.run.replicas;
+            let bd = digest(&blind);
+            let twin_in_product = self.in_product(&blind, bd);
+            let twin = seen_blind
+                .get(&bd)
+                .copied()
+                .or(twin_in_product.then_some((0, self.base.run.replicas)));
+            if let Some((earlier, theirs)) = twin {
+                let other = if earlier == 0 {
+                    "a product point of the grid".to_string()
+                } else {
+                    format!("include #{earlier}")
+                };
+                return Err(ManifestError::At {
+                    file: self.file.clone(),
+                    line,
+                    key: "grid.include".into(),
+                    msg: format!(
+                        "include #{} equals {other} except for run.replicas ({} against {theirs}): \
+                         a point runs with one replica count. Set run.replicas in [run] for every \
+                         point, or take the point out of the product (drop its value from an axis \
+                         list) and give it as an include with its run.replicas",
+                        k + 1,
+                        sections.run.replicas
+                    ),
+                });
+            }
+            seen_blind.insert(bd, (k + 1, sections.run.replicas));
             self.includes.push(RawPoint {
                 sections,
                 set,
