@@ -781,14 +781,14 @@ fn cli_options_give_range_errors_not_parser_confusion() {
         (
             "theory --nu -0.1",
             &["theory", "--nu", "-0.1"],
-            1,
+            2,
             &["-0.1"],
             &["unexpected argument"],
         ),
         (
             "theory --e -2",
             &["theory", "--nu", "0.7", "--e", "-2"],
-            1,
+            2,
             &["-2"],
             &["unexpected argument"],
         ),
@@ -1457,7 +1457,7 @@ fn theory_blames_the_right_parameter_in_short_numbers() {
     let d = tempfile::tempdir().unwrap();
     let o = gs(d.path(), &["theory", "--nu", "0.5", "--e", "1"]);
     let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert_eq!(o.status.code(), Some(2), "{e}");
     assert!(
         e.contains("parameter e = 1 is invalid") && e.contains("e_p < 1"),
         "{e}"
@@ -1465,6 +1465,41 @@ fn theory_blames_the_right_parameter_in_short_numbers() {
     let o = gs(d.path(), &["theory", "--nu", "1e-300"]);
     let e = stderr(&o);
     assert!(e.contains("nu = 1e-300 is invalid") && e.len() < 200, "{e}");
+    // A model whose own factor leaves F3 = 0 is refused like Table I's f3 ≤ 0, naming the
+    // model's parameter (probe of session 16: printed F3 = 0, θ = 0 and exited 0).
+    let o = gs(
+        d.path(),
+        &[
+            "theory",
+            "--nu",
+            "0.5",
+            "--model",
+            "collisional-temperature",
+            "--chi-b",
+            "1e308",
+        ],
+    );
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("--chi-b 1e308") && e.contains("F3 = 0"), "{e}");
+    // The model line names the parameter as given, not Rust's debug form.
+    let o = gs(
+        d.path(),
+        &[
+            "theory",
+            "--nu",
+            "0.5",
+            "--model",
+            "collisional-temperature",
+            "--chi-b",
+            "2",
+        ],
+    );
+    let out = stdout(&o);
+    assert!(
+        out.contains("model: collisional-temperature (--chi-b 2)"),
+        "{out}"
+    );
 }
 
 /// Duplicates of the grid are dropped as documented, and `plan` and `run` say so, naming each
@@ -1570,8 +1605,9 @@ fn keys_without_effect_share_one_key_and_every_label_has_a_value() {
 }
 
 /// A coordinate that is a number on one point and text on another (`run.average` = 10 or
-/// "auto", `run.average_min` set on one point only) is one text column of the study tables: the
-/// outputs failed with "column types differ" and wrote nothing (found in session 16).
+/// "auto") is one text column of the study tables, and one set on some points only
+/// (`run.average_min`) a float column with NaN: the outputs failed with "column types differ"
+/// and wrote nothing (found in session 16).
 #[test]
 fn a_coordinate_both_number_and_text_is_one_text_column() {
     let text = smoke_text().replace(
@@ -1593,11 +1629,7 @@ fn a_coordinate_both_number_and_text_is_one_text_column() {
     );
     assert!(o.status.success(), "{}", stderr(&o));
     let t = granstudy::store::read_table(&d.path().join("r/smoke/profiles.parquet")).unwrap();
-    for (col, values) in [
-        ("average", ["10", "auto"]),
-        ("average_min", ["none", "10"]),
-        ("target", ["none", "nu:0.05"]),
-    ] {
+    for (col, values) in [("average", ["10", "auto"]), ("target", ["none", "nu:0.05"])] {
         let v = t
             .str(col)
             .unwrap_or_else(|| panic!("{col} is not a text column"));
@@ -1608,6 +1640,9 @@ fn a_coordinate_both_number_and_text_is_one_text_column() {
             );
         }
     }
-    // θ, a number on every point, stays a number.
+    // θ, a number on every point, stays a number; an option one point does not set is a
+    // number with NaN there, as pandas reads a missing value.
     assert!(t.f64("theta_deg").is_some());
+    let amin = t.f64("average_min").expect("average_min is a float column");
+    assert!(amin.iter().any(|x| x.is_nan()) && amin.iter().any(|&x| x == 10.0));
 }

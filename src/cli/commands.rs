@@ -515,10 +515,19 @@ pub(super) fn theory(a: TheoryArgs) -> Result<(), Failure> {
         e,
         json,
     } = a;
-    print!(
-        "{}",
-        theory_command(nu, model, chi, chi_b, corr_c, theta, t, e, json)?
-    );
+    // Every refusal but a failed JSON write is about the arguments: exit 2, as other commands
+    // refuse theirs (it was 1: probe of session 16).
+    let out = theory_command(nu, model, chi, chi_b, corr_c, theta, t, e, json).map_err(|e| {
+        let code = match e {
+            crate::theory::kinetic::TheoryError::Json(_) => 1,
+            _ => 2,
+        };
+        Failure {
+            code,
+            msg: e.to_string(),
+        }
+    })?;
+    print!("{out}");
     Ok(())
 }
 

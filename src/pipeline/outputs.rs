@@ -5,7 +5,7 @@ use crate::cache::{Cache, Lookup, Stage};
 use crate::measure::RunSummary;
 use crate::report::{Missing, MissingPoint, RunResult};
 use crate::store;
-use crate::study::plan::{Coord, Plan, Point};
+use crate::study::plan::{Coord, MixedColumn, Plan, Point};
 use crate::study::runner::{read_series, RunError};
 use crate::study::stops::{self, ChainStop};
 use crate::study::tables;
@@ -25,9 +25,9 @@ pub fn load_results(
     let mut runs = Vec::new();
     let mut missing = Vec::new();
     let mut chain = stops::ChainStops::new(plan, cache);
-    let text = plan.text_coordinates();
+    let mixed = plan.mixed_coordinates();
     for p in &plan.points {
-        match load_point(plan, p, cache, &text)? {
+        match load_point(plan, p, cache, &mixed)? {
             Some(r) => runs.push(r),
             None => missing.push(MissingPoint {
                 index: p.index,
@@ -136,13 +136,13 @@ pub fn write_tables(
     Ok(())
 }
 
-/// The loaded results of one point; the coordinates at `as_text` paths are text columns
-/// ([`Plan::text_coordinates`]).
+/// The loaded results of one point; a coordinate in `mixed` gets that column type
+/// ([`Plan::mixed_coordinates`]).
 fn load_point(
     plan: &Plan,
     p: &Point,
     cache: &Cache,
-    as_text: &std::collections::HashSet<String>,
+    mixed: &std::collections::HashMap<String, MixedColumn>,
 ) -> Result<Option<RunResult>, RunError> {
     let sk = crate::study::keys::sim_key(&p.spec);
     let pk = crate::study::keys::profile_key(&sk, &p.spec);
@@ -164,11 +164,16 @@ fn load_point(
         .coords
         .iter()
         .map(|(path, c)| {
-            let col = match c {
-                _ if as_text.contains(path) => Column::Str(vec![c.to_string()]),
-                Coord::F64(x) => Column::F64(vec![*x]),
-                Coord::I64(x) => Column::I64(vec![*x]),
-                Coord::Str(s) => Column::Str(vec![s.clone()]),
+            let col = match (mixed.get(path), c) {
+                (Some(MixedColumn::Text), _) => Column::Str(vec![c.to_string()]),
+                (Some(MixedColumn::NumberOrNan), Coord::F64(x)) => Column::F64(vec![*x]),
+                (Some(MixedColumn::NumberOrNan), Coord::I64(x)) => Column::F64(vec![*x as f64]),
+                (Some(MixedColumn::NumberOrNan), Coord::Str(_)) => Column::F64(vec![f64::NAN]),
+                (None, c) => match c {
+                    Coord::F64(x) => Column::F64(vec![*x]),
+                    Coord::I64(x) => Column::I64(vec![*x]),
+                    Coord::Str(s) => Column::Str(vec![s.clone()]),
+                },
             };
             (plan.column_name(path), col)
         })

@@ -196,9 +196,9 @@ impl StudyPoints<'_> {
                     p,
                     k,
                     format!(
-                        "point {}: has no effect unless scene.start = \"continue\" (it is {:?})",
+                        "point {}: has no effect unless scene.start = \"continue\" (it is {})",
                         self.label(p),
-                        s.start
+                        serde_json::to_string(&s.start).unwrap_or_default()
                     ),
                 ));
             }

@@ -343,6 +343,15 @@ impl RunSpec {
     }
 }
 
+/// The column of a coordinate whose points disagree on its type ([`Plan::mixed_coordinates`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MixedColumn {
+    /// Every value as its text.
+    Text,
+    /// Numbers, NaN for "none".
+    NumberOrNan,
+}
+
 /// A grid coordinate value, typed for Parquet columns.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Coord {
@@ -671,24 +680,33 @@ impl Plan {
         }
     }
 
-    /// Coordinates that are text on some points and numbers on others (`run.average` = 10 or
-    /// `"auto"`, an option some points do not set): their table column is text on every point,
-    /// since one Parquet column has one type.
-    pub fn text_coordinates(&self) -> std::collections::HashSet<String> {
-        let mut kinds: std::collections::HashMap<&str, (bool, bool)> = Default::default();
+    /// How each coordinate's table column is typed when its points disagree: text where some
+    /// point has text and another a number (`run.average` = 10 or `"auto"`), since one Parquet
+    /// column has one type; a float column with NaN where the only text is "none" (an option
+    /// some points do not set, `run.average_min`). Coordinates not listed keep their own type.
+    pub fn mixed_coordinates(&self) -> std::collections::HashMap<String, MixedColumn> {
+        // Per path: (has text other than "none", has "none", has a number).
+        let mut kinds: std::collections::HashMap<&str, (bool, bool, bool)> = Default::default();
         for p in &self.points {
             for (path, c) in &p.coords {
                 let k = kinds.entry(path.as_str()).or_default();
                 match c {
+                    Coord::Str(s) if s == "none" => k.1 = true,
                     Coord::Str(_) => k.0 = true,
-                    Coord::F64(_) | Coord::I64(_) => k.1 = true,
+                    Coord::F64(_) | Coord::I64(_) => k.2 = true,
                 }
             }
         }
         kinds
             .into_iter()
-            .filter(|(_, (text, number))| *text && *number)
-            .map(|(p, _)| p.to_string())
+            .filter_map(|(p, (text, none, number))| {
+                let kind = match (text, none, number) {
+                    (true, _, true) => MixedColumn::Text,
+                    (false, true, true) => MixedColumn::NumberOrNan,
+                    _ => return None,
+                };
+                Some((p.to_string(), kind))
+            })
             .collect()
     }
 

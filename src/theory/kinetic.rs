@@ -24,7 +24,7 @@ pub const PAPER_TROT_FACTORS: [(f64, f64); 4] =
 
 /// A number as an error message shows it: in full between 1e-4 and 1e6, else in exponent form
 /// (ν = 1e-300 printed 300 digits).
-fn short(x: f64) -> String {
+pub fn short(x: f64) -> String {
     if x == 0.0 || !x.is_finite() || (1e-4..1e6).contains(&x.abs()) {
         format!("{x}")
     } else {

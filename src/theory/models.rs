@@ -171,6 +171,20 @@ impl Model {
         }
     }
 
+    /// The model's parameters as `theory` takes them: "--chi-b 2", "--corr-c 1", "none".
+    pub fn parameters(&self) -> String {
+        match *self {
+            Model::TableI => "no parameter".into(),
+            Model::CollisionalTemperature {
+                chi: ChiLaw::Fixed { chi },
+            } => format!("--chi {}", kinetic::short(chi)),
+            Model::CollisionalTemperature {
+                chi: ChiLaw::Rational { b },
+            } => format!("--chi-b {}", kinetic::short(b)),
+            Model::CorrelationLength { c } => format!("--corr-c {}", kinetic::short(c)),
+        }
+    }
+
     /// Check the model's own parameters.
     pub fn validate(&self) -> Result<(), TheoryError> {
         match *self {
@@ -321,6 +335,19 @@ pub fn cli_report(
     json: bool,
 ) -> Result<String, TheoryError> {
     let eff = model.effective(nu, p)?;
+    // The model's own factor can leave no dissipation where Table I has some (χ^{3/2} → 0 for a
+    // huge --chi-b): refused as the default path refuses f3 ≤ 0 (probe of session 16).
+    if !(eff.f3 > 0.0 && eff.f1.is_finite() && eff.tan_theta().is_finite()) {
+        return Err(TheoryError::Model(format!(
+            "model {} with {} at ν = {} gives F3 = {} (F1 = {}): no collisional dissipation, so \
+             tan θ = √(F2 F3)/F1 and T/γ̇² = F2/F3 mean nothing; choose a parameter that keeps F3 > 0",
+            model.name(),
+            model.parameters(),
+            kinetic::short(nu),
+            kinetic::short(eff.f3),
+            kinetic::short(eff.f1)
+        )));
+    }
     let roots = match theta {
         Some(th) => Some((th, model.nu_of_theta(th, p)?)),
         None => None,
@@ -343,7 +370,7 @@ pub fn cli_report(
         _ => String::new(),
     };
     let mut s = format!(
-        "model: {} ({:?})\n\
+        "model: {} ({})\n\
          parameters: e_p = {}, beta = {}, kappa = {}, T_rot/T = {}\n\
          nu                 = {}\n\
          g0                 = {:.10e}\n\
@@ -354,7 +381,7 @@ pub fn cli_report(
          F2/F3 (T/gdot^2)   = {:.10e}\n\
          sqrt(F2 F3)/F1     = {:.10e}   (tan theta; theta = {:.4} deg)\n",
         model.name(),
-        model,
+        model.parameters(),
         p.e_p,
         p.beta,
         p.kappa,
