@@ -1644,5 +1644,5 @@ fn a_coordinate_both_number_and_text_is_one_text_column() {
     // number with NaN there, as pandas reads a missing value.
     assert!(t.f64("theta_deg").is_some());
     let amin = t.f64("average_min").expect("average_min is a float column");
-    assert!(amin.iter().any(|x| x.is_nan()) && amin.iter().any(|&x| x == 10.0));
+    assert!(amin.iter().any(|x| x.is_nan()) && amin.contains(&10.0));
 }
