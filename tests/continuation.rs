@@ -162,12 +162,24 @@ fn refusals_name_both_points_and_the_reason() {
         e.contains("theta_deg=23") && e.contains("bc=BC2") && e.contains("different base"),
         "{e}"
     );
-    // A parent that is not a point of the study.
+    // A parent that is not a point of the study: the nearest point is named with what differs.
     let e = refused(&explicit("\"scene.theta_deg\" = 21.0"));
     assert!(
         e.contains("theta_deg=23") && e.contains("theta_deg=21") && e.contains("not a point"),
         "{e}"
     );
+    assert!(
+        e.contains("differs in scene.theta_deg (22.0 against 21.0)"),
+        "{e}"
+    );
+    // A parent with other replicas is the nearest point, differing in run.replicas (probe of
+    // session 16: the message said only "not a point of the study").
+    let e = refused(
+        "[grid]\ninclude = [\n  { \"scene.theta_deg\" = 22.0 },\n  \
+         { \"scene.theta_deg\" = 23.0, \"run.replicas\" = 2, \"scene.start\" = \"continue\", \
+         \"scene.parent\" = { \"scene.theta_deg\" = 22.0 } },\n]",
+    );
+    assert!(e.contains("differs in run.replicas (1 against 2)"), "{e}");
     // A cycle: two points each naming the other (the manifest's base point at θ = 22° also
     // matches the first substitution but starts otherwise: "scene.start" picks the point).
     let e = refused(

@@ -235,6 +235,13 @@ fn manifest_values_out_of_range_or_too_costly_are_refused_with_file_line_key_and
             &["include #2 equals include #1", "(3 against 1)"],
         ),
         (
+            "a base value refused at one grid point names the point (probe of session 16)",
+            "[run]\naverage = \"auto\"\ntarget = { nu = 0.1 }\nblock = 1.0\n[grid]\n\"run.average\" = [100.0, \"auto\"]\n",
+            5,
+            "run.target",
+            &["used only with run.average = \"auto\"", "(at the grid point run.average = 100)"],
+        ),
+        (
             "NUL byte",
             "[scene]\nH = 1\0\n",
             4,

@@ -435,17 +435,58 @@ impl StudyPoints<'_> {
                 p,
                 "scene.parent",
                 format!(
-                    "point {}: its parent {plabel} (substitutions {}) is not a point of the study; \
-                     add it to the grid (or an include entry) so it is computed first",
+                    "point {}: its parent {plabel} (substitutions {}) is not a point of the study \
+                     (not in the grid, or removed by an exclude entry){}; add it to the grid (or \
+                     an include entry) so it is computed first",
                     self.label(p),
                     subs.iter()
                         .map(|(k, v)| format!("{k} = {}", value_text(v)))
                         .collect::<Vec<_>>()
-                        .join(", ")
+                        .join(", "),
+                    self.nearest_note(&target)
                 ),
             ));
         }
         self.pick(p, "scene.parent", c)
+    }
+
+    /// "; the nearest point, theta_deg=22 …, differs in run.replicas (1 against 2)": the point
+    /// whose parameters (start keys aside) differ from `target` in the fewest keys, when 1 to 3
+    /// (a parent with other replicas read as "not a point": probe of session 16). Error path only.
+    fn nearest_note(&self, target: &PointSections) -> String {
+        let leaves = |s: &PointSections| -> Vec<(String, serde_json::Value)> {
+            let mut out = Vec::new();
+            if let Ok(serde_json::Value::Object(m)) = serde_json::to_value(normalized(s)) {
+                for (sec, v) in m {
+                    if let serde_json::Value::Object(inner) = v {
+                        out.extend(inner.into_iter().map(|(k, x)| (format!("{sec}.{k}"), x)));
+                    }
+                }
+            }
+            out
+        };
+        let want = leaves(target);
+        let best = self
+            .points
+            .iter()
+            .map(|q| {
+                let d: Vec<String> = want
+                    .iter()
+                    .zip(leaves(&q.sections))
+                    .filter(|(a, b)| a.0 == b.0 && a.1 != b.1)
+                    .map(|(a, b)| format!("{} ({} against {})", a.0, b.1, a.1))
+                    .collect();
+                (d, q)
+            })
+            .min_by_key(|(d, _)| d.len());
+        match best {
+            Some((d, q)) if (1..=3).contains(&d.len()) => format!(
+                "; the nearest point, {}, differs in {}",
+                self.label(q),
+                d.join(", ")
+            ),
+            _ => String::new(),
+        }
     }
 
     /// `p`'s sections with its `scene.parent` substitutions, each a parameter `section.key`.

@@ -418,14 +418,21 @@ pub(super) fn located_sections(
         let (line, ctx) = grid_ctx(&issue.key).unwrap_or_else(|| {
             let parts: Vec<&str> = issue.key.split('.').collect();
             let written = doc.get(&parts).is_some();
-            (
-                doc.line(&parts),
-                if written || !set.is_empty() {
-                    String::new()
-                } else {
-                    " (default value)".into()
-                },
-            )
+            // A base value refused at one grid point: name the point (probe of session 16).
+            let ctx = if !set.is_empty() {
+                format!(
+                    " (at the grid point {})",
+                    set.iter()
+                        .map(|(p, v, _)| format!("{p} = {}", value_text(v)))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            } else if written {
+                String::new()
+            } else {
+                " (default value)".into()
+            };
+            (doc.line(&parts), ctx)
         });
         return Err(ManifestError::At {
             file: file.into(),
