@@ -1653,3 +1653,29 @@ fn a_coordinate_both_number_and_text_is_one_text_column() {
     let amin = t.f64("average_min").expect("average_min is a float column");
     assert!(amin.iter().any(|x| x.is_nan()) && amin.contains(&10.0));
 }
+
+/// `cache gc` (probe of session 16): a missing `--cache-dir` is a usage error like `ls` and
+/// `verify` (it "removed 0 items", exit 0); its default manifests are the visible `*.toml` files
+/// of studies/ in any case (`BASE.TOML` was skipped, `.x.toml` read), and it names them.
+#[test]
+fn gc_refuses_a_missing_cache_and_names_the_manifests_it_keeps() {
+    let d = tempfile::tempdir().unwrap();
+    let o = gs(
+        d.path(),
+        &["--cache-dir", "nowhere", "cache", "gc", "x.toml"],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("nowhere"), "{}", stderr(&o));
+    let studies = d.path().join("studies");
+    std::fs::create_dir_all(&studies).unwrap();
+    std::fs::write(studies.join("BASE.TOML"), smoke_text()).unwrap();
+    std::fs::write(studies.join(".hidden.toml"), "not a manifest").unwrap();
+    std::fs::create_dir_all(studies.join("dir.toml")).unwrap();
+    let m = granstudy::study::gc::default_manifests(&studies);
+    assert_eq!(m, vec![studies.join("BASE.TOML")]);
+    std::fs::create_dir_all(d.path().join("c")).unwrap();
+    let o = gs(d.path(), &["--cache-dir", "c", "cache", "gc", "--dry-run"]);
+    let out = stdout(&o);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.contains("1 manifest(s): studies/BASE.TOML"), "{out}");
+}

@@ -667,10 +667,10 @@ pub(super) fn cache_cmd(cache: &Cache, action: CacheAction) -> Result<(), Failur
                     );
                 }
                 println!(
-                    "would remove {} item(s), {:.1} MB; keeping the points of {} manifest(s)",
+                    "would remove {} item(s), {:.1} MB; keeping the points of {}",
                     out.items.len(),
                     out.bytes as f64 / 1e6,
-                    out.manifests
+                    manifest_list(&out.manifests)
                 );
                 return Ok(());
             }
@@ -678,15 +678,24 @@ pub(super) fn cache_cmd(cache: &Cache, action: CacheAction) -> Result<(), Failur
                 println!("removed {}", it.path.display());
             }
             println!(
-                "removed {} item(s) ({} entr(y/ies)), {:.1} MB; kept the points of {} manifest(s)",
+                "removed {} item(s) ({} entr(y/ies)), {:.1} MB; kept the points of {}",
                 out.items.len(),
                 out.items.iter().filter(|i| i.entry.is_some()).count(),
                 out.bytes as f64 / 1e6,
-                out.manifests
+                manifest_list(&out.manifests)
             );
             Ok(())
         }
     }
+}
+
+/// "3 manifest(s): studies/a.toml, studies/b.toml, …" (at most 8 named).
+fn manifest_list(m: &[PathBuf]) -> String {
+    let mut names: Vec<String> = m.iter().take(8).map(|p| p.display().to_string()).collect();
+    if m.len() > 8 {
+        names.push(format!("… {} more", m.len() - 8));
+    }
+    format!("{} manifest(s): {}", m.len(), names.join(", "))
 }
 
 /// The report's claims table (claims.txt) on stdout, the verdicts coloured on a terminal and

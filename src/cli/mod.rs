@@ -61,7 +61,12 @@ fn check_dirs(cli: &Cli) -> Result<(), Failure> {
         Command::Plan(_) | Command::Slurm(_) => (true, false, false),
         Command::Cache { action } => (
             true,
-            matches!(action, CacheAction::Ls | CacheAction::Verify),
+            // gc too: on a mistyped --cache-dir it "removed 0 items" and exited 0 (probe of
+            // session 16).
+            matches!(
+                action,
+                CacheAction::Ls | CacheAction::Verify | CacheAction::Gc { .. }
+            ),
             false,
         ),
         Command::Bench(_) | Command::Theory(_) => (false, false, false),

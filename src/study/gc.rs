@@ -27,17 +27,27 @@ pub enum GcError {
 pub struct GcOutcome {
     pub items: Vec<GcItem>,
     pub bytes: u64,
-    /// How many manifests' points were kept.
-    pub manifests: usize,
+    /// The manifests whose points were kept.
+    pub manifests: Vec<PathBuf>,
 }
 
-/// The manifests `cache gc` keeps by default: every `*.toml` in `dir`, sorted.
+/// The manifests `cache gc` keeps by default: every file `*.toml` (any case) in `dir` that is
+/// not hidden, sorted (`BASE.TOML` was skipped, and its entries removed, while `.x.toml` was
+/// read: probe of session 16).
 pub fn default_manifests(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
         .map(|rd| {
             rd.flatten()
                 .map(|e| e.path())
-                .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+                .filter(|p| {
+                    let visible = p
+                        .file_name()
+                        .is_some_and(|n| !n.to_string_lossy().starts_with('.'));
+                    let toml = p
+                        .extension()
+                        .is_some_and(|x| x.eq_ignore_ascii_case("toml"));
+                    visible && toml && p.is_file()
+                })
                 .collect()
         })
         .unwrap_or_default();
@@ -91,6 +101,6 @@ pub fn collect(cache: &Cache, manifests: &[PathBuf], dry_run: bool) -> Result<Gc
     Ok(GcOutcome {
         bytes: items.iter().map(|i| i.bytes).sum(),
         items,
-        manifests: manifests.len(),
+        manifests,
     })
 }
