@@ -1679,3 +1679,30 @@ fn gc_refuses_a_missing_cache_and_names_the_manifests_it_keeps() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(out.contains("1 manifest(s): studies/BASE.TOML"), "{out}");
 }
+
+/// `cache verify` names a failure record that does not parse (read as absent, so the point runs
+/// again) and fails (probe of session 16: ignored).
+#[test]
+fn verify_names_an_unreadable_failure_record() {
+    let d = tempfile::tempdir().unwrap();
+    let cache = Cache::new(d.path().join("c"));
+    let key = "ab".repeat(32);
+    cache
+        .record_failure(Stage::Sim, &key, &serde_json::json!({"error": "x"}))
+        .unwrap();
+    let o = gs(d.path(), &["--cache-dir", "c", "cache", "verify"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::write(cache.failure_path(Stage::Sim, &key), "{ trunc").unwrap();
+    let o = gs(d.path(), &["--cache-dir", "c", "cache", "verify"]);
+    let out = stdout(&o);
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    assert!(
+        out.contains("UNREADABLE failure record") && out.contains(&key),
+        "{out}"
+    );
+    assert!(
+        stderr(&o).contains("1 unreadable failure record"),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -569,6 +569,37 @@ impl Cache {
             .collect()
     }
 
+    /// Failure records that do not parse, with why: [`Cache::failure`] reads them as absent, so
+    /// the point runs again; `cache verify` names them (probe of session 16).
+    pub fn unreadable_failures(&self) -> Vec<(PathBuf, String)> {
+        let mut out = Vec::new();
+        for stage in Stage::ALL {
+            let shards = std::fs::read_dir(self.root.join(stage.dir()))
+                .into_iter()
+                .flatten();
+            for f in shards
+                .flatten()
+                .flat_map(|d| std::fs::read_dir(d.path()).into_iter().flatten().flatten())
+            {
+                let p = f.path();
+                if !p.to_string_lossy().ends_with(".failed.json") {
+                    continue;
+                }
+                let why = match std::fs::read_to_string(&p) {
+                    Ok(t) => serde_json::from_str::<serde_json::Value>(&t)
+                        .err()
+                        .map(|e| e.to_string()),
+                    Err(e) => Some(e.to_string()),
+                };
+                if let Some(why) = why {
+                    out.push((p, why));
+                }
+            }
+        }
+        out.sort();
+        out
+    }
+
     /// What [`Cache::gc`] would remove now: every entry whose (stage, key) is not in `keep`, plus
     /// stale temporary directories, trash, and the failure records, checkpoints and lock files of
     /// keys not kept (and checkpoint files left half-written by a killed run). Entries and files

@@ -636,15 +636,27 @@ pub(super) fn cache_cmd(cache: &Cache, action: CacheAction) -> Result<(), Failur
             for (e, msg) in &bad {
                 println!("CORRUPT {} {}: {msg}", e.stage.dir(), e.key);
             }
-            println!("{n} entries verified, {} corrupt", bad.len());
-            if bad.is_empty() {
+            let records = cache.unreadable_failures();
+            for (p, why) in &records {
+                println!(
+                    "UNREADABLE failure record {}: {why} (read as absent: `granstudy run` runs the point again)",
+                    p.display()
+                );
+            }
+            println!(
+                "{n} entries verified, {} corrupt; {} unreadable failure record(s)",
+                bad.len(),
+                records.len()
+            );
+            if bad.is_empty() && records.is_empty() {
                 Ok(())
             } else {
                 Err(Failure {
                     code: 1,
                     msg: format!(
-                        "{} corrupt cache entr(y/ies); `granstudy run` recomputes them",
-                        bad.len()
+                        "{} corrupt cache entr(y/ies) and {} unreadable failure record(s); `granstudy run` recomputes them",
+                        bad.len(),
+                        records.len()
                     ),
                 })
             }
