@@ -1652,6 +1652,18 @@ fn a_coordinate_both_number_and_text_is_one_text_column() {
     assert!(t.f64("theta_deg").is_some());
     let amin = t.f64("average_min").expect("average_min is a float column");
     assert!(amin.iter().any(|x| x.is_nan()) && amin.contains(&10.0));
+    // Every column of both tables has its unit in the `units` metadata (about 20 profile
+    // columns and the coordinates other than θ, H, bc had none: probe of session 16).
+    for file in ["profiles.parquet", "series.parquet"] {
+        let t = granstudy::store::read_table(&d.path().join("r/smoke").join(file)).unwrap();
+        let units: serde_json::Value = serde_json::from_str(&t.metadata["units"]).unwrap();
+        let missing: Vec<&String> = t
+            .names()
+            .iter()
+            .filter(|n| units.get(n.as_str()).is_none())
+            .collect();
+        assert!(missing.is_empty(), "{file}: no unit for {missing:?}");
+    }
 }
 
 /// `cache gc` (probe of session 16): a missing `--cache-dir` is a usage error like `ls` and

@@ -768,9 +768,15 @@ impl Plan {
                 .map(|p| p.coords.iter().map(|(q, _)| q.as_str()).collect())
                 .unwrap_or_default();
             names.dedup();
+            let hint = if k.ends_with("replicas") {
+                "; a point's replicas are selected by replica=r (0 to run.replicas − 1)"
+            } else {
+                ""
+            };
             format!(
-                "--only: unknown parameter `{k}`: give a coordinate of the study ({}) or any \
-                 manifest key, as its dotted path or last part",
+                "--only: unknown parameter `{k}`: give a coordinate of the study ({}) or a \
+                 parameter of a run (model.*, scene.*, run.*, measure.*), as its dotted path or \
+                 last part{hint}",
                 names.join(", ")
             )
         };

@@ -35,6 +35,69 @@ pub fn units() -> BTreeMap<&'static str, &'static str> {
         ("vy", "sigma/tau"),
         ("omega", "1/tau"),
         ("radius", "sigma"),
+        // The remaining profile columns (probe of session 16: their units were missing).
+        (
+            "region",
+            "bottom | bulk | surface | other (measurement layer of the bin)",
+        ),
+        ("rho", "m / sigma^2 (mass per area)"),
+        ("half_vorticity", "1/tau (-1/2 dvx/dy)"),
+        ("N_xx", "m g / sigma (2D stress, compressive positive)"),
+        (
+            "dissipation_work",
+            "m g / (sigma tau) (power per area, from the contact work)",
+        ),
+        ("coordination", "1 (contacts per disk)"),
+        (
+            "load",
+            "m g / sigma (weight of the layer above y per length)",
+        ),
+        ("N_balance", "1 (N / (load cos theta))"),
+        ("S_balance", "1 (S / (load sin theta))"),
+        (
+            "energy_residual",
+            "m g / (sigma tau) (-dq/dy + S gdot - dissipation)",
+        ),
+        (
+            "energy_residual_work",
+            "m g / (sigma tau) (-dq/dy + S gdot - dissipation_work)",
+        ),
+        ("N_over_T", "1 / sigma^2 (f1 of the theory)"),
+        ("S_over_sqrtT_gdot", "m^(1/2) / sigma (f2 of the theory)"),
+        ("Sgdot_over_T32", "1 / (m^(1/2) sigma^3) (f3 of the theory)"),
+        ("T_over_gdot2", "m sigma^2"),
+        ("dq_over_Sgdot", "1"),
+        ("T_rot_over_T", "1"),
+        ("inertial_number", "1 (I = gdot sigma / sqrt(N / rho_p))"),
+        ("mu", "1 (S / N)"),
+        ("chi", "1 (T_c / T, collisional temperature over T)"),
+        (
+            "chi_pairs",
+            "count (approaching pairs in the estimate; a mean over replicas)",
+        ),
+        // Coordinates other than θ, H and bc, by their column names.
+        ("L", "sigma (strip length)"),
+        ("seed", "1 (start seed)"),
+        ("replica", "1 (replica index; 0 = the manifest's seed)"),
+        ("kn", "m g / sigma (normal stiffness)"),
+        ("model.mu", "1 (contact friction coefficient)"),
+        ("restitution", "1 (normal restitution e_p)"),
+        ("dt", "tau"),
+        ("transient", "tau, or auto"),
+        ("transient_max", "tau"),
+        ("average", "tau, or auto"),
+        ("average_max", "tau"),
+        ("average_min", "tau (NaN: not set)"),
+        ("average_check", "tau"),
+        ("start", "auto | bagnold | random | continue"),
+        (
+            "target",
+            "error targets of an auto averaging, quantity:target (none: fixed average)",
+        ),
+        (
+            "bagnold_amplitude",
+            "sigma^(-1/2) / tau (Bagnold coefficient A of the start)",
+        ),
     ])
 }
 
