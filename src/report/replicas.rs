@@ -207,6 +207,10 @@ pub struct Calibration {
     pub z_rms_honest: f64,
     /// Median over points of between/within (the ratio of the two errors of a point's mean).
     pub median_ratio: f64,
+    /// Replicas of the points that have more than one, and how many of them are usable (steady
+    /// and fluid): why there are no pairs, when there are none.
+    pub replicas: usize,
+    pub usable: usize,
 }
 
 impl Calibration {
@@ -221,7 +225,12 @@ impl Calibration {
     pub fn verdict(&self) -> String {
         let u = self.rel_uncertainty();
         if self.n_pairs == 0 {
-            "no pairs".to_string()
+            match (self.replicas, self.usable) {
+                (0, _) => "no pairs: no point has 2 replicas".to_string(),
+                (r, u) => format!(
+                    "no pairs: {u} of {r} replicas usable (steady and fluid); no point has two with a value"
+                ),
+            }
         } else if self.dof < 3 {
             format!(
                 "undecided: {} independent pair(s) (RMS z ± {:.0} %)",
@@ -305,6 +314,11 @@ fn rms(z: &[f64]) -> f64 {
 /// neighbouring bins are correlated, so its pairs are not independent either).
 pub fn calibration(study: &StudyResults) -> Vec<Calibration> {
     let gs = groups(&study.runs);
+    let replicated = gs.iter().filter(|g| g.len() > 1);
+    let replicas: usize = replicated.clone().map(|g| g.len()).sum();
+    let usable_n: usize = replicated
+        .map(|g| g.iter().filter(|r| usable(r)).count())
+        .sum();
     let mut zp = Vec::new();
     let mut dof_p = 0;
     for g in &gs {
@@ -331,6 +345,8 @@ pub fn calibration(study: &StudyResults) -> Vec<Calibration> {
         z_rms: rms(&zs),
         z_rms_honest: mean_sqrt(&hs),
         median_ratio: f64::NAN,
+        replicas,
+        usable: usable_n,
     };
     let mut rows: Vec<Calibration> = CALIBRATED
         .iter()
@@ -372,6 +388,8 @@ pub fn calibration(study: &StudyResults) -> Vec<Calibration> {
                 z_rms,
                 z_rms_honest: mean_sqrt(&honest),
                 median_ratio,
+                replicas,
+                usable: usable_n,
             }
         })
         .collect();
@@ -626,6 +644,8 @@ mod tests {
             z_rms,
             z_rms_honest: f64::NAN,
             median_ratio: f64::NAN,
+            replicas: 3,
+            usable: 1,
         };
         // One pair inside the band decides nothing (was "calibrated" before 2026-12-23).
         assert!(c(1, 1, 1.0).verdict().starts_with("undecided"));
@@ -639,7 +659,11 @@ mod tests {
         assert!(c(15, 5, 2.5)
             .verdict()
             .starts_with("within-run errors too small"));
-        assert_eq!(c(0, 0, f64::NAN).verdict(), "no pairs");
+        // No pairs says why (probe of session 16: "no pairs" alone).
+        assert_eq!(
+            c(0, 0, f64::NAN).verdict(),
+            "no pairs: 1 of 3 replicas usable (steady and fluid); no point has two with a value"
+        );
     }
 
     #[test]
