@@ -1718,3 +1718,53 @@ fn verify_names_an_unreadable_failure_record() {
         stderr(&o)
     );
 }
+
+/// A description is one line of text in report.md: its newlines started Markdown headings and
+/// its control bytes reached the file raw; and `theory --json` names the parts of ν(θ) (probe of
+/// session 16).
+#[test]
+fn a_description_is_one_line_of_report_text_and_theory_json_names_its_fields() {
+    let text = smoke_text().replace(
+        "description = \"CI smoke test of the pipeline: tiny scene, short run\"",
+        "description = \"line one\\n# not a heading\\u001b[31m red\"",
+    );
+    let (d, _) = study(&text);
+    let o = gs(
+        d.path(),
+        &[
+            "run",
+            "study.toml",
+            "--cache-dir",
+            "c",
+            "--reports-dir",
+            "r",
+            "--plain",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = std::fs::read_to_string(d.path().join("r/smoke/report.md")).unwrap();
+    assert!(
+        md.contains("line one # not a heading [31m red."),
+        "{}",
+        &md[..400.min(md.len())]
+    );
+    assert!(!md.contains('\u{1b}') && !md.contains("\n# not a heading"));
+    let o = gs(
+        d.path(),
+        &[
+            "theory",
+            "--nu",
+            "0.7",
+            "--model",
+            "collisional-temperature",
+            "--chi",
+            "0.5",
+            "--theta",
+            "20",
+            "--json",
+        ],
+    );
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["nu_of_theta"]["theta_deg"], 20.0, "{v}");
+    assert!(v["nu_of_theta"]["nu"].is_array(), "{v}");
+}

@@ -70,7 +70,14 @@ fn blocks(rep: &Report) -> Vec<Block> {
         if study.description.is_empty() {
             String::new()
         } else {
-            format!("{}. ", study.description.trim_end_matches('.'))
+            // One line of text: newlines would start Markdown headings and lists, and NUL or
+            // ESC bytes reached report.md raw (probe of session 16).
+            let one_line: String = study
+                .description
+                .chars()
+                .map(|c| if c.is_control() { ' ' } else { c })
+                .collect();
+            format!("{}. ", one_line.trim().trim_end_matches('.'))
         },
         study.runs.len(),
         if study.missing.is_empty() {

@@ -322,7 +322,14 @@ struct ModelOut {
     theta_deg: f64,
     /// ν(θ) roots, when `--theta` is given.
     #[serde(skip_serializing_if = "Option::is_none")]
-    nu_of_theta: Option<(f64, Vec<f64>)>,
+    nu_of_theta: Option<NuOfTheta>,
+}
+
+/// `{"theta_deg": θ, "nu": [roots…]}` (was a bare `[θ, [roots]]` pair: probe of session 16).
+#[derive(Debug, Clone, Serialize)]
+struct NuOfTheta {
+    theta_deg: f64,
+    nu: Vec<f64>,
 }
 
 /// `granstudy theory --model NAME --nu X [--theta θ] …`: F1–F3, T/γ̇², tan θ at ν and, with θ,
@@ -359,7 +366,9 @@ pub fn cli_report(
         t_over_gdot2: eff.t_over_gdot2(),
         tan_theta: eff.tan_theta(),
         theta_deg: eff.tan_theta().atan().to_degrees(),
-        nu_of_theta: roots.clone(),
+        nu_of_theta: roots
+            .clone()
+            .map(|(theta_deg, nu)| NuOfTheta { theta_deg, nu }),
     };
     if json {
         return serde_json::to_string_pretty(&out).map_err(|e| TheoryError::Json(e.to_string()));
