@@ -1474,34 +1474,24 @@ fn theory_blames_the_right_parameter_in_short_numbers() {
     assert!(e.contains("nu = 1e-300 is invalid") && e.len() < 200, "{e}");
     // A model whose own factor leaves F3 = 0 is refused like Table I's f3 ≤ 0, naming the
     // model's parameter (probe of session 16: printed F3 = 0, θ = 0 and exited 0).
-    let o = gs(
-        d.path(),
-        &[
+    let chi_b = |b: &str| {
+        let args = [
             "theory",
             "--nu",
             "0.5",
             "--model",
             "collisional-temperature",
             "--chi-b",
-            "1e308",
-        ],
-    );
+            b,
+        ];
+        gs(d.path(), &args)
+    };
+    let o = chi_b("1e308");
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{e}");
     assert!(e.contains("--chi-b 1e308") && e.contains("F3 = 0"), "{e}");
     // The model line names the parameter as given, not Rust's debug form.
-    let o = gs(
-        d.path(),
-        &[
-            "theory",
-            "--nu",
-            "0.5",
-            "--model",
-            "collisional-temperature",
-            "--chi-b",
-            "2",
-        ],
-    );
+    let o = chi_b("2");
     let out = stdout(&o);
     assert!(
         out.contains("model: collisional-temperature (--chi-b 2)"),
@@ -1611,17 +1601,9 @@ fn keys_without_effect_share_one_key_and_every_label_has_a_value() {
     );
 }
 
-/// A coordinate that is a number on one point and text on another (`run.average` = 10 or
-/// "auto") is one text column of the study tables, and one set on some points only
-/// (`run.average_min`) a float column with NaN: the outputs failed with "column types differ"
-/// and wrote nothing (found in session 16).
-#[test]
-fn a_coordinate_both_number_and_text_is_one_text_column() {
-    let text = smoke_text().replace(
-        "\"scene.theta_deg\" = [22.0, 24.0]",
-        "\"scene.theta_deg\" = [22.0]\ninclude = [ { \"scene.theta_deg\" = 24.0, \"run.average\" = \"auto\", \"run.target\" = { nu = 0.05 }, \"run.average_min\" = 10.0, \"run.average_max\" = 20.0, \"run.average_check\" = 5.0 } ]",
-    );
-    let (d, _) = study(&text);
+/// `run` of a study `text` in a fresh directory, cache in `c/`, reports in `r/`; it must succeed.
+fn run_to_reports(text: &str) -> tempfile::TempDir {
+    let (d, _) = study(text);
     let o = gs(
         d.path(),
         &[
@@ -1635,6 +1617,20 @@ fn a_coordinate_both_number_and_text_is_one_text_column() {
         ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
+    d
+}
+
+/// A coordinate that is a number on one point and text on another (`run.average` = 10 or
+/// "auto") is one text column of the study tables, and one set on some points only
+/// (`run.average_min`) a float column with NaN: the outputs failed with "column types differ"
+/// and wrote nothing (found in session 16).
+#[test]
+fn a_coordinate_both_number_and_text_is_one_text_column() {
+    let text = smoke_text().replace(
+        "\"scene.theta_deg\" = [22.0, 24.0]",
+        "\"scene.theta_deg\" = [22.0]\ninclude = [ { \"scene.theta_deg\" = 24.0, \"run.average\" = \"auto\", \"run.target\" = { nu = 0.05 }, \"run.average_min\" = 10.0, \"run.average_max\" = 20.0, \"run.average_check\" = 5.0 } ]",
+    );
+    let d = run_to_reports(&text);
     let t = granstudy::store::read_table(&d.path().join("r/smoke/profiles.parquet")).unwrap();
     for (col, values) in [("average", ["10", "auto"]), ("target", ["none", "nu:0.05"])] {
         let v = t
@@ -1728,20 +1724,7 @@ fn a_description_is_one_line_of_report_text_and_theory_json_names_its_fields() {
         "description = \"CI smoke test of the pipeline: tiny scene, short run\"",
         "description = \"line one\\n# not a heading\\u001b[31m red\"",
     );
-    let (d, _) = study(&text);
-    let o = gs(
-        d.path(),
-        &[
-            "run",
-            "study.toml",
-            "--cache-dir",
-            "c",
-            "--reports-dir",
-            "r",
-            "--plain",
-        ],
-    );
-    assert!(o.status.success(), "{}", stderr(&o));
+    let d = run_to_reports(&text);
     let md = std::fs::read_to_string(d.path().join("r/smoke/report.md")).unwrap();
     assert!(
         md.contains("line one # not a heading [31m red."),
