@@ -236,6 +236,11 @@ fn cache_ls_and_gc() {
     env.ok(&["run", "study.toml", "--no-report", "--plain"]);
     let ls = env.ok(&["cache", "ls"]);
     assert!(ls.contains("4 entries"), "{ls}");
+    // Entries are named by the parameters that tell runs apart, numbers as plan writes them.
+    assert!(
+        ls.contains("theta_deg=22 H=10 bc=BC1 L=10 seed=1 mu=0.5 e=0.92 start=bagnold average=10"),
+        "{ls}"
+    );
     // Keep only point 0: a manifest with one grid value.
     std::fs::write(
         env.path().join("one.toml"),

@@ -582,20 +582,38 @@ pub(super) fn slurm(cli: &Globals, cache: &Cache, a: SlurmArgs) -> Result<(), Fa
     Ok(())
 }
 
+/// An entry's parameters for `cache ls`: the contract's θ, H, bc, then what tells runs of one
+/// study apart (seed, L, μ, e_p, start, averaging), numbers as `plan` writes them (22, not 22.0;
+/// θ/H/bc alone made replicas and μ sweeps look identical: probe of session 16).
 fn spec_label(m: &cache::Meta) -> String {
     let s = &m.spec;
-    let g = |a: &str, b: &str| {
-        s.get(a)
-            .and_then(|x| x.get(b))
-            .map(|v| v.to_string().trim_matches('"').to_string())
-            .unwrap_or_default()
-    };
-    format!(
-        "theta_deg={} H={} bc={}",
-        g("scene", "theta_deg"),
-        g("scene", "H"),
-        g("scene", "bc")
-    )
+    let fields = [
+        ("theta_deg", "scene", "theta_deg"),
+        ("H", "scene", "H"),
+        ("bc", "scene", "bc"),
+        ("L", "scene", "L"),
+        ("seed", "scene", "seed"),
+        ("mu", "model", "mu"),
+        ("e", "model", "restitution"),
+        ("start", "scene", "start"),
+        ("average", "run", "average"),
+    ];
+    fields
+        .iter()
+        .filter_map(|(name, sec, key)| {
+            let v = s.get(sec)?.get(key)?;
+            let text = match v {
+                serde_json::Value::Number(n) => match n.as_f64() {
+                    Some(x) if n.as_u64().is_none() && n.as_i64().is_none() => format!("{x}"),
+                    _ => n.to_string(),
+                },
+                serde_json::Value::String(t) => t.clone(),
+                other => other.to_string(),
+            };
+            Some(format!("{name}={text}"))
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 pub(super) fn cache_cmd(cache: &Cache, action: CacheAction) -> Result<(), Failure> {
