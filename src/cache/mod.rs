@@ -569,18 +569,32 @@ impl Cache {
             .collect()
     }
 
+    /// Every file and directory in the shards of `stage`, shards and names in sorted order.
+    fn shard_files(&self, stage: Stage) -> Vec<std::fs::DirEntry> {
+        let Ok(shards) = std::fs::read_dir(self.root.join(stage.dir())) else {
+            return Vec::new();
+        };
+        let mut shards: Vec<_> = shards.flatten().map(|e| e.path()).collect();
+        shards.sort();
+        let mut out = Vec::new();
+        for sh in shards {
+            let mut files: Vec<_> = std::fs::read_dir(&sh)
+                .into_iter()
+                .flatten()
+                .flatten()
+                .collect();
+            files.sort_by_key(|f| f.file_name());
+            out.extend(files);
+        }
+        out
+    }
+
     /// Failure records that do not parse, with why: [`Cache::failure`] reads them as absent, so
     /// the point runs again; `cache verify` names them (probe of session 16).
     pub fn unreadable_failures(&self) -> Vec<(PathBuf, String)> {
         let mut out = Vec::new();
         for stage in Stage::ALL {
-            let shards = std::fs::read_dir(self.root.join(stage.dir()))
-                .into_iter()
-                .flatten();
-            for f in shards
-                .flatten()
-                .flat_map(|d| std::fs::read_dir(d.path()).into_iter().flatten().flatten())
-            {
+            for f in self.shard_files(stage) {
                 let p = f.path();
                 if !p.to_string_lossy().ends_with(".failed.json") {
                     continue;
@@ -619,65 +633,53 @@ impl Cache {
             });
         }
         for stage in Stage::ALL {
-            let Ok(shards) = std::fs::read_dir(self.root.join(stage.dir())) else {
-                continue;
-            };
-            let mut shards: Vec<_> = shards.flatten().map(|e| e.path()).collect();
-            shards.sort();
-            for sh in shards {
-                let Ok(rd) = std::fs::read_dir(&sh) else {
-                    continue;
+            for f in self.shard_files(stage) {
+                let name = f.file_name().to_string_lossy().to_string();
+                // Only names of a key's files: gc leaves what it does not know alone
+                // (a stray `aé.lock` made it lock, and create, a shard `aé/`).
+                let key_part = match name.strip_prefix(".tmp-") {
+                    Some(rest) => rest.split('-').next().unwrap_or(""),
+                    None => name.split('.').next().unwrap_or(""),
                 };
-                let mut files: Vec<_> = rd.flatten().collect();
-                files.sort_by_key(|f| f.file_name());
-                for f in files {
-                    let name = f.file_name().to_string_lossy().to_string();
-                    // Only names of a key's files: gc leaves what it does not know alone
-                    // (a stray `aé.lock` made it lock, and create, a shard `aé/`).
-                    let key_part = match name.strip_prefix(".tmp-") {
-                        Some(rest) => rest.split('-').next().unwrap_or(""),
-                        None => name.split('.').next().unwrap_or(""),
-                    };
-                    if !is_key(key_part) {
-                        continue;
-                    }
-                    let stale = if name.starts_with(".tmp-") {
-                        // Only when nobody holds that key's lock.
-                        !self.is_locked(stage, key_part)
-                    } else if let Some((key, rest)) = name.split_once(".ckpt") {
-                        // Checkpoints (`<key>.ckpt`) of points no manifest keeps, and temporary
-                        // checkpoint files (`<key>.ckpt.tmp-<pid>`) left by a killed run; never
-                        // while a run holds the key's lock, and a kept point's checkpoint stays
-                        // (it is what a later run resumes from).
-                        let kept = rest.is_empty() && keep.contains(&(stage, key.to_string()));
-                        !kept && !self.is_locked(stage, key)
-                    } else if let Some(key) = name.strip_suffix(".failed.json") {
-                        // Failure records of points no manifest keeps.
-                        !keep.contains(&(stage, key.to_string()))
-                    } else if let Some(key) = name.strip_suffix(".lock") {
-                        // Lock files of keys no manifest keeps (an entry's goes with it), unless
-                        // a process holds the lock.
-                        !keep.contains(&(stage, key.to_string())) && !self.is_locked(stage, key)
+                if !is_key(key_part) {
+                    continue;
+                }
+                let stale = if name.starts_with(".tmp-") {
+                    // Only when nobody holds that key's lock.
+                    !self.is_locked(stage, key_part)
+                } else if let Some((key, rest)) = name.split_once(".ckpt") {
+                    // Checkpoints (`<key>.ckpt`) of points no manifest keeps, and temporary
+                    // checkpoint files (`<key>.ckpt.tmp-<pid>`) left by a killed run; never
+                    // while a run holds the key's lock, and a kept point's checkpoint stays
+                    // (it is what a later run resumes from).
+                    let kept = rest.is_empty() && keep.contains(&(stage, key.to_string()));
+                    !kept && !self.is_locked(stage, key)
+                } else if let Some(key) = name.strip_suffix(".failed.json") {
+                    // Failure records of points no manifest keeps.
+                    !keep.contains(&(stage, key.to_string()))
+                } else if let Some(key) = name.strip_suffix(".lock") {
+                    // Lock files of keys no manifest keeps (an entry's goes with it), unless
+                    // a process holds the lock.
+                    !keep.contains(&(stage, key.to_string())) && !self.is_locked(stage, key)
+                } else {
+                    name.contains(".trash-")
+                };
+                if stale {
+                    let lock_of = name
+                        .strip_suffix(".lock")
+                        .map(|key| (stage, key.to_string()));
+                    let p = f.path();
+                    let bytes = if p.is_dir() {
+                        dir_size(&p)
                     } else {
-                        name.contains(".trash-")
+                        f.metadata().map(|m| m.len()).unwrap_or(0)
                     };
-                    if stale {
-                        let lock_of = name
-                            .strip_suffix(".lock")
-                            .map(|key| (stage, key.to_string()));
-                        let p = f.path();
-                        let bytes = if p.is_dir() {
-                            dir_size(&p)
-                        } else {
-                            f.metadata().map(|m| m.len()).unwrap_or(0)
-                        };
-                        out.push(GcItem {
-                            path: p,
-                            bytes,
-                            entry: None,
-                            lock_of,
-                        });
-                    }
+                    out.push(GcItem {
+                        path: p,
+                        bytes,
+                        entry: None,
+                        lock_of,
+                    });
                 }
             }
         }

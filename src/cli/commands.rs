@@ -330,15 +330,17 @@ fn missing_lines(plan: &Plan, manifest: &Path, todo: &[MissingPoint]) -> Vec<Str
         .iter()
         .filter(|m| !m.stopped())
         .partition(|m| m.why != Missing::NotComputed);
+    let join = |v: &[&MissingPoint]| {
+        v.iter()
+            .map(|m| m.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     let mut lines = Vec::new();
     if !later.is_empty() {
         // Up to 5 by their labels, more as index ranges.
         let which = if later.len() <= 5 {
-            later
-                .iter()
-                .map(|m| m.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
+            join(&later)
         } else {
             let idx: Vec<usize> = later.iter().map(|m| m.index).collect();
             format!("{}; `granstudy plan` lists them", index_ranges(&idx))
@@ -354,11 +356,7 @@ fn missing_lines(plan: &Plan, manifest: &Path, todo: &[MissingPoint]) -> Vec<Str
         lines.push(format!(
             "missing, recomputed by the next run (`granstudy run {}`): {}",
             manifest.display(),
-            corrupt
-                .iter()
-                .map(|m| m.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
+            join(&corrupt)
         ));
     }
     lines
@@ -601,16 +599,8 @@ fn spec_label(m: &cache::Meta) -> String {
     fields
         .iter()
         .filter_map(|(name, sec, key)| {
-            let v = s.get(sec)?.get(key)?;
-            let text = match v {
-                serde_json::Value::Number(n) => match n.as_f64() {
-                    Some(x) if n.as_u64().is_none() && n.as_i64().is_none() => format!("{x}"),
-                    _ => n.to_string(),
-                },
-                serde_json::Value::String(t) => t.clone(),
-                other => other.to_string(),
-            };
-            Some(format!("{name}={text}"))
+            let c = crate::study::plan::coord_in(s, &format!("{sec}.{key}"))?;
+            Some(format!("{name}={c}"))
         })
         .collect::<Vec<_>>()
         .join(" ")

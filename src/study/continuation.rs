@@ -454,16 +454,8 @@ impl StudyPoints<'_> {
     /// whose parameters (start keys aside) differ from `target` in the fewest keys, when 1 to 3
     /// (a parent with other replicas read as "not a point": probe of session 16). Error path only.
     fn nearest_note(&self, target: &PointSections) -> String {
-        let leaves = |s: &PointSections| -> Vec<(String, serde_json::Value)> {
-            let mut out = Vec::new();
-            if let Ok(serde_json::Value::Object(m)) = serde_json::to_value(normalized(s)) {
-                for (sec, v) in m {
-                    if let serde_json::Value::Object(inner) = v {
-                        out.extend(inner.into_iter().map(|(k, x)| (format!("{sec}.{k}"), x)));
-                    }
-                }
-            }
-            out
+        let leaves = |s: &PointSections| {
+            super::plan::json_leaves(serde_json::to_value(normalized(s)).unwrap_or_default())
         };
         let want = leaves(target);
         let best = self

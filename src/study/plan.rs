@@ -328,18 +328,7 @@ impl RunSpec {
 
     /// Flattened (dotted path, JSON value) leaves, for diffs between specs.
     pub fn leaves(&self) -> Vec<(String, serde_json::Value)> {
-        let mut out = Vec::new();
-        if let serde_json::Value::Object(m) = serde_json::to_value(self).expect("json") {
-            for (sec, v) in m {
-                if let serde_json::Value::Object(inner) = v {
-                    for (k, x) in inner {
-                        out.push((format!("{sec}.{k}"), x));
-                    }
-                }
-            }
-        }
-        out.sort_by(|a, b| a.0.cmp(&b.0));
-        out
+        json_leaves(serde_json::to_value(self).expect("json"))
     }
 }
 
@@ -350,6 +339,22 @@ pub enum MixedColumn {
     Text,
     /// Numbers, NaN for "none".
     NumberOrNan,
+}
+
+/// The `section.key` leaves of a two-level JSON object (a spec's or a point's sections), sorted.
+pub fn json_leaves(v: serde_json::Value) -> Vec<(String, serde_json::Value)> {
+    let mut out = Vec::new();
+    if let serde_json::Value::Object(m) = v {
+        for (sec, v) in m {
+            if let serde_json::Value::Object(inner) = v {
+                for (k, x) in inner {
+                    out.push((format!("{sec}.{k}"), x));
+                }
+            }
+        }
+    }
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
 }
 
 /// A grid coordinate value, typed for Parquet columns.
@@ -435,7 +440,7 @@ fn quick_coord(spec: &RunSpec, path: &str) -> Option<Coord> {
 }
 
 /// [`coord_of`] on a spec already turned into JSON (one conversion for all of a point's axes).
-fn coord_in(v: &serde_json::Value, path: &str) -> Option<Coord> {
+pub(crate) fn coord_in(v: &serde_json::Value, path: &str) -> Option<Coord> {
     let (sec, key) = path.split_once('.')?;
     match v.get(sec)?.get(key)? {
         serde_json::Value::String(s) => Some(Coord::Str(s.clone())),
@@ -485,7 +490,7 @@ impl Point {
     /// does not hold, from the point's sections).
     fn with_coords(mut self, paths: &[String], rp: &RawPoint) -> Point {
         let spec = &self.spec;
-        let mut json = None;
+        let (mut json, mut sections_json) = (None, None);
         self.coords = paths
             .iter()
             .map(|p| {
@@ -502,7 +507,12 @@ impl Point {
                             coord_in(j, p)
                         })
                         // A key the resolved spec does not keep: as the manifest gave it.
-                        .or_else(|| coord_in(&serde_json::to_value(&rp.sections).ok()?, p))
+                        .or_else(|| {
+                            let j = sections_json.get_or_insert_with(|| {
+                                serde_json::to_value(&rp.sections).unwrap_or_default()
+                            });
+                            coord_in(j, p)
+                        })
                         .unwrap_or(Coord::Str("none".into()))
                 };
                 (p.clone(), c)
@@ -762,12 +772,11 @@ impl Plan {
             conds.push((k.trim().to_string(), v.trim().to_string()));
         }
         let unknown = |k: &str| {
-            let mut names: Vec<&str> = self
+            let names: Vec<&str> = self
                 .points
                 .first()
                 .map(|p| p.coords.iter().map(|(q, _)| q.as_str()).collect())
                 .unwrap_or_default();
-            names.dedup();
             let hint = if k.ends_with("replicas") {
                 "; a point's replicas are selected by replica=r (0 to run.replicas − 1)"
             } else {

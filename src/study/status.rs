@@ -329,27 +329,27 @@ fn why_missing(spec: &RunSpec, idx: &CacheIndex) -> String {
     // code first; else among entries of other code (the code may have changed a parameter it
     // derives, such as γ_n from the restitution).
     let mine = spec.leaves();
-    let differing = |leaves: &'_ [(String, serde_json::Value)]| {
+    type Leaves = [(String, serde_json::Value)];
+    /// The simulation leaves that differ: (path, cached value, this spec's value).
+    fn differing<'a>(
+        mine: &'a Leaves,
+        theirs: &'a Leaves,
+    ) -> Vec<(&'a str, &'a serde_json::Value, &'a serde_json::Value)> {
         mine.iter()
-            .zip(leaves)
+            .zip(theirs)
             .filter(|(a, b)| a.0 == b.0 && a.1 != b.1 && sim_relevant(&a.0))
-            .map(|(a, b)| format!("{}: {} → {}", a.0, b.1, a.1))
-            .collect::<Vec<_>>()
-    };
-    // The entry with the fewest differing leaves (the newest of a tie), counted up to 4 without
-    // formatting them: only 1 to 3 differences are worth naming.
+            .map(|(a, b)| (a.0.as_str(), &b.1, &a.1))
+            .collect()
+    }
+    // The entry with the fewest differing leaves (the newest of a tie), compared without
+    // formatting them (counted up to 4: only 1 to 3 differences are worth naming).
     let nearest = |same_code: bool| -> Option<(Vec<String>, &Meta)> {
         let mut best: Option<(usize, &CachedSim)> = None;
         for c in &idx.sims {
             if (c.meta.fingerprint == fp) != same_code {
                 continue;
             }
-            let n = mine
-                .iter()
-                .zip(&c.leaves)
-                .filter(|(a, b)| a.0 == b.0 && a.1 != b.1 && sim_relevant(&a.0))
-                .take(4)
-                .count();
+            let n = differing(&mine, &c.leaves).len().min(4);
             let better = best.is_none_or(|(bn, b)| {
                 n < bn || (n == bn && c.meta.created_unix > b.meta.created_unix)
             });
@@ -357,8 +357,13 @@ fn why_missing(spec: &RunSpec, idx: &CacheIndex) -> String {
                 best = Some((n, c));
             }
         }
-        best.filter(|(n, _)| (1..=3).contains(n))
-            .map(|(_, c)| (differing(&c.leaves), &c.meta))
+        best.filter(|(n, _)| (1..=3).contains(n)).map(|(_, c)| {
+            let d = differing(&mine, &c.leaves)
+                .into_iter()
+                .map(|(k, was, now)| format!("{k}: {was} → {now}"))
+                .collect();
+            (d, &c.meta)
+        })
     };
     if let Some((d, _)) = nearest(true) {
         return format!("changed parameter vs nearest cached run: {}", d.join(", "));

@@ -327,8 +327,7 @@ impl Grid {
             let (sec, key) = path.split_once('.')?;
             base_value.as_ref()?.get(sec)?.get(key).cloned()
         };
-        let mut seen: HashSet<[u8; 16]> = HashSet::new();
-        // Replica-blind digest → the include (1-based) that has it, and its run.replicas.
+        // The earlier includes by their replica-blind digest: (1-based number, run.replicas).
         let mut seen_blind: std::collections::HashMap<[u8; 16], (usize, i64)> = Default::default();
         for (k, set) in includes.into_iter().enumerate() {
             let value_of = |p: &str| {
@@ -345,25 +344,25 @@ impl Grid {
                 continue;
             }
             let sections = located_sections(&self.file, doc, &self.raw, &set)?;
-            let d = digest(&sections);
             let line = set.first().map_or(0, |(_, _, l)| *l);
-            if self.in_product(&sections, d) || !seen.insert(d) {
+            // Equal but for `run.replicas` (not a coordinate) is one point listed twice, whose
+            // replica 0 the outputs counted twice (probe of session 16): a point has one count.
+            let mut blind = sections.clone();
+            blind.run.replicas = self.base.run.replicas;
+            let bd = digest(&blind);
+            let earlier = seen_blind.get(&bd).copied();
+            let exact = self.in_product(&sections, digest(&sections))
+                || earlier.is_some_and(|(_, r)| r == sections.run.replicas);
+            if exact {
                 self.dropped.push(format!(
                     "grid include #{} (line {line}) equals a product point or an earlier include",
                     k + 1
                 ));
                 continue;
             }
-            // Equal but for `run.replicas` (not a coordinate): one point, listed twice, whose
-            // replica 0 the outputs counted twice (probe of session 16). A point has one count.
-            let mut blind = sections.clone();
-            blind.run.replicas = self.base.run.replicas;
-            let bd = digest(&blind);
-            let twin_in_product = self.in_product(&blind, bd);
-            let twin = seen_blind
-                .get(&bd)
-                .copied()
-                .or(twin_in_product.then_some((0, self.base.run.replicas)));
+            let twin = earlier.or(self
+                .in_product(&blind, bd)
+                .then_some((0, self.base.run.replicas)));
             if let Some((earlier, theirs)) = twin {
                 let other = if earlier == 0 {
                     "a product point of the grid".to_string()
