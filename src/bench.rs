@@ -229,13 +229,22 @@ pub fn state_digest(sim: &Simulation) -> String {
     h.iter().take(8).map(|b| format!("{b:02x}")).collect()
 }
 
-/// A rate in millions ("12.34 M"), or "n/a" when it was not measured (NaN; `null` in JSON).
-pub fn mega(x: f64) -> String {
+/// A CPU-time rate through `fmt`, or "n/a" with the reason it was not measured (NaN; `null` in
+/// JSON): the calling thread's CPU clock says nothing of a run on worker threads, and a repeat
+/// shorter than the clock's tick reads no time.
+pub fn cpu_rate(x: f64, threads: usize, fmt: impl Fn(f64) -> String) -> String {
     if x.is_finite() {
-        format!("{:.2} M", x / 1e6)
+        fmt(x)
+    } else if threads > 1 {
+        format!("n/a (not measured with {threads} threads: only one thread's CPU time is read)")
     } else {
-        "n/a".into()
+        "n/a (the thread's CPU clock did not advance: raise --particle-steps)".into()
     }
+}
+
+/// A rate in millions: "12.34 M".
+fn mega(x: f64) -> String {
+    format!("{:.2} M", x / 1e6)
 }
 
 /// Time `repeats` × `steps` steps of `sim`; returns (wall, CPU) particle-steps/s of each repeat
@@ -280,7 +289,7 @@ pub fn run_bench(
                 if seed_state.is_none() {
                     progress(&format!(
                         "L = {l0}: building and warming up for {} τ",
-                        cfg.warmup_tau
+                        crate::numtext::shortest(cfg.warmup_tau)
                     ));
                     seed_state = Some(flowing_scene(cfg, l0, cfg.law)?);
                 }
@@ -296,7 +305,7 @@ pub fn run_bench(
             _ => {
                 progress(&format!(
                     "L = {l}: building and warming up for {} τ",
-                    cfg.warmup_tau
+                    crate::numtext::shortest(cfg.warmup_tau)
                 ));
                 flowing_scene(cfg, l, cfg.law)?
             }
@@ -324,7 +333,7 @@ pub fn compare_lammps(
     };
     progress(&format!(
         "L = {l}: building and warming up for {} τ",
-        cfg.warmup_tau
+        crate::numtext::shortest(cfg.warmup_tau)
     ));
     let warm = flowing_scene(&one, l, one.law).map_err(|e| e.to_string())?;
     let n = warm.particles().len();
@@ -404,8 +413,8 @@ fn time_one(
         best / 1e6,
         med / 1e6,
         line.ns_per_particle_step,
-        mega(line.cpu_particle_steps_per_s),
-        mega(line.cpu_median_particle_steps_per_s),
+        cpu_rate(line.cpu_particle_steps_per_s, line.threads, mega),
+        cpu_rate(line.cpu_median_particle_steps_per_s, line.threads, mega),
         line.steps_per_rebuild
     ));
     Ok(line)

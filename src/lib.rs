@@ -8,6 +8,7 @@ pub mod cli;
 pub mod codec;
 pub mod dem;
 pub mod measure;
+pub mod numtext;
 pub mod pipeline;
 pub mod report;
 pub mod store;

@@ -98,6 +98,20 @@ fn continue_along_links_each_point_to_its_neighbour() {
     }
 }
 
+/// `--only` of the last point of a chain adds its ancestors, logged as (child, parent) links in the
+/// order they are computed (root first); they were logged child-first, each against the selected
+/// point, as if point 2 continued from point 0 (probe of session 16).
+#[test]
+fn a_selection_adds_its_ancestors_root_first_each_against_its_own_child() {
+    let p = plan2(RULE, ALONG);
+    let (sel, added) = granstudy::study::continuation::with_ancestors(&p, &[2]);
+    assert_eq!(sel, vec![2, 1, 0]);
+    assert_eq!(added, vec![(1, 0), (2, 1)]);
+    let (sel, added) = granstudy::study::continuation::with_ancestors(&p, &[1, 2]);
+    assert_eq!(sel, vec![1, 2, 0]);
+    assert_eq!(added, vec![(1, 0)]);
+}
+
 #[test]
 fn child_key_changes_when_the_parent_changes() {
     let a = plan2(RULE, "[grid]\n\"scene.theta_deg\" = [22.0, 24.0]");
@@ -209,6 +223,16 @@ fn refusals_name_both_points_and_the_reason() {
         "[grid]\n\"scene.theta_deg\" = [22.0, 23.0]",
     );
     assert!(e.contains("no effect"), "{e}");
+    // A base scene.parent reaches the parent point too, which does not continue: the refusal
+    // says where the key belongs (probe of session 16: it said only "no effect").
+    let e = refused2(
+        "start = \"continue\"\nparent = { \"scene.theta_deg\" = 22.0, \"scene.start\" = \"bagnold\" }",
+        "[grid]\n\"scene.theta_deg\" = [24.0]\ninclude = [{ \"scene.theta_deg\" = 22.0, \"scene.start\" = \"bagnold\" }]",
+    );
+    assert!(
+        e.contains("no effect") && e.contains("in their include entries"),
+        "{e}"
+    );
 }
 
 fn opts(cache: &Path, jobs: usize, point: Option<usize>) -> RunOptions {

@@ -121,6 +121,13 @@ fn growing_replicas_reuses_the_cache_and_writes_aggregates() {
         .map(|j| nu[j])
         .collect();
     assert!(!vals.is_empty());
+    // Its count is the number of replicas holding the bin; a replica's own rows count 1.
+    let nrep = t.i64("n_replicas").expect("n_replicas column");
+    let holding = (0..t.n_rows())
+        .filter(|&j| kind[j] == "replica" && y[j] == y[i])
+        .count();
+    assert_eq!(nrep[i] as usize, holding);
+    assert!((0..t.n_rows()).all(|j| kind[j] == "mean" || nrep[j] == 1));
     let m = vals.iter().sum::<f64>() / vals.len() as f64;
     assert!(
         (nu[i] - m).abs() <= 1e-12 * m.abs().max(1.0),

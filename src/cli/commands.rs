@@ -130,8 +130,14 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
     let stop = stop_flag();
     let t0 = std::time::Instant::now();
     let out = pipeline::run_study(&plan, &opts, &stop).map_err(run_err)?;
+    // A point the engine stopped is neither simulated (no result) nor reused: count it apart so
+    // the counts add up to the points.
+    let stopped = match out.run.failed.len() {
+        0 => String::new(),
+        n => format!(", {n} stopped by the engine (no result; named below)"),
+    };
     println!(
-        "study {}: {} point(s): {} simulated, {} profiled, {} reused from the cache ({:.1} s)",
+        "study {}: {} point(s): {} simulated, {} profiled, {} reused from the cache{stopped} ({:.1} s)",
         plan.manifest.study.name,
         out.run.points,
         out.run.sim_computed,
@@ -462,14 +468,8 @@ pub(super) fn bench(a: BenchArgs) -> Result<(), Failure> {
     if json {
         println!("{}", serde_json::to_string_pretty(&res)?);
     } else {
-        // The CPU rate is NaN when not measured (a repeat shorter than the CPU clock's tick).
-        let e3 = |x: f64| {
-            if x.is_finite() {
-                format!("{x:.3e}")
-            } else {
-                "n/a".to_string()
-            }
-        };
+        let e3 =
+            |x: f64, threads: usize| crate::bench::cpu_rate(x, threads, |x| format!("{x:.3e}"));
         for r in &res {
             println!(
                     "{}: N = {}, {} thread(s), {} path: wall {:.3e} particle-steps/s (median {:.3e}), CPU {} (median {}), {:.1} ns per particle-step, state {}",
@@ -479,8 +479,8 @@ pub(super) fn bench(a: BenchArgs) -> Result<(), Failure> {
                     r.code_path,
                     r.particle_steps_per_s,
                     r.median_particle_steps_per_s,
-                    e3(r.cpu_particle_steps_per_s),
-                    e3(r.cpu_median_particle_steps_per_s),
+                    e3(r.cpu_particle_steps_per_s, r.threads),
+                    e3(r.cpu_median_particle_steps_per_s, r.threads),
                     r.ns_per_particle_step,
                     r.state_digest
                 );

@@ -145,7 +145,7 @@ pub fn report_study_until(
     if !kept.is_empty() {
         let s = if kept.len() == 1 { "" } else { "s" };
         eprintln!(
-            "{}: kept {} file{s} granstudy does not write: {}",
+            "{}: kept {} item{s} granstudy does not write (files or directories of yours): {}",
             final_dir.display(),
             kept.len(),
             kept.join(", ")

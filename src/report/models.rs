@@ -521,7 +521,11 @@ pub fn section(a: &ModelsAnalysis) -> (Vec<String>, Vec<String>, Vec<Vec<String>
         .map(|m| {
             vec![
                 m.label.clone(),
-                num(m.dnu_dtheta),
+                if m.dnu_dtheta.is_nan() {
+                    "none (a dense root at fewer than 2 angles)".into()
+                } else {
+                    num(m.dnu_dtheta)
+                },
                 num(m.dnu_dtheta_local),
                 num(m.max_dnu_goal),
                 num(m.max_dnu_test),

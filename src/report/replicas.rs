@@ -22,6 +22,10 @@ use std::collections::BTreeMap;
 pub const REPLICA_COORD: &str = "run.replica";
 /// Column marking per-replica rows ("replica") and aggregated rows ("mean").
 pub const KIND_COLUMN: &str = "kind";
+/// The replicas a row stands for: 1 on a replica's own rows, on a mean row the replicas holding
+/// the bin (a replica whose layer is thinner has fewer bins), so a mean is never read without
+/// its count.
+pub const N_REPLICAS_COLUMN: &str = "n_replicas";
 /// `replica` value of the aggregated rows.
 pub const MEAN_REPLICA: i64 = -1;
 
@@ -474,8 +478,8 @@ pub fn aggregate(study: &StudyResults) -> StudyResults {
 /// index, i.e. by y = (b + ½) Δy): each `X` with an `X_err` column becomes the mean over the
 /// replicas with a finite value and `X_err` the calibrated error ([`Combined::calibrated`]);
 /// other f64 columns the mean, `y` and text/integer columns are taken from the first replica
-/// holding the bin; `replica` is [`MEAN_REPLICA`], `kind` "mean", `key` the replicas' keys
-/// joined by "+". None if the tables' columns differ or their y disagree.
+/// holding the bin; `replica` is [`MEAN_REPLICA`], `kind` "mean", `n_replicas` the replicas
+/// holding the bin, `key` the replicas' keys joined by "+". None if the tables' columns differ or their y disagree.
 pub fn mean_table(tables: &[&Table]) -> Option<Table> {
     let first = tables.first()?;
     if tables.iter().any(|t| t.names() != first.names()) {
@@ -499,6 +503,11 @@ pub fn mean_table(tables: &[&Table]) -> Option<Table> {
     for name in &names {
         let col = match first.get(name)? {
             Column::I64(_) if name == "replica" => Column::I64(vec![MEAN_REPLICA; n]),
+            Column::I64(_) if name == N_REPLICAS_COLUMN => Column::I64(
+                (0..n)
+                    .map(|b| tables.iter().filter(|t| t.n_rows() > b).count() as i64)
+                    .collect(),
+            ),
             Column::I64(_) => Column::I64(
                 (0..n)
                     .map(|b| owner(b).and_then(|t| t.i64(name)).map_or(0, |c| c[b]))
@@ -574,7 +583,10 @@ pub fn profile_tables(runs: &[RunResult]) -> Vec<Table> {
     }
     let kinded = |r: &RunResult| {
         r.profile
-            .with_constant_columns(&[(KIND_COLUMN, Column::Str(vec!["replica".into()]))])
+            .with_constant_columns(&[
+                (KIND_COLUMN, Column::Str(vec!["replica".into()])),
+                (N_REPLICAS_COLUMN, Column::I64(vec![1])),
+            ])
             .unwrap_or_else(|_| r.profile.clone())
     };
     let mut out: Vec<Table> = runs.iter().map(kinded).collect();
@@ -688,6 +700,7 @@ mod tests {
             t.push_i64("replica", vec![rep; v.len()]).unwrap();
             t.push_str("key", vec![key.into(); v.len()]).unwrap();
             t.push_str("kind", vec!["replica".into(); v.len()]).unwrap();
+            t.push_i64("n_replicas", vec![1; v.len()]).unwrap();
             t.push_f64("y", (0..v.len()).map(|b| b as f64 + 0.5).collect())
                 .unwrap();
             t.push_f64("nu", v.to_vec()).unwrap();
@@ -701,6 +714,8 @@ mod tests {
         assert_eq!(m.i64("replica").unwrap(), &[-1, -1, -1]);
         assert_eq!(m.str("kind").unwrap()[0], "mean");
         assert_eq!(m.str("key").unwrap()[0], "a+b");
+        // Bins 0 and 1 are held by both replicas, bin 2 by a alone.
+        assert_eq!(m.i64("n_replicas").unwrap(), &[2, 2, 1]);
         let nu = m.f64("nu").unwrap();
         assert!((nu[0] - 0.71).abs() < 1e-12 && nu[2] == 0.9);
         let e = m.f64("nu_err").unwrap();

@@ -7,18 +7,31 @@ use super::render::{verdict, Block};
 use super::{Invariant, Report, StudyResults};
 use crate::theory::kinetic::{self, PAPER_TROT_FACTORS};
 
+/// The ± 1σ cell: "—" for a value that has no statistical error by its nature (a fit residual,
+/// a count), "n/a" where the value itself is missing.
+fn err_text(value: f64, err: f64) -> String {
+    match (value.is_finite(), err.is_finite()) {
+        (_, true) => g(err),
+        (true, false) => "—".into(),
+        (false, false) => "n/a".into(),
+    }
+}
+
 /// Every invariant as a collapsible table (run, value, ± 1σ, allowed, verdict), in the order of
 /// the analysis; the summary line gives the verdict and the worst case, the prose follows the table.
 pub fn invariant_blocks(b: &mut Vec<Block>, inv: &[Invariant]) {
     b.push(Block::H(2, "Invariants".into()));
-    b.push(Block::P("Each check of the paper's claims, with its worst case in the summary line; open it for the table per run (or pair of runs), ordered by θ, H, BC. Allowed: the check's bound, widened to 2σ of the run's own error where that is larger.".into()));
+    b.push(Block::P("Each check of the paper's claims, with its worst case in the summary line; open it for the table per run (or pair of runs), ordered by θ, H, BC. Allowed: the check's bound, widened to 2σ of the run's own error where that is larger. ± 1σ \"—\": a quantity without a statistical error (a fit residual or a count).".into()));
     for i in inv {
         let head = format!(
-            "{} — {}: {} ± {} (threshold {})",
+            "{} — {}: {}{} (threshold {})",
             i.name,
             verdict(i),
             g(i.value),
-            g(i.uncertainty),
+            match err_text(i.value, i.uncertainty) {
+                e if e == "—" => String::new(),
+                e => format!(" ± {e}"),
+            },
             g(i.threshold)
         );
         let mut inner = Vec::new();
@@ -26,7 +39,7 @@ pub fn invariant_blocks(b: &mut Vec<Block>, inv: &[Invariant]) {
             vec![vec![
                 "pooled over the runs used".into(),
                 g(i.value),
-                g(i.uncertainty),
+                err_text(i.value, i.uncertainty),
                 g(i.threshold),
                 verdict(i).into(),
             ]]
@@ -37,7 +50,7 @@ pub fn invariant_blocks(b: &mut Vec<Block>, inv: &[Invariant]) {
                     vec![
                         r.run.clone(),
                         g(r.value),
-                        g(r.error),
+                        err_text(r.value, r.error),
                         r.allowed.clone(),
                         match r.pass {
                             Some(true) => "PASS".into(),

@@ -196,7 +196,10 @@ impl StudyPoints<'_> {
                     p,
                     k,
                     format!(
-                        "point {}: has no effect unless scene.start = \"continue\" (it is {})",
+                        "point {}: has no effect unless scene.start = \"continue\" (it is {}); \
+                         a key of the base [scene] applies to every point, the parent too: where \
+                         only some points continue, give scene.start = \"continue\" and {k} in \
+                         their include entries",
                         self.label(p),
                         serde_json::to_string(&s.start).unwrap_or_default()
                     ),
@@ -659,9 +662,10 @@ pub fn depths(plan: &Plan) -> Vec<usize> {
     d.into_iter().map(|x| x.unwrap_or(0)).collect()
 }
 
-/// The selection with every ancestor of a selected point added (ancestors not selected, for a
-/// log line: (child, ancestor)). A child is never started without its parent's end state, so a
-/// parent outside `--only`/`--point` is computed first (or reused from the cache).
+/// The selection with every ancestor of a selected point added, and the added links for a log
+/// line: (child, its parent), each chain root first, in the order they are computed. A child is
+/// never started without its parent's end state, so a parent outside `--only`/`--point` is
+/// computed first (or reused from the cache).
 pub fn with_ancestors(plan: &Plan, selected: &[usize]) -> (Vec<usize>, Vec<(usize, usize)>) {
     let mut inside = vec![false; plan.points.len()];
     for &i in selected {
@@ -670,16 +674,19 @@ pub fn with_ancestors(plan: &Plan, selected: &[usize]) -> (Vec<usize>, Vec<(usiz
     let mut out = selected.to_vec();
     let mut added = Vec::new();
     for &i in selected {
-        let mut j = plan.points[i].parent;
+        let mut chain = Vec::new();
+        let (mut child, mut j) = (i, plan.points[i].parent);
         while let Some(k) = j {
             if inside[k] {
                 break;
             }
             inside[k] = true;
             out.push(k);
-            added.push((i, k));
+            chain.push((child, k));
+            child = k;
             j = plan.points[k].parent;
         }
+        added.extend(chain.into_iter().rev());
     }
     (out, added)
 }

@@ -79,6 +79,10 @@ pub fn units() -> BTreeMap<&'static str, &'static str> {
         ("L", "sigma (strip length)"),
         ("seed", "1 (start seed)"),
         ("replica", "1 (replica index; 0 = the manifest's seed)"),
+        (
+            "n_replicas",
+            "count (replicas a row stands for: 1, or those holding the bin on a mean row)",
+        ),
         ("kn", "m g / sigma (normal stiffness)"),
         ("model.mu", "1 (contact friction coefficient)"),
         ("restitution", "1 (normal restitution e_p)"),

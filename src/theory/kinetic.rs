@@ -9,6 +9,7 @@
 //!
 //! Every function is pure; bad input (ν outside (0, ν_c), non-finite or out-of-range parameters)
 //! is an error, never a NaN.
+use crate::numtext::shortest;
 use serde::Serialize;
 
 /// Close-packing fraction at which the VTA03 g0 diverges.
@@ -430,11 +431,11 @@ pub fn cli_report(
          f4 (heat cond.)    = {:.10e}   [2D Enskog smooth elastic form, see docs]\n\
          f2/f3 (T/gdot^2)   = {:.10e}\n\
          sqrt(f2 f3)/f1     = {:.10e}   (tan theta; theta = {:.4} deg)\n",
-        p.e_p,
-        p.beta,
-        p.kappa,
-        p.t,
-        nu,
+        shortest(p.e_p),
+        shortest(p.beta),
+        shortest(p.kappa),
+        shortest(p.t),
+        shortest(nu),
         out.g0,
         out.f1,
         out.f2,

@@ -26,6 +26,7 @@
 //! shear stress). Ours: the χ(ν) law, and the correlation-length law for disks (the sphere form
 //! with G^{1/3}; Jenkins 2006's own disk form was not retrieved). Details: docs/theory.md.
 use super::kinetic::{self, KineticParams, TheoryError};
+use crate::numtext::shortest;
 use serde::Serialize;
 
 /// How χ = T_c/T depends on the state.
@@ -391,11 +392,11 @@ pub fn cli_report(
          sqrt(F2 F3)/F1     = {:.10e}   (tan theta; theta = {:.4} deg)\n",
         model.name(),
         model.parameters(),
-        p.e_p,
-        p.beta,
-        p.kappa,
-        p.t,
-        nu,
+        shortest(p.e_p),
+        shortest(p.beta),
+        shortest(p.kappa),
+        shortest(p.t),
+        shortest(nu),
         eff.g0,
         eff.f1,
         eff.f2,

@@ -90,7 +90,7 @@ pub(super) fn check_bagnold_profile(
             set.bagnold_profile_tol,
             w <= set.bagnold_profile_tol,
             format!(
-                "fit between the bottom layer and the surface layer: {}",
+                "fit between the bottom layer and the surface layer (the RMS residual/range is a goodness of fit and has no statistical error): {}",
                 lines.join("; ")
             ),
         ),

@@ -103,7 +103,10 @@ fn point_list(
                 file,
                 line,
                 &format!("grid.{name}"),
-                format!("entry {i} must be an inline table like {{ \"scene.theta_deg\" = 22.0 }}"),
+                format!(
+                    "entry #{} must be an inline table like {{ \"scene.theta_deg\" = 22.0 }}",
+                    i + 1
+                ),
             ));
         };
         if t.is_empty() {
@@ -111,7 +114,7 @@ fn point_list(
                 file,
                 line,
                 &format!("grid.{name}"),
-                format!("entry {i} is empty"),
+                format!("entry #{} is empty", i + 1),
             ));
         }
         let mut pt = Vec::new();
