@@ -348,14 +348,31 @@ fn margin(i: &Invariant, expect: bool, judge: Judge) -> String {
     match judge {
         Judge::Bound | Judge::Bound2Sigma => {
             let allowed = t;
-            let r = if matches!(judge, Judge::Bound2Sigma) {
-                (v.abs() + 2.0 * u.max(0.0)) / allowed
+            let two = matches!(judge, Judge::Bound2Sigma);
+            // Say which quantity meets the bound: the two kinds of check differ (|x| against
+            // max(tol, 2σ), or |x| + 2σ against tol), and one "% of the allowed" for both read
+            // as if 0.069 ± 0.048 and 0.040 ± 0.001 were judged alike (review of session 17).
+            let (what, r) = if two {
+                ("|x| + 2σ", (v.abs() + 2.0 * u.max(0.0)) / allowed)
             } else {
-                v.abs() / allowed
+                ("|x|", v.abs() / allowed)
+            };
+            // A bound inside ±2σ of the value: the verdict rests on the central value alone.
+            let close = if !two && u > 0.0 && (v.abs() - allowed).abs() <= 2.0 * u {
+                format!(
+                    " (the bound is within 2σ of |x|: {:.1}σ away)",
+                    (v.abs() - allowed).abs() / u
+                )
+            } else {
+                String::new()
             };
             match (i.pass, expect) {
                 (true, true) => {
-                    format!("holds: {:.0} % of the allowed {}", 100.0 * r, sig(allowed))
+                    format!(
+                        "holds: {what} is {} of the allowed {}{close}",
+                        pct(r),
+                        sig(allowed)
+                    )
                 }
                 (false, true) if r <= 1.0 => {
                     // Failed although the value is within its bound: another criterion of the
@@ -372,20 +389,26 @@ fn margin(i: &Invariant, expect: bool, judge: Judge) -> String {
                         n => format!(" (+{} more)", n - 1),
                     };
                     format!(
-                        "fails on {why}{more}; the value is {:.0} % of the allowed {}",
-                        100.0 * r,
+                        "fails on {why}{more}; {what} is {} of the allowed {}",
+                        pct(r),
                         sig(allowed)
                     )
                 }
-                (false, true) => format!("fails: {:.1}× the allowed {}", r, sig(allowed)),
+                (false, true) => {
+                    format!(
+                        "fails: {what} is {} the allowed {}{close}",
+                        times(r),
+                        sig(allowed)
+                    )
+                }
                 (false, false) => format!(
-                    "theory misses, as the paper says: {:.1}× the allowed {}",
-                    r,
+                    "theory misses, as the paper says: {what} is {} the allowed {}",
+                    times(r),
                     sig(allowed)
                 ),
                 (true, false) => format!(
-                    "theory agrees, against the paper: {:.0} % of the allowed {}",
-                    100.0 * r,
+                    "theory agrees, against the paper: {what} is {} of the allowed {}",
+                    pct(r),
                     sig(allowed)
                 ),
             }
@@ -424,6 +447,21 @@ fn margin(i: &Invariant, expect: bool, judge: Judge) -> String {
                 format!("{} run(s) accelerate or decelerate", fmt_num(v))
             }
         }
+    }
+}
+
+/// A ratio below 1 as a percentage: "69 %".
+fn pct(r: f64) -> String {
+    format!("{:.0} %", 100.0 * r)
+}
+
+/// A ratio above 1 as a factor, with a third digit near 1 where one decimal would read "1.0×"
+/// for a value beyond its bound.
+fn times(r: f64) -> String {
+    if r < 1.095 {
+        format!("{r:.2}×")
+    } else {
+        format!("{r:.1}×")
     }
 }
 
@@ -648,14 +686,35 @@ mod tests {
         assert_eq!(
             m,
             "fails on θ=20° H=100 BC1: flagged crystallised by the measurement (+1 more); \
-             the value is 94 % of the allowed 0.75"
+             |x| is 94 % of the allowed 0.75"
         );
         // Beyond the bound the ratio stays the message.
         let mut j = fluid(false, vec![]);
         j.value = 0.9;
-        assert!(margin(&j, true, Judge::Bound).starts_with("fails: 1.2× the allowed"));
+        assert!(margin(&j, true, Judge::Bound).starts_with("fails: |x| is 1.2× the allowed"));
         // And a pass is a pass.
-        assert!(margin(&fluid(true, vec![]), true, Judge::Bound).starts_with("holds: 94 %"));
+        assert!(margin(&fluid(true, vec![]), true, Judge::Bound).starts_with("holds: |x| is 94 %"));
+        // A bound within 2σ of the value is said (0.704 ± 0.025 against 0.75: 1.8σ away), and a
+        // value just beyond its bound is not rounded to "1.0×".
+        assert!(
+            margin(&fluid(true, vec![]), true, Judge::Bound)
+                .ends_with("(the bound is within 2σ of |x|: 1.8σ away)"),
+            "{}",
+            margin(&fluid(true, vec![]), true, Judge::Bound)
+        );
+        let mut near = fluid(false, vec![]);
+        near.value = 0.753;
+        near.uncertainty = 0.1;
+        assert!(margin(&near, true, Judge::Bound).starts_with("fails: |x| is 1.00× the allowed"));
+        // A check at 2σ says so: |x| + 2σ is what meets the bound.
+        let mut q = fluid(true, vec![]);
+        q.value = 0.0401;
+        q.uncertainty = 0.0005;
+        q.threshold = 0.1;
+        assert_eq!(
+            margin(&q, true, Judge::Bound2Sigma),
+            "holds: |x| + 2σ is 41 % of the allowed 0.1"
+        );
         // A decided check without a value says so, never "NaN×".
         let mut k = fluid(false, vec![]);
         k.value = f64::NAN;

@@ -476,7 +476,7 @@ pub fn section(study: &StudyResults) -> Option<Section> {
         "The same ratio with the paper grid's μ(I) = {pa} + {pb} I (thick layers, reports/paper): {}.",
         paper.join("; ")
     ));
-    paras.push("Figure: `flowrule` (below).".into());
+    paras.push("Figure: \"h_stop(θ) and the flow rule\", in the figures below.".into());
     let h1: Vec<String> = ["base", "θ [°]", "h_stop [σ]"]
         .iter()
         .map(|s| s.to_string())

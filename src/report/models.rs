@@ -474,7 +474,7 @@ pub fn sections(study: &StudyResults) -> Vec<Section> {
             paragraphs.push(para);
             tables.push((h, rows));
         }
-        paragraphs.push("Figure: `models_theories` (below).".into());
+        paragraphs.push("Figure: \"Corrected kinetic theories\", in the figures below.".into());
         out.push(Section {
             title: "Corrected kinetic theories".into(),
             paragraphs,
@@ -495,7 +495,7 @@ pub fn extra_figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
 /// Markdown-free content of the section: paragraphs and one table (rendered by render.rs).
 pub fn section(a: &ModelsAnalysis) -> (Vec<String>, Vec<String>, Vec<Vec<String>>) {
     let mut paras = vec![
-        "Kinetic theories proposed after the paper, each a named model of `granstudy theory --model` (formulas and sources: docs/theory.md), evaluated on the same bulk data: the collisional temperature of Mitarai & Nakanishi (PRE 75, 031305, 2007: T_c = χT in the collisional N and in Γ) and the correlation length of Jenkins (Phys. Fluids 18, 103307, 2006: Γ reduced by σ/L; here in the sphere form of Jenkins & Berzi transcribed to Table I, the disk paper's own form not having been retrieved). Predicted ν(θ): the dense root (ν ≥ 0.5) of tan θ = √(F2F3)/F1 nearest the measured ν, at the measured T̃/T of that θ (\"none\": only dilute roots or none). Predicted dν/dθ: slope of a line through the predicted ν(θ) (local: along tan θ(ν) at the mean ν, θ and T̃/T). f3 collapse: RMS of ln(measured S γ̇/T^{3/2} / F3), F3 at each run's measured ν, T̃/T and T/γ̇².".to_string(),
+        "Kinetic theories proposed after the paper, each a named model of `granstudy theory --model` (formulas and sources: docs/theory.md), evaluated on the same bulk data: the collisional temperature of Mitarai & Nakanishi (PRE 75, 031305, 2007: T_c = χT in the collisional N and in Γ) and the correlation length of Jenkins (Phys. Fluids 18, 103307, 2006: Γ reduced by σ/L; here in the sphere form of Jenkins & Berzi transcribed to Table I, the disk paper's own form not having been retrieved). Predicted ν(θ): the dense root (ν ≥ 0.5) of tan θ = √(F2F3)/F1 nearest the measured ν, at the measured T̃/T of that θ (t: the plain mean of its runs' bulk T̃/T; the claims table's T̃/T per θ is the paper's estimate, a least-squares fit T̃ ≈ f T over the bulk, and differs from t by up to ~0.01) (\"none\": only dilute roots or none). Predicted dν/dθ: slope of a line through the predicted ν(θ) (local: along tan θ(ν) at the mean ν, θ and T̃/T). f3 collapse: RMS of ln(measured S γ̇/T^{3/2} / F3), F3 at each run's measured ν, T̃/T and T/γ̇².".to_string(),
         verdict(a),
     ];
     for m in &a.models {

@@ -33,6 +33,12 @@ pub enum Block {
     Details(String, String, Vec<Block>),
 }
 
+/// Under the claims of a study without replicas: what its errors are worth. Within-run errors
+/// see only the fluctuations the record sampled; the project's replica calibration
+/// (docs/manifest.md, "The floor `average_min`") found them too small by up to ~1.5–2× for runs
+/// shorter than ~20 τ_int of the slow kinetic-energy swings (330–690 τ at H = 50).
+pub const UNCALIBRATED_NOTE: &str = "These errors are within-run (jackknife) errors, not checked against independent replicas: a run shorter than ~20 integrated autocorrelation times of its slowest mode (the kinetic-energy swings: τ_int ≈ 330–690 τ at H = 50, measured on long runs) underestimates them, by up to ~1.5–2× in this project's replica calibration (docs/manifest.md, \"The floor average_min\"). Read margins in σ as upper bounds, and the same point in two such studies may differ by more than its errors say.";
+
 /// The claims summary: claim | granstudy ± 1σ | paper | verdict and margin.
 fn claims_table(rep: &Report) -> Block {
     Block::Claims(
@@ -122,6 +128,9 @@ fn blocks(rep: &Report) -> Vec<Block> {
             String::new()
         }
     )));
+    if super::replicas::calibrated_points(&study.runs).0 == 0 && !study.no_result() {
+        b.push(Block::P(UNCALIBRATED_NOTE.into()));
+    }
     if !an.excluded.is_empty() {
         b.push(Block::P(format!(
             "Runs kept out of the fits: {}.",
@@ -682,21 +691,29 @@ mod tests {
             Some("within-run errors, not calibrated by replicas")
         );
         let mut st = with_replicas(&single, 2);
-        assert_eq!(error_kind(&st).as_deref(), Some("calibrated by replicas"));
+        assert_eq!(
+            error_kind(&st).as_deref(),
+            Some("calibrated by 2 replicas per point")
+        );
         st.runs.pop();
         let n = single.runs.len();
         assert_eq!(
             error_kind(&st),
             Some(format!(
-                "calibrated by replicas at {} of {n} points, within-run elsewhere",
+                "calibrated by 2 replicas at {} of {n} points, within-run elsewhere",
                 n - 1
             ))
         );
         let rep = Report::build(&st).unwrap();
-        assert!(html(&rep).contains("granstudy (± 1σ, calibrated by replicas at"));
+        assert!(html(&rep).contains("granstudy (± 1σ, calibrated by 2 replicas at"));
+        // Some points are calibrated: no caveat of uncalibrated errors; without replicas, it is
+        // under the claims.
+        assert!(!html(&rep).contains("not checked against independent replicas"));
+        let one = Report::build(&single).unwrap();
+        assert!(html(&one).contains("not checked against independent replicas"));
         let txt = claims::text_table(&rep.claims, 160, error_kind(&st).as_deref());
         assert!(
-            txt.contains("granstudy (± 1σ, calibrated by replicas at"),
+            txt.contains("granstudy (± 1σ, calibrated by 2 replicas at"),
             "{txt}"
         );
         // A point whose every run is excluded uses no error: it is not counted.

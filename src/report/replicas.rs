@@ -93,10 +93,22 @@ pub fn error_kind(study: &StudyResults) -> Option<String> {
     if study.no_result() {
         return None;
     }
+    // How many usable replicas calibrate a point: with 2, the between-replica error of one
+    // point is itself uncertain by ~70 %, which the reader must know (review of session 17).
+    let counts: Vec<usize> = groups(&study.runs)
+        .iter()
+        .map(|g| g.iter().filter(|r| usable(r)).count())
+        .filter(|&n| n >= 2)
+        .collect();
+    let by = match (counts.iter().min(), counts.iter().max()) {
+        (Some(a), Some(b)) if a == b => format!("{a} replicas"),
+        (Some(a), Some(b)) => format!("{a}–{b} replicas"),
+        _ => String::new(),
+    };
     Some(match calibrated_points(&study.runs) {
         (0, _) => "within-run errors, not calibrated by replicas".into(),
-        (n, m) if n == m => "calibrated by replicas".into(),
-        (n, m) => format!("calibrated by replicas at {n} of {m} points, within-run elsewhere"),
+        (n, m) if n == m => format!("calibrated by {by} per point"),
+        (n, m) => format!("calibrated by {by} at {n} of {m} points, within-run elsewhere"),
     })
 }
 

@@ -8,9 +8,26 @@ pub struct LineFit {
     pub b: f64,
     pub sa: f64,
     pub sb: f64,
-    /// χ² per degree of freedom (NaN-free: 0 when dof = 0).
+    /// χ² per degree of freedom (NaN-free: 0 when dof = 0); unweighted, the residual variance.
     pub chi2_dof: f64,
     pub n: usize,
+    /// Weighted by the points' errors (else every point counts alike).
+    pub weighted: bool,
+}
+
+impl LineFit {
+    /// "; errors scaled by √(χ²/dof) = 7.66" where [`line_fit`] widened them (χ²/dof > 1: the
+    /// points scatter more than their error bars), so a reader does not scale them again.
+    pub fn scale_note(&self) -> String {
+        if self.weighted && self.chi2_dof > 1.0 {
+            format!(
+                "; errors scaled by √(χ²/dof) = {:.3}, the scatter exceeding the error bars",
+                self.chi2_dof.sqrt()
+            )
+        } else {
+            String::new()
+        }
+    }
 }
 
 fn finite(v: &[f64]) -> bool {
@@ -99,6 +116,7 @@ pub fn line_fit(x: &[f64], y: &[f64], s: Option<&[f64]>) -> Option<LineFit> {
         sb,
         chi2_dof,
         n,
+        weighted,
     };
     finite(&[a, b]).then_some(out)
 }
@@ -134,6 +152,21 @@ pub fn weighted_mean(v: &[f64], s: Option<&[f64]>) -> Option<(f64, f64)> {
 pub fn mean(v: &[f64]) -> Option<f64> {
     let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
     (!f.is_empty()).then(|| f.iter().sum::<f64>() / f.len() as f64)
+}
+
+/// Plain mean of (value, error) pairs with finite values, and its error √(Σe²)/n (independent
+/// errors): the centroid of a set of runs, each run counting once whatever its error, as a
+/// "mean bulk state" of runs at different θ must (an error-weighted mean leans to the runs with
+/// small errors, i.e. one θ).
+pub fn centroid(v: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let f: Vec<(f64, f64)> = v.iter().copied().filter(|x| x.0.is_finite()).collect();
+    let n = f.len() as f64;
+    (!f.is_empty()).then(|| {
+        (
+            f.iter().map(|x| x.0).sum::<f64>() / n,
+            f.iter().map(|x| x.1 * x.1).sum::<f64>().sqrt() / n,
+        )
+    })
 }
 
 /// Root mean square of the finite entries.

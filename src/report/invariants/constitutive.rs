@@ -202,12 +202,13 @@ pub(super) fn check_f3_divergence(runs: &[RunView], tp: &TheoryParams) -> Invari
             0.0,
             f.b + 2.0 * f.sb < 0.0,
             format!(
-                "slope d ln(Sγ̇T^{{-3/2}}/f3)/d ln g0 = {} ± {} over the bulk means of {} runs (ln g0 span {}, χ²/dof {}): data ∝ g0^{}, theory ∝ g0^1; the paper's claim (weaker divergence) needs slope < 0 at 2σ",
+                "slope d ln(Sγ̇T^{{-3/2}}/f3)/d ln g0 = {} ± {} over the bulk means of {} runs (ln g0 span {}, χ²/dof {}{}): data ∝ g0^{}, theory ∝ g0^1; the paper's claim (weaker divergence) needs slope < 0 at 2σ",
                 g(f.b),
                 g(f.sb),
                 f.n,
                 g(span),
                 g(f.chi2_dof),
+                f.scale_note(),
                 g(1.0 + f.b)
             ),
         ),
@@ -275,7 +276,12 @@ pub(super) fn check_mu_i(runs: &[RunView], an: &mut Analysis) -> Invariant {
     if th.len() < 2 {
         return na(name, 0.0, format!("needs usable runs at ≥ 2 different θ (have {}): within one run μ = tan θ and I is uniform in the bulk", th.len()));
     }
+    // One point per run, its bulk means: the bins of one run share their blocks, so their
+    // errors are correlated and a fit over bins counted each run ~15 times (dμ/dI at "> 100σ"
+    // from 673 bins; review of session 17). The mean carries the bins' mean error, as if fully
+    // correlated (the conservative end); the fit's own √(χ²/dof) scaling then takes the scatter.
     let (mut x, mut y, mut s) = (Vec::new(), Vec::new(), Vec::new());
+    let mut n_bins = 0;
     for v in runs {
         let rows = v.bulk_rows();
         let (Some(i), Some((mu, mue))) =
@@ -283,11 +289,18 @@ pub(super) fn check_mu_i(runs: &[RunView], an: &mut Analysis) -> Invariant {
         else {
             continue;
         };
-        for k in 0..rows.len() {
-            x.push(i[k]);
-            y.push(mu[k]);
-            s.push(mue.as_ref().map_or(f64::NAN, |e| e[k]));
+        let ok: Vec<usize> = (0..rows.len())
+            .filter(|&k| i[k].is_finite() && mu[k].is_finite())
+            .collect();
+        if ok.is_empty() {
+            continue;
         }
+        n_bins += ok.len();
+        let mean =
+            |f: &dyn Fn(usize) -> f64| ok.iter().map(|&k| f(k)).sum::<f64>() / ok.len() as f64;
+        x.push(mean(&|k| i[k]));
+        y.push(mean(&|k| mu[k]));
+        s.push(mue.as_ref().map_or(f64::NAN, |e| mean(&|k| e[k])));
     }
     let span = x
         .iter()
@@ -312,13 +325,15 @@ pub(super) fn check_mu_i(runs: &[RunView], an: &mut Analysis) -> Invariant {
                 0.0,
                 f.b - 2.0 * f.sb > 0.0,
                 format!(
-                    "μ = S/N against I = γ̇ d/√(N/ρ_s) over {} bulk bins (I from {} to {}): μ ≈ {} + {} I (slope ± {}); μ(I) rheology (GDR MiDi 2004) expects μ rising with I (slope > 0 at 2σ)",
+                    "μ = S/N against I = γ̇ d/√(N/ρ_s), the bulk means of {} runs ({n_bins} bulk bins; I from {} to {}): μ ≈ {} + {} I (slope ± {}, χ²/dof {}{}); μ(I) rheology (GDR MiDi 2004) expects μ rising with I (slope > 0 at 2σ). In steady flow S/N = tan θ at every depth (momentum balance), so the fit says how I grows with θ: the μ(I) law read as I(θ)",
                     f.n,
                     g(x.iter().copied().fold(f64::INFINITY, f64::min)),
                     g(x.iter().copied().fold(f64::NEG_INFINITY, f64::max)),
                     g(f.a),
                     g(f.b),
-                    g(f.sb)
+                    g(f.sb),
+                    g(f.chi2_dof),
+                    f.scale_note()
                 ),
             )
         }

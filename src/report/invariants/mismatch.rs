@@ -41,11 +41,12 @@ pub(super) fn check_dnu_dtheta_sim(runs: &[RunView], excl: &str, an: &mut Analys
         0.0,
         f.b + 2.0 * f.sb < 0.0,
         format!(
-            "linear fit of bulk ν against θ over {} runs: dν/dθ = {} ± {} per degree (χ²/dof {}); the paper: ν falls as θ rises (negative at 2σ).{excl}",
+            "linear fit of bulk ν against θ over {} runs: dν/dθ = {} ± {} per degree (χ²/dof {}{}); the paper: ν falls as θ rises (negative at 2σ).{excl}",
             f.n,
             g(f.b),
             g(f.sb),
-            g(f.chi2_dof)
+            g(f.chi2_dof),
+            f.scale_note()
         ),
     )
 }
@@ -85,11 +86,10 @@ pub(super) fn check_dnu_dtheta_theory(
         return na(name, 0.0, "no usable run with a bulk density");
     }
     let th = stats::mean(&nus.iter().map(|x| x.0).collect::<Vec<_>>()).unwrap_or(f64::NAN);
-    let (nu, nu_e) = stats::weighted_mean(
-        &nus.iter().map(|x| x.1).collect::<Vec<_>>(),
-        Some(&nus.iter().map(|x| x.2).collect::<Vec<_>>()),
-    )
-    .unwrap_or((f64::NAN, f64::NAN));
+    // The runs' centroid (θ, ν, t each a plain mean over the runs), the state at which the
+    // models section takes its local slope too: one theory slope in the whole report.
+    let (nu, nu_e) = stats::centroid(&nus.iter().map(|x| (x.1, x.2)).collect::<Vec<_>>())
+        .unwrap_or((f64::NAN, f64::NAN));
     let s1 = kt_slope(th, nu, p);
     let (tm, tm_e) = an.t_measured.unwrap_or((f64::NAN, f64::NAN));
     let sm = kt_slope(th, nu, &p.with_t(tm));
@@ -118,7 +118,7 @@ pub(super) fn check_dnu_dtheta_theory(
         0.0,
         val - 2.0 * spread > 0.0,
         format!(
-            "dν/dθ of the kinetic-theory relation tan θ = √(f2 f3)/f1 at the measured bulk ν = {} ± {} and θ = {}°: {} per degree at t = {} (measured T̃/T), {} at t = 1; the paper: theory gives ν rising with θ (positive)",
+            "dν/dθ of the kinetic-theory relation tan θ = √(f2 f3)/f1 at the runs' centroid (plain means over the runs) ν = {} ± {}, θ = {}°: {} per degree at t = {} (the runs' mean bulk T̃/T), {} at t = 1; the paper: theory gives ν rising with θ (positive)",
             g(nu),
             g(nu_e),
             g(th),

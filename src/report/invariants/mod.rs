@@ -377,10 +377,7 @@ fn paper_checks(
         .iter()
         .filter_map(|v| bulk_of(v, "T_rot_over_T"))
         .collect();
-    an.t_measured = stats::weighted_mean(
-        &ts.iter().map(|x| x.0).collect::<Vec<_>>(),
-        Some(&ts.iter().map(|x| x.1).collect::<Vec<_>>()),
-    );
+    an.t_measured = stats::centroid(&ts);
     out.push(check_dnu_dtheta_sim(usable, excl_note, an));
     out.push(check_dnu_dtheta_theory(usable, tp, an));
     out.push(check_tan_prediction(usable, tp, set, an));
