@@ -1151,9 +1151,15 @@ fn bench_prints_n_a_with_its_reason_for_an_unmeasured_rate() {
     let m = |x: f64| format!("{:.2} M", x / 1e6);
     assert_eq!(granstudy::bench::cpu_rate(1.234e7, 1, m), "12.34 M");
     let one = granstudy::bench::cpu_rate(f64::NAN, 1, m);
-    assert!(one.starts_with("n/a (") && one.contains("--particle-steps"), "{one}");
+    assert!(
+        one.starts_with("n/a (") && one.contains("--particle-steps"),
+        "{one}"
+    );
     let two = granstudy::bench::cpu_rate(f64::NAN, 2, m);
-    assert!(two.starts_with("n/a (") && two.contains("2 threads"), "{two}");
+    assert!(
+        two.starts_with("n/a (") && two.contains("2 threads"),
+        "{two}"
+    );
 }
 
 /// The engine stops every point (`run.max_overlap` far below the first contact's overlap): `run`

@@ -480,6 +480,26 @@ fn number(i: &Invariant, what: &str, judge: Judge) -> String {
     }
 }
 
+/// What an invariant measures, in the claims table's words ("max change of ν across the bulk"
+/// for `density_plateau_flat`; "T̃/T at θ = 20°" for `T_rot_over_T_theta_20`), for headings a
+/// reader meets before the code name. None for an invariant no claim uses.
+pub fn title(name: &str) -> Option<String> {
+    CLAIMS
+        .iter()
+        .flat_map(|c| c.3.iter())
+        .find_map(|(n, _, what, _, judge)| {
+            if n.ends_with('_') {
+                let rest = name.strip_prefix(n)?;
+                Some(match judge {
+                    Judge::Paper => format!("{what} at θ = {rest}°"),
+                    _ => format!("{what} ({rest})"),
+                })
+            } else {
+                (*n == name).then(|| what.to_string())
+            }
+        })
+}
+
 /// The claims summary from a report's invariants.
 pub fn claims(inv: &[Invariant]) -> Vec<Claim> {
     CLAIMS
@@ -664,6 +684,19 @@ mod tests {
             pass: Some(pass),
             order: (20.0, 100.0, String::new()),
         }
+    }
+
+    #[test]
+    fn headings_name_what_an_invariant_measures() {
+        assert_eq!(
+            title("density_plateau_flat").as_deref(),
+            Some("max change of ν across the bulk")
+        );
+        assert_eq!(
+            title("T_rot_over_T_theta_20").as_deref(),
+            Some("T̃/T at θ = 20°")
+        );
+        assert_eq!(title("no_such_check"), None);
     }
 
     #[test]

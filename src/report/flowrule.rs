@@ -492,6 +492,15 @@ pub fn section(study: &StudyResults) -> Option<Section> {
     .iter()
     .map(|s| s.to_string())
     .collect();
+    // A layer at rest keeps round-off motion (KE ~1e-24, ū ~1e-14 σ/τ): print it as zero below
+    // a floor far under any flow (ū ~ 1 σ/τ), not as digits without meaning.
+    let zero = |x: f64, floor: f64, text: String| {
+        if x.abs() < floor {
+            format!("≈ 0 (< {})", super::format::fmt_sci(floor))
+        } else {
+            text
+        }
+    };
     let r2 = a
         .layers
         .iter()
@@ -501,9 +510,13 @@ pub fn section(study: &StudyResults) -> Option<Section> {
                 g(l.h),
                 format!("{:?}", l.state).to_lowercase(),
                 l.regime.clone(),
-                g(l.ke),
-                format!("{} ± {}", g(l.u_mean), g(l.u_err)),
-                g(l.froude),
+                zero(l.ke, 1e-18, g(l.ke)),
+                zero(
+                    l.u_mean.abs() + l.u_err.abs(),
+                    1e-9,
+                    format!("{} ± {}", g(l.u_mean), g(l.u_err)),
+                ),
+                zero(l.froude, 1e-9, g(l.froude)),
                 g(l.nu),
             ]
         })

@@ -23,17 +23,34 @@ pub fn invariant_blocks(b: &mut Vec<Block>, inv: &[Invariant]) {
     b.push(Block::H(2, "Invariants".into()));
     b.push(Block::P("Each check of the paper's claims, with its worst case in the summary line; open it for the table per run (or pair of runs), ordered by θ, H, BC. Allowed: the check's bound, widened to 2σ of the run's own error where that is larger. ± 1σ \"—\": a quantity without a statistical error (a fit residual or a count).".into()));
     for i in inv {
-        let head = format!(
-            "{} — {}: {}{} (threshold {})",
-            i.name,
-            verdict(i),
-            g(i.value),
+        // What it measures first, the code name (as in summary.json) after; no "n/a ± n/a"
+        // for a check without a value.
+        let what =
+            super::claims::title(&i.name).map_or(i.name.clone(), |t| format!("{t} ({})", i.name));
+        let count = i.value.fract() == 0.0 && i.uncertainty == 0.0;
+        let value = if count {
+            format!(": {}", fmt_num(i.value))
+        } else if i.value.is_finite() {
             match err_text(i.value, i.uncertainty) {
-                e if e == "—" => String::new(),
-                e => format!(" ± {e}"),
-            },
-            g(i.threshold)
-        );
+                e if e == "—" => format!(": {}", g(i.value)),
+                e => format!(": {} ± {e}", g(i.value)),
+            }
+        } else {
+            String::new()
+        };
+        let threshold = if i.name.starts_with("T_rot_over_T_theta_") && i.threshold.is_finite() {
+            format!(" (the paper's {})", g(i.threshold))
+        } else if i.threshold.is_finite() {
+            let t = if count {
+                fmt_num(i.threshold)
+            } else {
+                g(i.threshold)
+            };
+            format!(" (threshold {t})")
+        } else {
+            String::new()
+        };
+        let head = format!("{what} — {}{value}{threshold}", verdict(i));
         let mut inner = Vec::new();
         let rows: Vec<Vec<String>> = if i.rows.is_empty() {
             vec![vec![
