@@ -403,13 +403,14 @@ fn time_one(
         ke_per_disk: s.ke,
         vx_mean: s.vx_mean,
         threads: sim.threads(),
-        code_path: format!("{:?}", sim.code_path()),
+        // The `--code-path` value ("avx2"), as the user gives it.
+        code_path: format!("{:?}", sim.code_path()).to_lowercase(),
         state_digest: state_digest(sim),
     };
     progress(&format!(
-        "L = {l}, N = {n}, {} thread(s), {:?} path: best {:.2} M particle-steps/s, median {:.2} M ({:.2} ns per particle-step); CPU-time best {}, median {}; {:.1} steps per rebuild",
+        "L = {l}, N = {n}, {} thread(s), {} path: best {:.2} M particle-steps/s, median {:.2} M ({:.2} ns per particle-step); CPU-time best {}, median {}; {:.1} steps per rebuild",
         line.threads,
-        sim.code_path(),
+        line.code_path,
         best / 1e6,
         med / 1e6,
         line.ns_per_particle_step,

@@ -96,6 +96,8 @@ fn consistent_study_verdicts() {
     assert!(md.contains("0.456 / 0.513 / 0.571 / 0.696"), "{md}");
     let txt = read(&dir.path().join("claims.txt"));
     assert_eq!(txt.lines().count(), 12, "{txt}");
+    // Whole cells in the file (probe of session 17: cut at 160 characters with "…").
+    assert!(!txt.contains('…'), "{txt}");
     assert!(
         txt.lines().nth(1).unwrap().starts_with("CONFIRMED"),
         "{txt}"
@@ -412,7 +414,9 @@ fn one_run_study_says_what_cannot_be_evaluated() {
         .iter()
         .find(|i| i["name"] == "density_plateau_H_BC")
         .unwrap();
-    assert!(plateau["value"].is_null() && plateau["pass"] == false);
+    // Not judged: `pass` null (a script counting `pass == false` counts failures only).
+    assert!(plateau["value"].is_null() && plateau["pass"].is_null());
+    assert_eq!(plateau["verdict"], "NOT EVALUATED");
 }
 
 #[test]

@@ -86,8 +86,9 @@ pub struct RunArgs {
     /// Parallel workers (points computed at once), 1 to 1024; default: the number of CPUs.
     #[arg(long, short, allow_negative_numbers = true, value_parser = parse_jobs)]
     pub jobs: Option<usize>,
-    /// Only points matching key=value[,key=value…], e.g. `theta_deg=22,bc=BC1` (keys: a dotted
-    /// path such as scene.H, or its last part).
+    /// Only points matching key=value[,key=value…], e.g. `theta_deg=22,bc=BC1`: every entry must
+    /// hold (AND), each key once (keys: a coordinate such as replica, a dotted path such as
+    /// scene.H, or its last part). Ancestors of continuing points are added.
     #[arg(long, value_name = "FILTER")]
     pub only: Option<String>,
     /// Only the point with this index (as listed by `granstudy plan`); skips the report
@@ -243,8 +244,9 @@ pub struct SlurmArgs {
     /// At most this many array tasks at once, 1 to 100000.
     #[arg(long, default_value_t = 16, allow_negative_numbers = true, value_parser = parse_throttle)]
     pub throttle: usize,
-    /// Safety factor on the estimated time of the costliest point (time limit per task),
-    /// in [0.1, 100].
+    /// Safety factor on the estimated time of the costliest point, in [0.1, 100]: the time limit
+    /// per task is its particle-steps / throughput × this factor + 10 min (start-up, cache
+    /// reads and writes). The report task gets 30 min.
     #[arg(long, default_value_t = 2.0, allow_negative_numbers = true, value_parser = parse_time_factor)]
     pub time_factor: f64,
     /// Extra #SBATCH option, repeatable (e.g. --sbatch=--partition=short): must start with

@@ -370,20 +370,16 @@ fn missing_lines(plan: &Plan, manifest: &Path, todo: &[MissingPoint]) -> Vec<Str
 
 /// "points 3, 5–9, 12" from ascending point indices.
 fn index_ranges(idx: &[usize]) -> String {
-    let mut parts: Vec<String> = Vec::new();
-    let mut i = 0;
-    while i < idx.len() {
-        let mut j = i;
-        while j + 1 < idx.len() && idx[j + 1] == idx[j] + 1 {
-            j += 1;
-        }
-        parts.push(if j > i {
-            format!("{}–{}", idx[i], idx[j])
-        } else {
-            idx[i].to_string()
-        });
-        i = j + 1;
-    }
+    let parts: Vec<String> = crate::study::slurm::index_runs(idx)
+        .iter()
+        .map(|&(a, b)| {
+            if a == b {
+                a.to_string()
+            } else {
+                format!("{a}–{b}")
+            }
+        })
+        .collect();
     let word = if idx.len() == 1 { "point" } else { "points" };
     format!("{word} {}", parts.join(", "))
 }
@@ -552,14 +548,23 @@ pub(super) fn slurm(cli: &Globals, cache: &Cache, a: SlurmArgs) -> Result<(), Fa
     };
     let s = crate::study::slurm::write_scripts(&plan, &manifest, &opts)?;
     match &s.array {
-        Some(a) => println!(
-            "wrote {} ({} point(s): {:?}, time limit {} per task) and {}",
-            a.display(),
-            s.points.len(),
-            s.points,
-            s.time_limit,
-            s.report.display()
-        ),
+        Some(a) => {
+            println!(
+                "wrote {} ({} point(s): {}, time limit {} per task) and {}",
+                a.display(),
+                s.points.len(),
+                index_ranges(&s.points),
+                s.time_limit,
+                s.report.display()
+            );
+            let biggest = s.points.iter().copied().max().unwrap_or(0);
+            if biggest >= crate::study::slurm::DEFAULT_MAX_ARRAY_SIZE {
+                eprintln!(
+                    "note: the largest array index is {biggest}; Slurm refuses indices ≥ its MaxArraySize (default {}): check `scontrol show config | grep MaxArraySize`",
+                    crate::study::slurm::DEFAULT_MAX_ARRAY_SIZE
+                );
+            }
+        }
         None => println!(
             "every point is cached or running; wrote only {}",
             s.report.display()
@@ -726,7 +731,15 @@ fn print_claims(report_dir: &std::path::Path) {
         return;
     };
     let tty = std::io::stdout().is_terminal();
+    // claims.txt keeps every cell whole; on stdout a line is cut at 160 characters with "…".
     for line in text.lines() {
+        let cut;
+        let line = if line.chars().count() > 160 {
+            cut = line.chars().take(159).collect::<String>() + "…";
+            cut.as_str()
+        } else {
+            line
+        };
         let colour = if !tty {
             None
         } else if line.starts_with("NOT CONFIRMED") {

@@ -188,7 +188,7 @@ const CLAIMS: &[ClaimSpec] = &[
         &[(
             "tan_theta_prediction",
             false,
-            "worst |√(f2f3)/f1 / tan θ − 1|",
+            "worst √(f2f3)/f1 / tan θ − 1 (largest in size)",
             "",
             Judge::Bound,
         )],

@@ -413,7 +413,7 @@ pub fn section(study: &StudyResults) -> Option<Section> {
             } else {
                 ""
             },
-            g(f.chi2_dof),
+            if f.n <= 2 { "none".to_string() } else { g(f.chi2_dof) },
             f.regimes
                 .iter()
                 .map(|(r, n)| format!("{n} {r}"))

@@ -445,7 +445,12 @@ pub fn write_report(study: &StudyResults, out_dir: &Path) -> Result<Vec<Invarian
     let txt = out_dir.join("claims.txt");
     std::fs::write(
         &txt,
-        claims::text_table(&rep.claims, 160, replicas::error_kind(rep.study).as_deref()),
+        // The file holds every cell whole; the terminal copy (`run`, `report`) is cut to 160.
+        claims::text_table(
+            &rep.claims,
+            usize::MAX,
+            replicas::error_kind(rep.study).as_deref(),
+        ),
     )
     .map_err(|e| io_err(&txt, e))?;
     Ok(rep.an.invariants)

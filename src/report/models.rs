@@ -161,6 +161,11 @@ fn fit_constant(make: impl Fn(f64) -> Model, train: &[&BulkPoint], e_p: f64) -> 
     if !cb.is_finite() {
         return None;
     }
+    // Best at 0: the correction does not reduce the misfit. A golden section between 0 and the
+    // first node would only shrink towards 0 and report round-off (9.5e-22) as a fitted value.
+    if ib == 0 {
+        return Some(0.0);
+    }
     let (mut lo, mut hi) = (
         grid[ib.saturating_sub(1)],
         grid[(ib + 1).min(grid.len() - 1)],
@@ -235,14 +240,23 @@ pub fn analyse_points_split(
     };
     let mk_cl = |c: f64| Model::CorrelationLength { c };
     let mut models = vec![(Model::TableI, String::new())];
+    // A constant fitted at its bound 0 is the uncorrected theory: said, not printed as a value.
+    let fitted = |k: f64| {
+        if k == 0.0 {
+            "0 (at the bound: the correction does not reduce the misfit, the model is Table I)"
+                .to_string()
+        } else {
+            g(k)
+        }
+    };
     if let Some(b) = fit_constant(mk_ct, &train, e_p) {
         models.push((
             mk_ct(b),
-            format!("χ = 1/(1 + b ν g0), b = {} ({split})", g(b)),
+            format!("χ = 1/(1 + b ν g0), b = {} ({split})", fitted(b)),
         ));
     }
     if let Some(c) = fit_constant(mk_cl, &train, e_p) {
-        models.push((mk_cl(c), format!("c = {} ({split})", g(c))));
+        models.push((mk_cl(c), format!("c = {} ({split})", fitted(c))));
     }
     let meas = {
         let x: Vec<f64> = pts.iter().map(|p| p.theta).collect();
@@ -403,13 +417,29 @@ pub fn ell_scaling(pts: &[BulkPoint], e_p: f64) -> Option<EllScaling> {
 
 /// The section's analysis for a study, if it has usable runs at ≥ 2 θ.
 pub fn analyse(study: &StudyResults) -> Option<ModelsAnalysis> {
-    let e_p = study.runs.first().map_or(0.92, |r| r.restitution);
-    let e_p = if kinetic::g0(0.5, e_p).is_ok() {
-        e_p
-    } else {
-        0.92
-    };
+    // One e_p for the fitted constants and the predicted ν(θ): the study's common one
+    // (theory_params, the source the invariants and figures use), never the first run's.
+    let e_p = super::theory_params::TheoryParams::of(study).common?.e_p;
     analyse_points(bulk_points(study), e_p)
+}
+
+/// Why a study with results has no models section: [`analyse`] needs one e_p and usable runs at
+/// ≥ 2 θ (the constants are fitted on some θ and tested on the others).
+fn why_no_models(study: &StudyResults) -> Option<String> {
+    if study.runs.is_empty() {
+        return None;
+    }
+    let tp = super::theory_params::TheoryParams::of(study);
+    if tp.common.is_none() {
+        return Some(format!(
+            "Not evaluated: the runs differ in {}, and a model's constant is fitted to, and ν(θ) predicted at, one restitution.",
+            tp.describe()
+        ));
+    }
+    let n = distinct_thetas(&bulk_points(study)).len();
+    Some(format!(
+        "Not evaluated: the models' constants are fitted at some θ and tested at others, which needs usable runs (steady, fluid, with bulk ν, S γ̇/T^{{3/2}} and T/γ̇²) at ≥ 2 θ; this study has them at {n}."
+    ))
 }
 
 fn num(x: f64) -> String {
@@ -467,7 +497,17 @@ pub struct Section {
 /// The sections of this module and of [`super::flowrule`] that apply to the study.
 pub fn sections(study: &StudyResults) -> Vec<Section> {
     let mut out = Vec::new();
-    if let Some(a) = analyse(study) {
+    let analysis = analyse(study);
+    if analysis.is_none() {
+        if let Some(why) = why_no_models(study) {
+            out.push(Section {
+                title: "Corrected kinetic theories".into(),
+                paragraphs: vec![why],
+                tables: Vec::new(),
+            });
+        }
+    }
+    if let Some(a) = analysis {
         let (mut paragraphs, h, rows) = section(&a);
         let mut tables = vec![(h, rows)];
         if let Some((para, h, rows)) = chi_check(&a) {

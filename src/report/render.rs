@@ -728,6 +728,39 @@ mod tests {
         assert_eq!(error_kind(&st), None, "no result: no error is shown");
     }
 
+    /// No run is steady and fluid: every check but the state checks is a diagnostic. In
+    /// summary.json its `pass` is null (not false) and its rows are not judged, so a script
+    /// counting `pass == false` counts real failures only (probe of session 17: 16 "failures"
+    /// where report.md said 1).
+    #[test]
+    fn a_diagnostic_is_not_a_failure_in_summary_json() {
+        let mut st = synthetic_study(&SynthOptions::default());
+        for r in &mut st.runs {
+            r.summary.crystallized = true;
+        }
+        let rep = Report::build(&st).unwrap();
+        let js = summary_json::summary_json(&rep);
+        let inv = js["invariants"].as_array().unwrap();
+        let diag: Vec<&serde_json::Value> = inv
+            .iter()
+            .filter(|i| i["verdict"] == "DIAGNOSTIC")
+            .collect();
+        assert!(!diag.is_empty(), "{inv:?}");
+        for i in &diag {
+            assert!(i["pass"].is_null(), "{i}");
+            for r in i["rows"].as_array().into_iter().flatten() {
+                assert!(r["pass"].is_null(), "{r}");
+            }
+        }
+        // The state check that fails is a real failure, with pass false.
+        let fluid = inv
+            .iter()
+            .find(|i| i["name"] == "bulk_sheared_fluid")
+            .unwrap();
+        assert_eq!(fluid["verdict"], "FAIL");
+        assert_eq!(fluid["pass"], false);
+    }
+
     /// Every replica counts in the state checks and the list of excluded runs: with fewer than 2
     /// usable replicas a point's fits use one of them, but the others must not vanish (probe of
     /// session 15: "3 finished runs", yet "1 of 1 runs not steady").

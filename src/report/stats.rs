@@ -16,6 +16,15 @@ pub struct LineFit {
 }
 
 impl LineFit {
+    /// χ²/dof as printed: "none (2 points)" where the line passes through every point.
+    pub fn chi2_text(&self) -> String {
+        if self.n <= 2 {
+            format!("none ({} points, no degree of freedom)", self.n)
+        } else {
+            super::format::g(self.chi2_dof)
+        }
+    }
+
     /// "; errors scaled by √(χ²/dof) = 7.66" where [`line_fit`] widened them (χ²/dof > 1: the
     /// points scatter more than their error bars), so a reader does not scale them again.
     pub fn scale_note(&self) -> String {

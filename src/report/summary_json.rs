@@ -7,13 +7,18 @@ use super::{Invariant, Report, StudyResults};
 use crate::theory::kinetic::PAPER_TROT_FACTORS;
 use serde_json::{json, Map, Value};
 
+/// `pass` is null for a check not judged (not evaluated, or a diagnostic on runs that are not
+/// steady and fluid), so a script counting `pass == false` counts only real failures; `verdict`
+/// says which (as report.md does).
 fn inv_json(i: &Invariant) -> Value {
+    let v = super::render::verdict(i);
     json!({
         "name": i.name,
         "value": num(i.value),
         "uncertainty": num(i.uncertainty),
         "threshold": num(i.threshold),
-        "pass": i.pass,
+        "pass": matches!(v, "PASS" | "FAIL").then_some(i.pass),
+        "verdict": v,
         "detail": i.detail,
         "rows": i.rows,
     })

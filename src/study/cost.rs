@@ -75,7 +75,8 @@ pub struct TodoCost {
     /// finishes wave k, the points k steps down their chains, before it starts wave k + 1);
     /// empty: one wave, the totals above.
     pub waves: Vec<WaveCost>,
-    /// Where the throughput comes from ("measured from cached runs" or "assumed; no run cached yet").
+    /// Where the throughput comes from (measured from the cached runs' wall time, or "assumed; no
+    /// run cached yet").
     pub source: &'static str,
 }
 
@@ -172,7 +173,12 @@ impl TodoCost {
     /// throughput of the cache or [`ASSUMED_THROUGHPUT`].
     pub fn new(n_todo: usize, particle_steps: f64, longest: f64, cache: &Cache) -> TodoCost {
         let (throughput, source) = match measured_throughput(cache) {
-            Some(t) => (t, "measured from cached runs"),
+            // Wall time, not CPU time: runs that shared their core (a busy machine) make the
+            // estimate long by the same factor (probe of session 17); said where it is printed.
+            Some(t) => (
+                t,
+                "measured from the wall time of cached runs: runs slowed by a busy machine make it long",
+            ),
             None => (ASSUMED_THROUGHPUT, "assumed; no run cached yet"),
         };
         TodoCost {

@@ -769,7 +769,15 @@ impl Plan {
                     "--only: `{part}` needs a key and a value (e.g. theta_deg=22,bc=BC1)"
                 ));
             }
-            conds.push((k.trim().to_string(), v.trim().to_string()));
+            let k = k.trim().to_string();
+            // Entries combine with AND, so a key given twice selects nothing: refuse it.
+            if let Some((_, v0)) = conds.iter().find(|(q, _): &&(String, String)| *q == k) {
+                return Err(format!(
+                    "--only: `{k}` is given twice ({k}={v0} and {k}={}): the entries combine with AND, each key once; run one selection per value",
+                    v.trim()
+                ));
+            }
+            conds.push((k, v.trim().to_string()));
         }
         let unknown = |k: &str| {
             let names: Vec<&str> = self

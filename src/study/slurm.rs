@@ -108,6 +108,38 @@ fn hms(secs: f64) -> String {
     format!("{:02}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
 }
 
+/// Slurm's default MaxArraySize: array indices must be below it unless the cluster raises it.
+pub const DEFAULT_MAX_ARRAY_SIZE: usize = 1001;
+
+/// Runs of consecutive indices of an ascending list, as (first, last): [0, 1, 2, 5] → (0, 2),
+/// (5, 5). One folding for the `--array` line (0-2,5) and for messages.
+pub fn index_runs(idx: &[usize]) -> Vec<(usize, usize)> {
+    let mut out: Vec<(usize, usize)> = Vec::new();
+    for &i in idx {
+        match out.last_mut() {
+            Some(r) if i == r.1 + 1 => r.1 = i,
+            _ => out.push((i, i)),
+        }
+    }
+    out
+}
+
+/// The `--array` list in Slurm's syntax: ranges "a-b" joined by ",", so 19 000 consecutive points
+/// are "0-18999", not a 100 kB line.
+fn array_spec(idx: &[usize]) -> String {
+    index_runs(idx)
+        .iter()
+        .map(|&(a, b)| {
+            if a == b {
+                a.to_string()
+            } else {
+                format!("{a}-{b}")
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
 /// Write the scripts for the points that are not cached (running-elsewhere points are skipped).
 /// Array tasks pass `--yes`: writing and submitting the array is the confirmation of its cost.
 pub fn write_scripts(
@@ -163,7 +195,8 @@ pub fn write_scripts(
         .map(|&i| chains.get(i).copied().unwrap_or(0.0))
         .fold(0.0, f64::max);
     // Time limit: the costliest task (a point and the ancestors it computes first) at the given
-    // throughput, times the safety factor, + 10 min.
+    // throughput, times the safety factor, + 10 min for start-up, reading the cache and writing
+    // the entry (documented in `slurm --help`).
     let time_limit = hms(max_ps / opts.throughput * opts.time_factor + 600.0);
     let dir = abs(&opts.out_dir);
     // Name the option and the path: a bare "Not a directory (os error 20)" did not.
@@ -188,10 +221,19 @@ pub fn write_scripts(
     let array = if points.is_empty() {
         None
     } else {
-        let list: Vec<String> = points.iter().map(|i| i.to_string()).collect();
+        let biggest = points.iter().copied().max().unwrap_or(0);
+        let size_note = if biggest >= DEFAULT_MAX_ARRAY_SIZE {
+            format!(
+                "# The largest array index is {biggest}: Slurm refuses it unless the cluster's MaxArraySize\n\
+                 # exceeds it (default {DEFAULT_MAX_ARRAY_SIZE}; `scontrol show config | grep MaxArraySize`).\n"
+            )
+        } else {
+            String::new()
+        };
         let text = format!(
             "#!/bin/bash\n\
              # granstudy study `{name}`: one array task per point not yet cached ({n} points).\n\
+             {size_note}\
              # Each task computes its point into the shared cache (atomic writes, per-entry locks),\n\
              # so re-submitting, or running `granstudy run` meanwhile, never computes a point twice.\n\
              #SBATCH --job-name=gs-{name}\n\
@@ -206,7 +248,7 @@ pub fn write_scripts(
              cd {cwd}\n\
              exec {exe} {common} run {man} --point \"$SLURM_ARRAY_TASK_ID\" --jobs 1 --plain --yes\n",
             n = points.len(),
-            arr = list.join(","),
+            arr = array_spec(&points),
             thr = opts.throttle,
             out_log = sbatch_word(&dir.join("logs/point-%a.out").to_string_lossy()),
             err_log = sbatch_word(&dir.join("logs/point-%a.err").to_string_lossy()),
@@ -264,4 +306,20 @@ pub fn sbatch(script: &Path, after: Option<&str>) -> Result<String, String> {
     let out = String::from_utf8_lossy(&o.stdout);
     // --parsable prints "jobid" or "jobid;cluster".
     Ok(out.trim().split(';').next().unwrap_or("").to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Consecutive points fold into ranges (probe of session 17: 19 000 points gave a 102 909
+    /// character `--array` line of single indices).
+    #[test]
+    fn the_array_line_folds_consecutive_points_into_ranges() {
+        assert_eq!(array_spec(&[0, 1, 2, 5, 7, 8]), "0-2,5,7-8");
+        assert_eq!(array_spec(&[3]), "3");
+        let all: Vec<usize> = (0..19000).collect();
+        assert_eq!(array_spec(&all), "0-18999");
+        assert_eq!(index_runs(&[]), Vec::<(usize, usize)>::new());
+    }
 }

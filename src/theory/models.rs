@@ -51,11 +51,17 @@ impl ChiLaw {
 
 /// A kinetic-theory model (see the module doc).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-#[serde(tag = "model", rename_all = "snake_case")]
+/// Serialised under the names `--model` takes ("table1", not "table_i").
+#[serde(tag = "model", rename_all = "kebab-case")]
 pub enum Model {
+    #[serde(rename = "table1")]
     TableI,
-    CollisionalTemperature { chi: ChiLaw },
-    CorrelationLength { c: f64 },
+    CollisionalTemperature {
+        chi: ChiLaw,
+    },
+    CorrelationLength {
+        c: f64,
+    },
 }
 
 /// The model names `granstudy theory --model` accepts, with what each needs.
@@ -375,7 +381,7 @@ pub fn cli_report(
         return serde_json::to_string_pretty(&out).map_err(|e| TheoryError::Json(e.to_string()));
     }
     let corr = match (eff.chi, eff.ell) {
-        (Some(x), _) => format!("chi = T_c/T       = {x:.10e}\n"),
+        (Some(x), _) => format!("chi = T_c/T        = {x:.10e}\n"),
         (_, Some(l)) => format!("ell = L/sigma      = {l:.10e}   (bulk)\n"),
         _ => String::new(),
     };

@@ -207,7 +207,7 @@ pub(super) fn check_f3_divergence(runs: &[RunView], tp: &TheoryParams) -> Invari
                 g(f.sb),
                 f.n,
                 g(span),
-                g(f.chi2_dof),
+                f.chi2_text(),
                 f.scale_note(),
                 g(1.0 + f.b)
             ),
@@ -332,7 +332,7 @@ pub(super) fn check_mu_i(runs: &[RunView], an: &mut Analysis) -> Invariant {
                     g(f.a),
                     g(f.b),
                     g(f.sb),
-                    g(f.chi2_dof),
+                    f.chi2_text(),
                     f.scale_note()
                 ),
             )

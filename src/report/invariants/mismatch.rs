@@ -45,7 +45,7 @@ pub(super) fn check_dnu_dtheta_sim(runs: &[RunView], excl: &str, an: &mut Analys
             f.n,
             g(f.b),
             g(f.sb),
-            g(f.chi2_dof),
+            f.chi2_text(),
             f.scale_note()
         ),
     )

@@ -411,6 +411,10 @@ fn mark_diagnostic(out: &mut [Invariant]) {
     {
         if i.pass || !i.detail.starts_with("not evaluated") {
             i.pass = false;
+            // Its rows are shown, not judged: a PASS under "cannot pass" read as a contradiction.
+            for r in &mut i.rows {
+                r.pass = None;
+            }
             i.detail = format!(
                 "DIAGNOSTIC ONLY, cannot pass: no run is steady and fluid, so this was computed on the excluded runs. {}",
                 i.detail

@@ -229,7 +229,12 @@ impl Tally {
                 }
                 self.done.fetch_add(1, Ordering::SeqCst);
             }
-            Err(RunError::Interrupted { .. }) => self.interrupted.store(true, Ordering::SeqCst),
+            // Interrupted: checkpointed, not done ("1 of 1 points done" before "interrupted: 0
+            // of 1 points finished" read as a contradiction; probe of session 17).
+            Err(RunError::Interrupted { .. }) => {
+                self.interrupted.store(true, Ordering::SeqCst);
+                return true;
+            }
             // A damaged parent entry is a failure (recomputing the parent mends it), not a stop.
             Err(RunError::Continuation(r)) if r.corrupt => {
                 let e = RunError::Continuation(r);
