@@ -96,6 +96,16 @@ fn blocks(rep: &Report) -> Vec<Block> {
     if study.no_result() {
         b.push(Block::P(no_result_note(study)));
     }
+    // A convergence study asks which numerical settings are adequate: its answer comes first,
+    // before the claims, which here pool runs that differ in those settings (review of session
+    // 17: the answer sat below the claims and the invariants).
+    if let Some(c) = rep.conv.as_ref().filter(|c| !c.families.is_empty()) {
+        b.push(Block::H(2, "What this study found".into()));
+        for f in &c.families {
+            b.push(Block::P(format!("{}: {}", f.name, f.statement)));
+        }
+        b.push(Block::P("The tables per sweep are under \"Speed against error\" below. The paper's claims that follow pool runs of different numerical settings: read them as a check of the set-up, not of the paper.".into()));
+    }
     b.push(Block::H(2, "The paper's claims".into()));
     b.push(claims_table(rep));
     if study.no_result() {
@@ -426,7 +436,7 @@ pub fn html(rep: &Report) -> String {
     );
     s += "<style>body{font-family:sans-serif;max-width:1450px;margin:1em auto;padding:0 1em;color:#222}\
 table{border-collapse:collapse;margin:0.5em 0 1.2em;font-size:0.9em}td,th{border:1px solid #ccc;padding:3px 6px;vertical-align:top;overflow-wrap:anywhere}\
-th{background:#f2f2f2}td.PASS,td.FAIL,td.NOT{white-space:nowrap}td.PASS{background:#dff0d8}td.FAIL{background:#f2dede}td.NOT{background:#fcf8e3}\
+th{background:#f2f2f2}td.PASS,td.FAIL,td.NOT{white-space:nowrap}table.claims td.NOT{white-space:normal}td.PASS{background:#dff0d8}td.FAIL{background:#f2dede}td.NOT{background:#fcf8e3}\
 table.claims{table-layout:fixed;width:100%;min-width:960px}\
 .wide{max-width:100%;overflow-x:auto}details{margin:0.3em 0}summary{cursor:pointer}summary.PASS{color:#2b6a2b}summary.FAIL{color:#a02020}summary.NOT{color:#7a6a10}\
 figure{margin:1em 0}figure svg,figure img{max-width:100%;height:auto}figcaption{font-size:0.9em;color:#444}pre{background:#f7f7f7;padding:0.6em;overflow:auto;white-space:pre-wrap}</style>\n</head><body>\n";
