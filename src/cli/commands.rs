@@ -370,18 +370,11 @@ fn missing_lines(plan: &Plan, manifest: &Path, todo: &[MissingPoint]) -> Vec<Str
 
 /// "points 3, 5–9, 12" from ascending point indices.
 fn index_ranges(idx: &[usize]) -> String {
-    let parts: Vec<String> = crate::study::slurm::index_runs(idx)
-        .iter()
-        .map(|&(a, b)| {
-            if a == b {
-                a.to_string()
-            } else {
-                format!("{a}–{b}")
-            }
-        })
-        .collect();
     let word = if idx.len() == 1 { "point" } else { "points" };
-    format!("{word} {}", parts.join(", "))
+    format!(
+        "{word} {}",
+        crate::study::slurm::fold_indices(idx, "–", ", ")
+    )
 }
 
 /// `granstudy bench`: engine throughput, optionally against LAMMPS.

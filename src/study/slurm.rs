@@ -124,20 +124,25 @@ pub fn index_runs(idx: &[usize]) -> Vec<(usize, usize)> {
     out
 }
 
-/// The `--array` list in Slurm's syntax: ranges "a-b" joined by ",", so 19 000 consecutive points
-/// are "0-18999", not a 100 kB line.
-fn array_spec(idx: &[usize]) -> String {
+/// The runs of [`index_runs`] as text: "a{dash}b" for a run, "a" alone, joined by `sep`.
+pub fn fold_indices(idx: &[usize], dash: &str, sep: &str) -> String {
     index_runs(idx)
         .iter()
         .map(|&(a, b)| {
             if a == b {
                 a.to_string()
             } else {
-                format!("{a}-{b}")
+                format!("{a}{dash}{b}")
             }
         })
         .collect::<Vec<_>>()
-        .join(",")
+        .join(sep)
+}
+
+/// The `--array` list in Slurm's syntax: ranges "a-b" joined by ",", so 19 000 consecutive points
+/// are "0-18999", not a 100 kB line.
+fn array_spec(idx: &[usize]) -> String {
+    fold_indices(idx, "-", ",")
 }
 
 /// Write the scripts for the points that are not cached (running-elsewhere points are skipped).
