@@ -6,6 +6,7 @@
 //! ticks are whole decades when the range spans several, else 1-2-5, 1-2-3-5 or 1…9 times a
 //! decade, else evenly spaced "nice" values no finer than the tick labels print (two significant
 //! digits), whichever first gives at least [`MIN_LABELS`].
+use crate::report::format::log_tick;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use std::ops::Range;
 
@@ -34,9 +35,62 @@ impl LogAxis {
     }
 }
 
-/// Labelled tick values of a log axis from `lo` to `hi` with at most `max` labels (max ≥ 1).
+/// Labelled tick values of a log axis from `lo` to `hi` with at most `max` labels (max ≥ 1),
+/// with no long unlabelled stretch at either end ([`fill_ends`]).
 pub fn major_ticks(lo: f64, hi: f64, max: usize) -> Vec<f64> {
     let max = max.max(1);
+    fill_ends(lo, hi, base_ticks(lo, hi, max), max)
+}
+
+/// Longest unlabelled stretch at either end of a log axis, as a share of its (log) length,
+/// that [`fill_ends`] leaves when `max` allows: an axis from 0.4 to 1.4 labelled 0.4 … 0.9, 1
+/// left its top quarter, where the data above 1 were, without a label.
+pub const MAX_END_GAP: f64 = 0.2;
+/// Closest two labels [`fill_ends`] adds may come, as a share of the axis's log length.
+const MIN_SEP: f64 = 0.08;
+
+/// `t` with evenly spaced nice values ([`linear_ticks`]) added at an end whose unlabelled
+/// stretch exceeds [`MAX_END_GAP`], each far enough from its neighbour to print apart.
+fn fill_ends(lo: f64, hi: f64, mut t: Vec<f64>, max: usize) -> Vec<f64> {
+    let span = (hi / lo).log10();
+    if t.is_empty() || !(span > 0.0) {
+        return t;
+    }
+    let apart =
+        |a: f64, b: f64| (b / a).log10().abs() >= MIN_SEP * span && log_tick(a) != log_tick(b);
+    while t.len() < max {
+        let last = t[t.len() - 1];
+        if (hi / last).log10() <= MAX_END_GAP * span {
+            break;
+        }
+        match linear_ticks(last, hi, 5)
+            .into_iter()
+            .find(|&v| v > last && apart(last, v))
+        {
+            Some(v) => t.push(v),
+            None => break,
+        }
+    }
+    while t.len() < max {
+        let first = t[0];
+        if (first / lo).log10() <= MAX_END_GAP * span {
+            break;
+        }
+        match linear_ticks(lo, first, 5)
+            .into_iter()
+            .rev()
+            .find(|&v| v < first && v >= lo && apart(v, first))
+        {
+            Some(v) => t.insert(0, v),
+            None => break,
+        }
+    }
+    t
+}
+
+/// The labelled ticks before [`fill_ends`]: decades, 1-2-5, 1-2-3-5 or 1…9 multiples, else even
+/// nice steps, whichever first gives [`MIN_LABELS`].
+fn base_ticks(lo: f64, hi: f64, max: usize) -> Vec<f64> {
     let mantissas: [&[f64]; 4] = [
         &[1.0],
         &[1.0, 2.0, 5.0],
@@ -71,6 +125,31 @@ pub fn major_ticks(lo: f64, hi: f64, max: usize) -> Vec<f64> {
         }
     }
     best
+}
+
+/// Whether a log axis from `lo` to `hi` labels all its ticks as m·10^k ("1e-3", "2e10"): when
+/// any of them needs it, so that one axis does not mix "0.001" with "1e-4".
+pub fn sci_axis(lo: f64, hi: f64) -> bool {
+    lo > 0.0
+        && hi > lo
+        && major_ticks(lo, hi, 10)
+            .iter()
+            .any(|v| log_tick(*v).contains('e'))
+}
+
+/// A log axis tick label: [`log_tick`], or with `sci` the mantissa (at most two significant
+/// digits, as `log_tick` keeps) and the power of ten, "2.5e-4".
+pub fn label(v: f64, sci: bool) -> String {
+    if !(sci && v > 0.0 && v.is_finite()) {
+        return log_tick(v);
+    }
+    let mut k = v.log10().floor() as i32;
+    let mut m = (v / 10f64.powi(k) * 10.0).round() / 10.0;
+    if m >= 10.0 {
+        m /= 10.0;
+        k += 1;
+    }
+    format!("{}e{k}", crate::report::format::fmt_num(m))
 }
 
 /// Light grid values: every 1…9 multiple of a decade inside the range when it spans at most
@@ -158,7 +237,48 @@ impl Ranged for LogAxis {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::report::format::log_tick;
+
+    /// The convergence figures' error axes (1e-5 … 0.1) print every label as m·10^k, not
+    /// "0.001" beside "1e-4"; an axis whose labels all print plainly keeps them.
+    #[test]
+    fn one_axis_uses_one_notation() {
+        assert!(sci_axis(5e-6, 0.3));
+        let labels: Vec<String> = major_ticks(5e-6, 0.3, 10)
+            .iter()
+            .map(|v| label(*v, true))
+            .collect();
+        assert_eq!(labels, ["1e-5", "1e-4", "1e-3", "1e-2", "1e-1"]);
+        assert_eq!(label(2.5e-4, true), "2.5e-4");
+        assert_eq!(label(2e10, true), "2e10");
+        assert!(!sci_axis(0.4, 1.4));
+        assert_eq!(label(0.5, false), log_tick(0.5));
+    }
+
+    /// The models figure's ratio axis (0.4–1.4): a label above 1, where the data above 1 are;
+    /// and over all ranges of the test below, no end is left unlabelled over more than twice
+    /// [`MAX_END_GAP`] when ten labels are allowed (some ranges have no nice value to add).
+    #[test]
+    fn no_end_of_an_axis_is_left_without_labels() {
+        let t = major_ticks(0.4, 1.4, 10);
+        assert!(t.iter().any(|v| *v > 1.05 && *v <= 1.4), "{t:?}");
+        let labels: Vec<String> = t.iter().map(|v| log_tick(*v)).collect();
+        assert!(labels.windows(2).all(|w| w[0] != w[1]), "{labels:?}");
+        for k in -12..=12 {
+            for span in [0.3, 0.55, 0.7, 1.0, 1.5, 2.2, 4.0] {
+                for m in [1.0, 1.4, 2.5, 3.7, 6.0, 9.0] {
+                    let lo = m * 10f64.powi(k);
+                    let hi = lo * 10f64.powf(span);
+                    let t = major_ticks(lo, hi, 10);
+                    let top = (hi / t[t.len() - 1]).log10() / span;
+                    let bottom = (t[0] / lo).log10() / span;
+                    assert!(
+                        top <= 2.0 * MAX_END_GAP && bottom <= 2.0 * MAX_END_GAP,
+                        "{lo:e}..{hi:e}: {t:?}"
+                    );
+                }
+            }
+        }
+    }
 
     /// The convergence study's cost axis (4e9–2.2e10) is labelled at 5e9, 1e10 and 2e10, not only
     /// at 1e10 and 2e10 as plotters' log scale does.
