@@ -2,14 +2,17 @@
 //! with plotters as SVG (inline in the HTML, and as files) and as PNG from the same spec. Knows
 //! nothing of the study; the figures of the report ([`super::figures`], [`super::conv_figures`])
 //! fill its [`FigSpec`]s.
-use super::format::{log_tick, tick};
+use super::format::tick;
 use super::ReportError;
 use plotters::coord::ranged1d::{Ranged, ValueFormatter};
+use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 
 pub mod log_axis;
 pub mod strip;
+pub mod text;
 
 use log_axis::LogAxis;
 pub use strip::LegendEntry;
@@ -41,10 +44,69 @@ impl FigSpec {
     fn strip(&self) -> Option<strip::StripLayout> {
         strip::layout(&self.legend, self.size.0)
     }
-    /// Size of the whole picture: the panels and the strip under them [px].
+    /// Size of the whole picture: the panels, the legends moved under them, and the strip [px].
     pub fn total_size(&self) -> (u32, u32) {
-        let h = self.strip().map_or(0, |l| l.height);
-        (self.size.0, self.size.1 + h)
+        layout(self).total
+    }
+}
+
+/// Where a figure's panels and legends go: column and row breakpoints of the panel grid, and
+/// under each row the height of the legends of its panels that would cover data inside them.
+#[derive(Debug, Clone, PartialEq)]
+struct Layout {
+    /// Left edge of each column and the right edge of the last [px].
+    xs: Vec<i32>,
+    /// Height of each row's panels, without the legends under them [px].
+    row_h: Vec<u32>,
+    /// Height of the legends under each row's panels (0: every legend fits in its panel) [px].
+    row_strip: Vec<u32>,
+    /// Per panel: its legend goes under it.
+    below: Vec<bool>,
+    total: (u32, u32),
+}
+
+/// Decide, panel by panel, whether its legend fits inside its plot area without covering a
+/// point or a line (some corner or edge free of data), else it goes under the panel; a row's
+/// panels share the height of the tallest such legend, so their axes stay aligned.
+fn layout(spec: &FigSpec) -> Layout {
+    let (w, h) = spec.size;
+    let (rows, cols) = (spec.rows.max(1), spec.cols.max(1));
+    let xs: Vec<i32> = (0..=cols)
+        .map(|c| (c as u32 * w / cols as u32) as i32)
+        .collect();
+    let row_h: Vec<u32> = (0..rows)
+        .map(|r| (r as u32 + 1) * h / rows as u32 - r as u32 * h / rows as u32)
+        .collect();
+    let mut row_strip = vec![0u32; rows];
+    let mut below = vec![false; spec.panels.len()];
+    for (i, p) in spec.panels.iter().enumerate().take(rows * cols) {
+        let (r, c) = (i / cols, i % cols);
+        let cell = ((xs[c + 1] - xs[c]) as u32, row_h[r]);
+        if let Some(strip_h) = legend_below(p, cell) {
+            below[i] = true;
+            row_strip[r] = row_strip[r].max(strip_h);
+        }
+    }
+    let fig_strip = strip::layout(&spec.legend, w).map_or(0, |l| l.height);
+    let total = (w, h + row_strip.iter().sum::<u32>() + fig_strip);
+    Layout {
+        xs,
+        row_h,
+        row_strip,
+        below,
+        total,
+    }
+}
+
+/// The height of the strip the panel's legend needs under it when it covers data wherever it
+/// is put inside (a trial layout of the panel, nothing kept); `None` when it fits inside or the
+/// panel has no legend.
+fn legend_below(p: &Panel, cell: (u32, u32)) -> Option<u32> {
+    let mut scratch = String::new();
+    let root = SVGBackend::with_string(&mut scratch, cell).into_drawing_area();
+    match draw_panel(&root, None, p, Mode::Trial, false) {
+        Ok(Some(entries)) => strip::layout(&entries, cell.0).map(|l| l.height),
+        _ => None,
     }
 }
 
@@ -132,7 +194,7 @@ pub fn make_figure(
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, spec.total_size()).into_drawing_area();
-        draw_spec(&root, &spec).map_err(|msg| ReportError::Figure {
+        draw_spec(&root, &spec, false).map_err(|msg| ReportError::Figure {
             figure: name.into(),
             msg,
         })?;
@@ -170,26 +232,57 @@ pub fn write_png(f: &Figure, path: &Path) -> Result<(), ReportError> {
         msg,
     };
     let root = BitMapBackend::new(path, f.spec.total_size()).into_drawing_area();
-    draw_spec(&root, &f.spec).map_err(err)?;
+    // The PNG's text is rasterised by plotters, which misplaces combining accents (plot::text).
+    draw_spec(&root, &f.spec, true).map_err(err)?;
     root.present()
         .map_err(|e| err(format!("{}: {e}", path.display())))?;
     Ok(())
 }
 
+/// Draw the figure; `marks`: place combining accents in the text ([`text`], PNG output).
 fn draw_spec<DB: DrawingBackend>(
-    root: &DrawingArea<DB, plotters::coord::Shift>,
+    root: &DrawingArea<DB, Shift>,
     spec: &FigSpec,
+    marks: bool,
 ) -> Result<(), String> {
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let (grid, below) = root.split_vertically(spec.size.1);
-    let areas = grid.split_evenly((spec.rows, spec.cols));
-    for (area, panel) in areas.iter().zip(&spec.panels) {
-        draw_panel(area, panel)?;
+    let lay = layout(spec);
+    let grid_h: u32 = lay.row_h.iter().sum::<u32>() + lay.row_strip.iter().sum::<u32>();
+    let (grid, below) = root.split_vertically(grid_h);
+    let mut ys = Vec::new();
+    let mut y = 0u32;
+    for (h, s) in lay.row_h.iter().zip(&lay.row_strip) {
+        y += h + s;
+        ys.push(y as i32);
     }
-    if let Some(lay) = spec.strip() {
-        strip::draw(&below, &spec.legend, &lay)?;
+    ys.pop();
+    let cells = grid.split_by_breakpoints(&lay.xs[1..lay.xs.len() - 1], &ys);
+    for (i, (cell, panel)) in cells.iter().zip(&spec.panels).enumerate() {
+        let r = i / spec.cols.max(1);
+        let (plot, under) = cell.split_vertically(lay.row_h[r]);
+        let mode = if lay.below[i] {
+            Mode::Below
+        } else {
+            Mode::Inside
+        };
+        draw_panel(&plot, Some(&under), panel, mode, marks)?;
+    }
+    if let Some(sl) = spec.strip() {
+        strip::draw(&below, &spec.legend, &sl, marks)?;
     }
     Ok(())
+}
+
+/// How [`draw_panel`] treats the panel's legend.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Mode {
+    /// Lay the panel out and draw nothing of its series: return the legend's entries when no
+    /// place inside is free of data.
+    Trial,
+    /// Draw the legend at the first place inside free of data.
+    Inside,
+    /// Draw the legend under the panel.
+    Below,
 }
 
 fn ranges(p: &Panel) -> ((f64, f64), (f64, f64)) {
@@ -267,42 +360,88 @@ fn font(size: u32) -> FontDesc<'static> {
     ("sans-serif", size as f64).into_font()
 }
 
+/// Outer margin of a panel, and the heights of its x and widths of its y label areas [px].
+const MARGIN: u32 = 12;
+const X_LABEL_H: u32 = 48;
+const Y_LABEL_W: u32 = 78;
+const TITLE_FONT: u32 = 19;
+const DESC_FONT: u32 = 17;
+
+/// One panel: its title, axes, series and legend (inside, or in `under` with [`Mode::Below`]).
+/// The title and axis descriptions are drawn here, not by plotters, so that their accents are
+/// placed ([`text`]); the layout is plotters' own (a caption's height and padding).
 fn draw_panel<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
+    area: &DrawingArea<DB, Shift>,
+    under: Option<&DrawingArea<DB, Shift>>,
     p: &Panel,
-) -> Result<(), String> {
+    mode: Mode,
+    marks: bool,
+) -> Result<Option<Vec<LegendEntry>>, String> {
     let ((x0, x1), (y0, y1)) = ranges(p);
+    let tf = font(TITLE_FONT);
+    let th = tf.box_size(&p.title).map_or(TITLE_FONT, |(_, h)| h);
+    let pad = (th / 2).min(5);
+    if mode != Mode::Trial {
+        let (w, _) = area.dim_in_pixel();
+        text::draw_text(
+            area,
+            &p.title,
+            &tf,
+            &BLACK,
+            ((w / 2) as i32, (MARGIN + pad) as i32),
+            Pos::new(HPos::Center, VPos::Top),
+            marks,
+        )?;
+    }
     let mut cb = ChartBuilder::on(area);
-    cb.caption(&p.title, font(19))
-        .margin(12)
-        .x_label_area_size(48)
-        .y_label_area_size(78);
+    cb.margin(MARGIN)
+        .margin_top(MARGIN + th + 2 * pad)
+        .x_label_area_size(X_LABEL_H)
+        .y_label_area_size(Y_LABEL_W);
+    let ctx = PanelCtx {
+        area,
+        under,
+        p,
+        yr: (y0, y1),
+        mode,
+        marks,
+    };
     match (p.logx, p.logy) {
         (false, true) => {
             let mut chart = cb
                 .build_cartesian_2d(x0..x1, LogAxis::new(y0, y1))
                 .map_err(|e| e.to_string())?;
-            fill_chart(&mut chart, p, (y0, y1))
+            fill_chart(&mut chart, &ctx)
         }
         (false, false) => {
             let mut chart = cb
                 .build_cartesian_2d(x0..x1, y0..y1)
                 .map_err(|e| e.to_string())?;
-            fill_chart(&mut chart, p, (y0, y1))
+            fill_chart(&mut chart, &ctx)
         }
         (true, true) => {
             let mut chart = cb
                 .build_cartesian_2d(LogAxis::new(x0, x1), LogAxis::new(y0, y1))
                 .map_err(|e| e.to_string())?;
-            fill_chart(&mut chart, p, (y0, y1))
+            fill_chart(&mut chart, &ctx)
         }
         (true, false) => {
             let mut chart = cb
                 .build_cartesian_2d(LogAxis::new(x0, x1), y0..y1)
                 .map_err(|e| e.to_string())?;
-            fill_chart(&mut chart, p, (y0, y1))
+            fill_chart(&mut chart, &ctx)
         }
     }
+}
+
+/// What [`fill_chart`] needs besides the chart.
+struct PanelCtx<'a, 'b, DB: DrawingBackend> {
+    area: &'a DrawingArea<DB, Shift>,
+    under: Option<&'a DrawingArea<DB, Shift>>,
+    p: &'b Panel,
+    yr: (f64, f64),
+    mode: Mode,
+    marks: bool,
 }
 
 /// Most legend entries a panel shows: more would run out of the panel and over its neighbours
@@ -333,41 +472,165 @@ fn legend_cut(series: &[Series]) -> (Vec<Series>, usize) {
     (out, labelled - (MAX_LEGEND - 1))
 }
 
-/// Everything drawn inside one panel: the mesh, each series, a note when nothing was drawn, the
-/// legend when a drawn series has a label.
-fn fill_chart<'a, DB, X, Y>(
-    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+/// Whether any point of `s` is drawn in the ranges (as the draw functions decide).
+fn visible(s: &Series, (xa, xb): (f64, f64), (y0, y1): (f64, f64)) -> bool {
+    let inx = |q: &&(f64, f64, f64, f64)| q.0 >= xa && q.0 <= xb;
+    let iny = |q: &&(f64, f64, f64, f64)| q.1 >= y0 && q.1 <= y1;
+    match s.kind {
+        Kind::Band => s.pts.iter().filter(inx).any(|q| q.1.is_finite()),
+        Kind::Line { .. } => s.pts.iter().filter(inx).filter(iny).count() >= 2,
+        Kind::Marker { .. } => s.pts.iter().filter(inx).any(|q| iny(&q)),
+    }
+}
+
+/// The panel's legend entries: its labelled series that draw something, cut at [`MAX_LEGEND`]
+/// with a last entry counting the rest.
+fn panel_entries(p: &Panel, xr: (f64, f64), yr: (f64, f64)) -> Vec<LegendEntry> {
+    let (series, cut) = legend_cut(&p.series);
+    let mut out: Vec<LegendEntry> = series
+        .iter()
+        .filter(|s| !s.label.is_empty() && visible(s, xr, yr))
+        .map(|s| LegendEntry {
+            label: s.label.clone(),
+            color: s.color,
+            kind: s.kind,
+        })
+        .collect();
+    if cut > 0 {
+        out.push(LegendEntry {
+            label: format!("… and {cut} more (legend cut; the tables name every run)"),
+            color: GREY,
+            kind: Kind::Band,
+        });
+    }
+    out
+}
+
+/// Pixels (relative to the panel's area) the panel's marks and lines cover: each mark, and
+/// each line every few pixels along it. Bands are left out: a legend over a translucent band
+/// still lets it be read, and the bulk band spans the whole height.
+fn data_pixels<'a, DB, X, Y>(
+    chart: &ChartContext<'a, DB, Cartesian2d<X, Y>>,
     p: &Panel,
-    yr: (f64, f64),
-) -> Result<(), String>
+    base: (i32, i32),
+    (y0, y1): (f64, f64),
+) -> Vec<(i32, i32)>
 where
     DB: DrawingBackend + 'a,
     X: Ranged<ValueType = f64> + ValueFormatter<f64>,
     Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
+    let (xa, xb) = (chart.x_range().start, chart.x_range().end);
+    let px = |x: f64, y: f64| {
+        let (a, b) = chart.backend_coord(&(x, y));
+        (a - base.0, b - base.1)
+    };
+    let mut out = Vec::new();
+    for s in &p.series {
+        let pts: Vec<(i32, i32)> = s
+            .pts
+            .iter()
+            .filter(|q| q.0 >= xa && q.0 <= xb && q.1 >= y0 && q.1 <= y1)
+            .map(|q| px(q.0, q.1))
+            .collect();
+        match s.kind {
+            Kind::Band => {}
+            Kind::Marker { .. } => out.extend(pts),
+            Kind::Line { .. } => {
+                for w in pts.windows(2) {
+                    let (a, b) = (w[0], w[1]);
+                    let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()) / 3).max(1);
+                    out.extend(
+                        (0..=n).map(|k| (a.0 + (b.0 - a.0) * k / n, a.1 + (b.1 - a.1) * k / n)),
+                    );
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The left top of the first place for a `size` legend inside `plot` (x0, y0, x1, y1) that no
+/// data pixel comes within a mark's size of: the corners (lower right first when the panel asks
+/// for it), then the middles of the edges; `None` when every place covers data or the legend
+/// is larger than the plot.
+fn free_spot(
+    plot: (i32, i32, i32, i32),
+    size: (u32, u32),
+    data: &[(i32, i32)],
+    lower_right_first: bool,
+) -> Option<(i32, i32)> {
+    const INSET: i32 = 6;
+    const CLEAR: i32 = 5;
+    let (x0, y0, x1, y1) = plot;
+    let (w, h) = (size.0 as i32, size.1 as i32);
+    if w + 2 * INSET > x1 - x0 || h + 2 * INSET > y1 - y0 {
+        return None;
+    }
+    let (l, r) = (x0 + INSET, x1 - INSET - w);
+    let (t, b) = (y0 + INSET, y1 - INSET - h);
+    let (cx, cy) = ((x0 + x1 - w) / 2, (y0 + y1 - h) / 2);
+    let mut spots = vec![
+        (l, t),
+        (r, t),
+        (r, b),
+        (l, b),
+        (cx, t),
+        (cx, b),
+        (l, cy),
+        (r, cy),
+    ];
+    if lower_right_first {
+        spots.insert(0, (r, b));
+    }
+    spots.into_iter().find(|&(sx, sy)| {
+        !data.iter().any(|&(x, y)| {
+            x >= sx - CLEAR && x <= sx + w + CLEAR && y >= sy - CLEAR && y <= sy + h + CLEAR
+        })
+    })
+}
+
+/// Everything drawn inside one panel: the mesh, each series, a note when nothing was drawn, the
+/// legend where it covers no data (inside, else under the panel). In [`Mode::Trial`] nothing is
+/// drawn: the legend entries are returned when no place inside is free.
+fn fill_chart<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    c: &PanelCtx<'_, '_, DB>,
+) -> Result<Option<Vec<LegendEntry>>, String>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let (p, yr) = (c.p, c.yr);
+    let xr = (chart.x_range().start, chart.x_range().end);
+    let entries = panel_entries(p, xr, yr);
+    let base = c.area.get_base_pixel();
+    let (px, py) = chart.plotting_area().get_pixel_range();
+    let plot = (
+        px.start - base.0,
+        py.start - base.1,
+        px.end - base.0,
+        py.end - base.1,
+    );
+    let spot = if entries.is_empty() || c.mode == Mode::Below {
+        None
+    } else {
+        let data = data_pixels(chart, p, base, yr);
+        free_spot(plot, strip::box_size(&entries), &data, p.legend_lower_right)
+    };
+    if c.mode == Mode::Trial {
+        return Ok((!entries.is_empty() && spot.is_none()).then_some(entries));
+    }
     draw_mesh(chart, p, yr)?;
-    let (mut any_label, mut any_data) = (false, false);
-    let (series, cut) = legend_cut(&p.series);
-    for s in &series {
-        let drawn = match s.kind {
+    draw_descs(c.area, p, plot, c.marks)?;
+    let mut any_data = false;
+    for s in &p.series {
+        any_data |= match s.kind {
             Kind::Band => draw_band(chart, s, p.logy, yr)?,
             Kind::Line { dashed, width } => draw_line(chart, s, dashed, width, yr)?,
             Kind::Marker { shape, filled } => draw_markers(chart, s, shape, filled, yr)?,
         };
-        if drawn {
-            any_data = true;
-            any_label |= !s.label.is_empty();
-        }
-    }
-    if cut > 0 {
-        // A legend-only entry (no points) saying how many labels were left out.
-        chart
-            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
-            .map_err(|e| e.to_string())?
-            .label(format!(
-                "… and {cut} more (legend cut; the tables name every run)"
-            ))
-            .legend(|(x, y)| Text::new("", (x, y), font(13)));
     }
     if !any_data {
         let note = if p.empty_note.is_empty() {
@@ -375,7 +638,7 @@ where
         } else {
             p.empty_note.as_str()
         };
-        let (xa, xb) = (chart.x_range().start, chart.x_range().end);
+        let (xa, xb) = xr;
         chart
             .draw_series(std::iter::once(Text::new(
                 note.to_string(),
@@ -384,19 +647,55 @@ where
             )))
             .map_err(|e| e.to_string())?;
     }
-    if any_label {
-        chart
-            .configure_series_labels()
-            .label_font(font(13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .position(if p.legend_lower_right {
-                SeriesLabelPosition::LowerRight
-            } else {
-                SeriesLabelPosition::UpperLeft
-            })
-            .draw()
-            .map_err(|e| e.to_string())?;
+    if entries.is_empty() {
+        return Ok(None);
+    }
+    match (c.mode, c.under) {
+        (Mode::Below, Some(under)) => {
+            let (w, _) = under.dim_in_pixel();
+            if let Some(sl) = strip::layout(&entries, w) {
+                strip::draw(under, &entries, &sl, c.marks)?;
+            }
+        }
+        _ => {
+            // The trial found a free place; the same layout finds it again.
+            let at = spot.unwrap_or((plot.0 + 6, plot.1 + 6));
+            strip::draw_box(c.area, &entries, at, c.marks)?;
+        }
+    }
+    Ok(None)
+}
+
+/// The axis descriptions, where plotters puts them: the x description centred under the x
+/// tick labels, the y one rotated, centred left of the y tick labels.
+fn draw_descs<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    p: &Panel,
+    (x0, y0, x1, y1): (i32, i32, i32, i32),
+    marks: bool,
+) -> Result<(), String> {
+    let f = font(DESC_FONT);
+    if !p.xlabel.is_empty() {
+        text::draw_text(
+            area,
+            &p.xlabel,
+            &f,
+            &BLACK,
+            ((x0 + x1) / 2, y1 + X_LABEL_H as i32),
+            Pos::new(HPos::Center, VPos::Bottom),
+            marks,
+        )?;
+    }
+    if !p.ylabel.is_empty() {
+        text::draw_text(
+            area,
+            &p.ylabel,
+            &f.transform(FontTransform::Rotate270),
+            &BLACK,
+            (x0 - Y_LABEL_W as i32, (y0 + y1) / 2),
+            Pos::new(HPos::Center, VPos::Top),
+            marks,
+        )?;
     }
     Ok(())
 }
@@ -412,24 +711,23 @@ where
     X: Ranged<ValueType = f64> + ValueFormatter<f64>,
     Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
-    let xspan = chart.x_range().start.abs().max(chart.x_range().end.abs());
+    let (xa, xb) = (chart.x_range().start, chart.x_range().end);
+    let xspan = xa.abs().max(xb.abs());
     let yspan = y0.abs().max(y1.abs());
+    let (xsci, ysci) = (log_axis::sci_axis(xa, xb), log_axis::sci_axis(y0, y1));
     chart
         .configure_mesh()
-        .x_desc(p.xlabel.as_str())
-        .y_desc(p.ylabel.as_str())
         .label_style(font(15))
-        .axis_desc_style(font(17))
         .x_label_formatter(&|v| {
             if p.logx {
-                log_tick(*v)
+                log_axis::label(*v, xsci)
             } else {
                 tick(*v, xspan)
             }
         })
         .y_label_formatter(&|v| {
             if p.logy {
-                log_tick(*v)
+                log_axis::label(*v, ysci)
             } else {
                 tick(*v, yspan)
             }
@@ -480,17 +778,12 @@ where
         poly.extend(pts.iter().rev().map(|q| (q.0, q.2)));
     }
     let color = s.color;
-    let anno = chart
+    chart
         .draw_series(std::iter::once(Polygon::new(
             poly,
             color.mix(0.18).filled(),
         )))
         .map_err(|e| e.to_string())?;
-    if !s.label.is_empty() {
-        anno.label(s.label.as_str()).legend(move |(x, y)| {
-            Rectangle::new([(x, y - 5), (x + 22, y + 5)], color.mix(0.18).filled())
-        });
-    }
     Ok(true)
 }
 
@@ -519,19 +812,14 @@ where
     }
     let color = s.color;
     let style = color.stroke_width(width);
-    let anno = if dashed {
+    if dashed {
         chart
             .draw_series(DashedLineSeries::new(pts, 8, 5, style))
-            .map_err(|e| e.to_string())?
+            .map_err(|e| e.to_string())?;
     } else {
         chart
             .draw_series(LineSeries::new(pts, style))
-            .map_err(|e| e.to_string())?
-    };
-    if !s.label.is_empty() {
-        anno.label(s.label.as_str()).legend(move |(x, y)| {
-            PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(2))
-        });
+            .map_err(|e| e.to_string())?;
     }
     Ok(true)
 }
@@ -560,72 +848,46 @@ where
         return Ok(false);
     }
     draw_error_bars(chart, &pts, s.color, (y0, y1))?;
-    let color = s.color;
-    let style = if filled {
-        color.filled()
-    } else {
-        color.stroke_width(1)
-    };
-    let sz: i32 = 3;
-    let lab = s.label.as_str();
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-    match shape {
-        Shape::Circle => {
-            let a = chart
-                .draw_series(pts.iter().map(|q| Circle::new((q.0, q.1), sz, style)))
-                .map_err(err)?;
-            if !lab.is_empty() {
-                a.label(lab)
-                    .legend(move |(x, y)| Circle::new((x + 10, y), sz, style));
-            }
-        }
-        Shape::Triangle => {
-            let a = chart
-                .draw_series(
-                    pts.iter()
-                        .map(|q| TriangleMarker::new((q.0, q.1), sz + 1, style)),
-                )
-                .map_err(err)?;
-            if !lab.is_empty() {
-                a.label(lab)
-                    .legend(move |(x, y)| TriangleMarker::new((x + 10, y), sz + 1, style));
-            }
-        }
-        Shape::Square => {
-            let a = chart
-                .draw_series(pts.iter().map(|q| {
-                    EmptyElement::at((q.0, q.1)) + Rectangle::new([(-sz, -sz), (sz, sz)], style)
-                }))
-                .map_err(err)?;
-            if !lab.is_empty() {
-                a.label(lab)
-                    .legend(move |(x, y)| Rectangle::new([(x + 6, y - 4), (x + 14, y + 4)], style));
-            }
-        }
-        Shape::Diamond => {
-            let d = sz + 1;
-            let a = chart
-                .draw_series(pts.iter().map(|q| {
-                    EmptyElement::at((q.0, q.1))
-                        + Polygon::new(vec![(0, -d), (d, 0), (0, d), (-d, 0)], style)
-                }))
-                .map_err(err)?;
-            if !lab.is_empty() {
-                a.label(lab).legend(move |(x, y)| {
-                    Polygon::new(
-                        vec![
-                            (x + 10, y - d),
-                            (x + 10 + d, y),
-                            (x + 10, y + d),
-                            (x + 10 - d, y),
-                        ],
-                        style,
-                    )
-                });
-            }
-        }
-    }
+    let outline = marker_outline(shape);
+    let color = s.color;
+    chart
+        .draw_series(pts.iter().map(|q| {
+            // An open mark is a white shape with a coloured closed outline, so that it reads as
+            // open also where marks overlap and at the few pixels a mark has (plotters' open
+            // triangle is an unclosed path of 1 px, which looked filled).
+            let fill = if filled {
+                color.filled()
+            } else {
+                WHITE.filled()
+            };
+            let mut closed = outline.clone();
+            closed.push(outline[0]);
+            EmptyElement::at((q.0, q.1))
+                + Polygon::new(outline.clone(), fill)
+                + PathElement::new(closed, color.stroke_width(if filled { 1 } else { 2 }))
+        }))
+        .map_err(err)?;
     Ok(true)
+}
+
+/// A mark's outline in pixels around its point: circle (as a 12-gon), triangle, square, diamond,
+/// about 8 px across.
+pub(crate) fn marker_outline(shape: Shape) -> Vec<(i32, i32)> {
+    match shape {
+        Shape::Circle => (0..12)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::PI / 6.0;
+                (
+                    (4.0 * a.cos()).round() as i32,
+                    (4.0 * a.sin()).round() as i32,
+                )
+            })
+            .collect(),
+        Shape::Triangle => vec![(0, -5), (5, 4), (-5, 4)],
+        Shape::Square => vec![(-4, -4), (4, -4), (4, 4), (-4, 4)],
+        Shape::Diamond => vec![(0, -5), (5, 0), (0, 5), (-5, 0)],
+    }
 }
 
 /// Vertical (y error, `q.2`) and horizontal (x error, `q.3`) bars with pixel caps, clipped to the
@@ -740,5 +1002,84 @@ mod tests {
         assert_eq!(kept[0], "run 0");
         assert_eq!(kept[MAX_LEGEND - 2], format!("run {}", MAX_LEGEND - 2));
         assert_eq!(s.len(), 2 * 59, "every series is still drawn");
+    }
+
+    fn marks(label: &str, pts: Vec<(f64, f64, f64, f64)>) -> Series {
+        Series {
+            label: label.into(),
+            color: PALETTE[0],
+            kind: Kind::Marker {
+                shape: Shape::Circle,
+                filled: true,
+            },
+            pts,
+        }
+    }
+
+    /// A legend goes to the first corner free of data; with data everywhere, nowhere inside.
+    #[test]
+    fn a_legend_takes_the_first_place_free_of_data() {
+        let plot = (0, 0, 400, 300);
+        let ul: Vec<(i32, i32)> = (0..50).map(|k| (k, k)).collect();
+        assert_eq!(free_spot(plot, (100, 40), &ul, false), Some((294, 6)));
+        assert_eq!(free_spot(plot, (100, 40), &[], true), Some((294, 254)));
+        let all: Vec<(i32, i32)> = (0..400)
+            .step_by(10)
+            .flat_map(|x| (0..300).step_by(10).map(move |y| (x, y)))
+            .collect();
+        assert_eq!(free_spot(plot, (100, 40), &all, false), None);
+        assert_eq!(free_spot(plot, (500, 40), &[], false), None);
+    }
+
+    /// A panel whose marks fill its plot gets its legend under it, and the figure grows by the
+    /// legend's height; marks along the diagonal leave a corner free: the size stays.
+    #[test]
+    fn a_legend_that_would_cover_data_goes_under_its_panel() {
+        let grid: Vec<(f64, f64, f64, f64)> = (0..=40)
+            .flat_map(|i| (0..=40).map(move |j| (i as f64, j as f64, 0.0, 0.0)))
+            .collect();
+        let diag: Vec<(f64, f64, f64, f64)> =
+            (0..=40).map(|i| (i as f64, i as f64, 0.0, 0.0)).collect();
+        let spec = |pts: Vec<(f64, f64, f64, f64)>| FigSpec {
+            rows: 1,
+            cols: 2,
+            size: (1000, 400),
+            panels: vec![
+                Panel {
+                    series: vec![
+                        marks("run a", pts),
+                        marks("run b", vec![(1.0, 1.0, 0.0, 0.0)]),
+                    ],
+                    ..Default::default()
+                },
+                Panel {
+                    series: vec![marks("other", diag.clone())],
+                    ..Default::default()
+                },
+            ],
+            ..Default::default()
+        };
+        let full = layout(&spec(grid));
+        assert_eq!(full.below, vec![true, false]);
+        assert!(
+            full.total.1 > 400 && full.row_strip[0] == full.total.1 - 400,
+            "{full:?}"
+        );
+        let open = layout(&spec(diag.clone()));
+        assert_eq!(open.below, vec![false, false]);
+        assert_eq!(open.total, (1000, 400));
+        // Both draw, as SVG and as PNG text.
+        let f = make_figure(
+            "t",
+            "t",
+            "t",
+            spec(
+                (0..=40)
+                    .flat_map(|i| (0..=40).map(move |j| (i as f64, j as f64, 0.0, 0.0)))
+                    .collect(),
+            ),
+        )
+        .unwrap();
+        assert!(f.svg.contains("run a") && f.svg.contains("other"));
     }
 }

@@ -4,8 +4,9 @@
 //! covers the data (the convergence study's 14 runs hid the upper half of fig. 1 (a) and (c)).
 //! The strip lists each entry once, in as many columns as the figure's width holds, read down
 //! each column.
-use super::{font, Kind, Shape};
+use super::{font, Kind};
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 /// Most entries a strip lists; the rest are counted in a last entry (the tables name every run).
 pub const MAX_STRIP: usize = 120;
@@ -89,30 +90,86 @@ pub fn layout(entries: &[LegendEntry], width: u32) -> Option<StripLayout> {
     })
 }
 
-/// Draw the strip's entries into `area` (the strip, `lay.height` px high).
+/// Draw the strip's entries into `area` (the strip, `lay.height` px high), under a thin rule;
+/// `marks`: place combining accents ([`super::text`], PNG output).
 pub fn draw<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     entries: &[LegendEntry],
     lay: &StripLayout,
+    marks: bool,
 ) -> Result<(), String> {
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     let (w, _) = area.dim_in_pixel();
     area.draw(&PathElement::new(
         vec![(PAD as i32, 1), (w as i32 - PAD as i32, 1)],
         RGBColor(205, 205, 205).stroke_width(1),
     ))
-    .map_err(err)?;
-    for (i, e) in shown(entries).iter().enumerate() {
-        let (col, row) = (i / lay.rows, i % lay.rows);
-        let x = (PAD + col as u32 * lay.col_w) as i32;
-        let y = (PAD + row as u32 * ROW_H + ROW_H / 2) as i32;
+    .map_err(|e| e.to_string())?;
+    draw_entries(area, &shown(entries), lay, (PAD as i32, PAD as i32), marks)
+}
+
+/// Width and height [px] of a legend box listing `entries` in one column, with its padding.
+pub fn box_size(entries: &[LegendEntry]) -> (u32, u32) {
+    let widest = entries
+        .iter()
+        .map(|e| text_width(&e.label))
+        .max()
+        .unwrap_or(0);
+    (
+        2 * BOX_PAD + SWATCH_W + widest,
+        2 * BOX_PAD + entries.len() as u32 * ROW_H,
+    )
+}
+
+/// Padding inside a legend box drawn in a panel [px].
+const BOX_PAD: u32 = 5;
+
+/// A legend box in a panel: `entries` in one column, its left top at `at` (pixels of `area`),
+/// on a translucent white ground with a thin border.
+pub fn draw_box<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    entries: &[LegendEntry],
+    at: (i32, i32),
+    marks: bool,
+) -> Result<(), String> {
+    let (w, h) = box_size(entries);
+    let far = (at.0 + w as i32, at.1 + h as i32);
+    area.draw(&Rectangle::new([at, far], WHITE.mix(0.85).filled()))
+        .map_err(|e| e.to_string())?;
+    area.draw(&Rectangle::new([at, far], RGBColor(180, 180, 180)))
+        .map_err(|e| e.to_string())?;
+    let lay = StripLayout {
+        cols: 1,
+        rows: entries.len(),
+        col_w: w,
+        height: h,
+    };
+    let origin = (at.0 + BOX_PAD as i32, at.1 + BOX_PAD as i32);
+    draw_entries(area, entries, &lay, origin, marks)
+}
+
+/// Entries in `lay`'s columns from `origin` (left top of the first row), read down each column.
+fn draw_entries<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    entries: &[LegendEntry],
+    lay: &StripLayout,
+    origin: (i32, i32),
+    marks: bool,
+) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    for (i, e) in entries.iter().enumerate() {
+        let (col, row) = (i / lay.rows.max(1), i % lay.rows.max(1));
+        let x = origin.0 + (col as u32 * lay.col_w) as i32;
+        let y = origin.1 + (row as u32 * ROW_H + ROW_H / 2) as i32;
         swatch(area, e, (x, y)).map_err(err)?;
-        area.draw(&Text::new(
-            e.label.clone(),
+        super::text::draw_text(
+            area,
+            &e.label,
+            &font(FONT),
+            &BLACK,
             (x + SWATCH_W as i32, y - FONT as i32 / 2 - 1),
-            font(FONT),
-        ))
-        .map_err(err)?;
+            Pos::new(HPos::Left, VPos::Top),
+            marks,
+        )?;
     }
     Ok(())
 }
@@ -143,26 +200,19 @@ fn swatch<DB: DrawingBackend>(
             }
         }
         Kind::Marker { shape, filled } => {
-            let style = if filled {
-                c.filled()
-            } else {
-                c.stroke_width(1)
-            };
-            let (cx, s) = (x + 12, 4);
-            match shape {
-                Shape::Circle => area.draw(&Circle::new((cx, y), s, style)),
-                Shape::Triangle => area.draw(&TriangleMarker::new((cx, y), s + 1, style)),
-                Shape::Square => {
-                    area.draw(&Rectangle::new([(cx - s, y - s), (cx + s, y + s)], style))
-                }
-                Shape::Diamond => {
-                    let d = s + 1;
-                    area.draw(&Polygon::new(
-                        vec![(cx, y - d), (cx + d, y), (cx, y + d), (cx - d, y)],
-                        style,
-                    ))
-                }
-            }
+            // The mark as the panel draws it (plot::marker_outline).
+            let outline: Vec<(i32, i32)> = super::marker_outline(shape)
+                .into_iter()
+                .map(|(dx, dy)| (x + 12 + dx, y + dy))
+                .collect();
+            let mut closed = outline.clone();
+            closed.push(outline[0]);
+            let fill = if filled { c.filled() } else { WHITE.filled() };
+            area.draw(&Polygon::new(outline, fill))?;
+            area.draw(&PathElement::new(
+                closed,
+                c.stroke_width(if filled { 1 } else { 2 }),
+            ))
         }
         Kind::Band => area.draw(&Rectangle::new(
             [(x, y - 5), (x + 24, y + 5)],
