@@ -72,8 +72,8 @@ pub fn draw_all(
     let specs = vec![
         ("fig1_profiles", "Fig. 1 — depth profiles", fig1(&views, an, &st), "(a) packing fraction ν(y); (b) T(y) (lines) and T̃(y)/f (marks), f the per-run least-squares factor T̃ ≈ f T in the bulk (printed in the legend); (c) ∂_y q/(S γ̇): measured (solid) and the paper's estimate from q = −f4 T^½ ∂_y T (dashed); (d) T/γ̇² (the paper's inset). Bulk region shaded by the bulk bins only. Runs that crystallised or are unsteady are drawn in (a) only, marked \"(excluded)\"; (b)–(d) show the runs used in the fits."),
         ("fig2_f1_f2", "Fig. 2 — N/T and S/(√T γ̇) against ν", fig2(&views, an, &st, tp), "Runs used in the fits (steady, not crystallised). Open marks: bins outside the bottom layer (ν ≥ 0.5); filled marks: bottom layer. Lines: f1 and f2 of Table I (t = T̃/T = 1 solid, 0.5 dashed)."),
-        ("fig3_f3_tan", "Fig. 3 — dissipation and the tan θ(ν) relation", fig3(&views, an, &st, tp), "(a) S γ̇/T^{3/2} in the bulk bins of the runs used in the fits (steady, not crystallised) against f3 for several t = T̃/T; (b) tan θ against the bulk ν of each run (error bars: 1σ), with √(f2 f3)/f1 for several t. The simulation's and theory's slopes dν/dθ are in the invariants."),
-        ("fig4_velocity", "Velocity profiles and Bagnold fits", fig_velocity(&views, an, &st), "v_x(y) with the fit u0 + A[H_s^{3/2} − (H_s − y)^{3/2}] between the bottom and surface layers (dashed), H_s the measured surface height. Runs the fits leave out (crystallised, unsteady) are marked \"(excluded)\" and have no fit."),
+        ("fig3_f3_tan", "Fig. 3 — dissipation and the tan θ(ν) relation", fig3(&views, an, &st, tp), "(a) S γ̇/T^(3/2) in the bulk bins of the runs used in the fits (steady, not crystallised) against f3 for several t = T̃/T; (b) tan θ against the bulk ν of each run (error bars: 1σ), with √(f2 f3)/f1 for several t. The simulation's and theory's slopes dν/dθ are in the invariants."),
+        ("fig4_velocity", "Velocity profiles and Bagnold fits", fig_velocity(&views, an, &st), "v_x(y) with the fit u0 + A[H_s^(3/2) − (H_s − y)^(3/2)] between the bottom and surface layers (dashed), H_s the measured surface height. Runs the fits leave out (crystallised, unsteady) are marked \"(excluded)\" and have no fit."),
         ("fig5_mu_I", "μ(I) beyond the paper", fig_mu_i(&views, an, &st), "μ = S/N against the inertial number I = γ̇ σ/√(N/ρ_s) in the bulk bins of the runs used in the fits (steady, not crystallised), with the straight-line fit."),
         ("fig6_spin", "Mean spin against −½ dv_x/dy", fig_spin(&views, an, &st), "Marks: mean particle spin ω(y); lines: −½ dv_x/dy (half the vorticity), the kinetic theory's assumption. Runs the fits leave out are marked \"(excluded)\"."),
     ];
@@ -136,7 +136,7 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         let factor = an.run_trot_factor.get(&v.run.key).map(|&(f, _)| f);
         // In strip mode the strip shows (a)'s entry: it carries (b)'s factor f.
         let shown = match factor {
-            Some(f) if st.strip && an.fits.contains(v) => format!("{lab} (b: T̃/{f:.3})"),
+            Some(f) if st.strip && an.fits.contains(v) => format!("{lab} ((b): T̃/f, f = {f:.3})"),
             _ => lab.clone(),
         };
         let s = Series {
@@ -163,7 +163,7 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         let tp = col_pts(v, "y", "T", &all);
         b.series.push(line(
             match factor {
-                Some(f) => format!("{lab} (marks: T̃/{f:.3})"),
+                Some(f) => format!("{lab} (marks: T̃/f, f = {f:.3})"),
                 None => lab.clone(),
             },
             col,
@@ -186,8 +186,10 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
             });
         }
         let dq = col_pts(v, "y", "dq_over_Sgdot", &all);
+        // The marks carry the label: their shape tells H and BC apart, where two runs of one
+        // colour (same θ and settings) would show the same solid line in the legend.
         c.series.push(Series {
-            label: String::new(),
+            label: lab.clone(),
             color: col,
             kind: Kind::Marker {
                 shape: st.shape(v),
@@ -196,7 +198,7 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
             pts: dq.clone(),
         });
         c.series.push(line(
-            lab.clone(),
+            "",
             col,
             false,
             dq.iter().map(|q| (q.0, q.1)).collect(),

@@ -515,6 +515,15 @@ pub fn section(study: &StudyResults) -> Option<Section> {
     })
 }
 
+/// Horizontal offset [°] of layer `l` among the layers of its base, θ and set depth (replicas,
+/// which lie on each other): 0.02° apart, centred on θ, so that every layer is seen; 0 alone.
+fn spread(layers: &[Layer], l: &Layer) -> f64 {
+    let same = |o: &&Layer| o.bc == l.bc && o.theta == l.theta && o.depth == l.depth;
+    let group: Vec<&Layer> = layers.iter().filter(same).collect();
+    let i = group.iter().position(|o| std::ptr::eq(*o, l)).unwrap_or(0);
+    0.02 * (i as f64 - (group.len() as f64 - 1.0) / 2.0)
+}
+
 /// (a) Fr against h/h_stop with the fits; (b) the layers in the (θ, h) plane with the brackets;
 /// (c) measured Fr against the μ(I) prediction.
 pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
@@ -557,7 +566,9 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
             },
             pts,
         });
-        if let Some(f) = a.fits.iter().find(|f| &f.bc == bc) {
+        // A line through two points is no fit (χ² = 0 whatever the rule): drawn from three on.
+        let n_pts = pa.series.last().map_or(0, |s| s.pts.len());
+        if let Some(f) = a.fits.iter().find(|f| &f.bc == bc && n_pts >= 3) {
             pa.series.push(Series {
                 label: format!("{bc}: β = {}, γ = {}", g(f.beta), g(f.gamma)),
                 color,
@@ -578,13 +589,24 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
             (LayerState::Flowing, Shape::Circle, false),
         ] {
             // Small against the finest θ step of the scans (0.25°), so a base's markers stay
-            // nearer their own θ than the other base's markers at the next θ.
-            let off = if k == 0 { -0.05 } else { 0.05 };
+            // nearer their own θ than the other base's markers at the next θ; none with one base.
+            let off = match (bcs.len(), k) {
+                (1, _) => 0.0,
+                (_, 0) => -0.05,
+                _ => 0.05,
+            };
             let pts: Vec<(f64, f64, f64, f64)> = a
                 .layers
                 .iter()
                 .filter(|l| &l.bc == bc && l.state == state)
-                .map(|l| (l.theta + off, l.h, f64::NAN, f64::NAN))
+                .map(|l| {
+                    (
+                        l.theta + off + spread(&a.layers, l),
+                        l.h,
+                        f64::NAN,
+                        f64::NAN,
+                    )
+                })
                 .collect();
             if !pts.is_empty() {
                 pb.series.push(Series {
@@ -611,20 +633,28 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
             pts: cpts,
         });
     }
+    let measured = pc.series.iter().any(|s| !s.pts.is_empty());
+    pc.empty_note = "no data: no dense flowing layer with a μ(I) prediction".into();
     let m = a
         .mu_check
         .iter()
         .flat_map(|c| [c.1, c.2])
         .filter(|x| x.is_finite())
         .fold(1.0, f64::max);
+    // Without a measured point the line alone would read as a result: the panel says "no data".
+    pc.series.retain(|s| !s.pts.is_empty());
     pc.series.push(Series {
-        label: "equal".into(),
+        label: if measured { "equal" } else { "" }.into(),
         color: plotters::style::RGBColor(110, 110, 110),
         kind: Kind::Line {
             dashed: true,
             width: 1,
         },
-        pts: vec![(0.0, 0.0, f64::NAN, f64::NAN), (m, m, f64::NAN, f64::NAN)],
+        pts: if measured {
+            vec![(0.0, 0.0, f64::NAN, f64::NAN), (m, m, f64::NAN, f64::NAN)]
+        } else {
+            Vec::new()
+        },
     });
     let spec = FigSpec {
         rows: 1,
@@ -636,7 +666,7 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
     Ok(vec![figures::make_figure(
         "flowrule",
         "h_stop(θ) and the flow rule",
-        "(a) Froude number of the dense flowing layers against h/h_stop(θ) (θ with a closed h_stop bracket), with Pouliquen's line β h/h_stop − γ fitted per base; (b) every layer in the (θ, h) plane: stopped (filled squares), crystallised (open diamonds), creeping (open triangles), flowing (open circles), BC1 shifted 0.05° left and BC2 0.05° right; (c) measured Fr against (2/5)√ν I(θ) h from μ(I).",
+        "(a) Froude number of the dense flowing layers against h/h_stop(θ) (θ with a closed h_stop bracket), with Pouliquen's line β h/h_stop − γ fitted per base; (b) every layer in the (θ, h) plane: stopped (filled squares), crystallised (open diamonds), creeping (open triangles), flowing (open circles), with two bases BC1 shifted 0.05° left and BC2 0.05° right, the layers of one θ and height (replicas) side by side 0.02° apart; Pouliquen's line is drawn only through three or more points; (c) measured Fr against (2/5)√ν I(θ) h from μ(I).",
         spec,
     )?])
 }

@@ -665,7 +665,7 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
     };
     pb.series.push(meas(&|p| (p.theta, p.nu, p.nu_err, 0.0)));
     let mut pc = Panel {
-        title: "(c) measured S γ̇/T^{3/2} over F3".into(),
+        title: "(c) measured S γ̇/T^(3/2) over F3".into(),
         xlabel: "bulk ν".into(),
         ylabel: "ratio".into(),
         logy: true,
@@ -747,7 +747,7 @@ pub fn figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
         "models_theories",
         "Corrected kinetic theories",
         &format!(
-            "(a) tan θ against the bulk ν of each run, with tan θ = √(F2F3)/F1 of every model at the mean measured T̃/T ({}); (b) bulk ν against θ: runs (filled) and each model's prediction at the measured T̃/T of each θ (open); (c) measured S γ̇/T^{{3/2}} divided by each model's F3 at the run's ν, T̃/T and T/γ̇² (1 = collapse). Constants fitted on θ = {}° and tested on θ = {}°.",
+            "(a) tan θ against the bulk ν of each run, with tan θ = √(F2F3)/F1 of every model at the mean measured T̃/T ({}); (b) bulk ν against θ: runs (filled) and each model's prediction at the measured T̃/T of each θ (open); (c) measured S γ̇/T^(3/2) divided by each model's F3 at the run's ν, T̃/T and T/γ̇² (1 = collapse). Constants fitted on θ = {}° and tested on θ = {}°.",
             g(tm),
             a.train_thetas.iter().map(|t| fmt_num(*t)).collect::<Vec<_>>().join(", "),
             a.test_thetas.iter().map(|t| fmt_num(*t)).collect::<Vec<_>>().join(", ")
