@@ -159,7 +159,7 @@ fn check_recovered(truth: Model, k: f64, a: granstudy::report::models::ModelsAna
 #[test]
 fn paper_grid_gets_the_models_section_and_no_flow_rule() {
     let study = synthetic_study(&SynthOptions::paper_like());
-    let s = sections(&study);
+    let s = sections(&study, &study);
     assert!(s.iter().any(|s| s.title == "Corrected kinetic theories"));
     assert!(
         !s.iter().any(|s| s.title.contains("flow rule")),

@@ -345,9 +345,9 @@ pub type FigureHook = fn(&Report) -> Result<Vec<plot::Figure>, ReportError>;
 pub type SectionHook = fn(&Report) -> Vec<render::Block>;
 pub const EXTRA_FIGURES: &[FigureHook] = &[models_figures];
 
-/// The corrected-theory and flow-rule figures (one run per point).
+/// The corrected-theory figures (one run per point) and the flow-rule ones (every replica).
 fn models_figures(rep: &Report) -> Result<Vec<plot::Figure>, ReportError> {
-    models::extra_figures(&rep.fitted)
+    models::extra_figures(&rep.fitted, rep.study)
 }
 pub const EXTRA_SECTIONS: &[SectionHook] = &[];
 

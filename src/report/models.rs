@@ -494,8 +494,9 @@ pub struct Section {
     pub tables: Vec<(Vec<String>, Vec<Vec<String>>)>,
 }
 
-/// The sections of this module and of [`super::flowrule`] that apply to the study.
-pub fn sections(study: &StudyResults) -> Vec<Section> {
+/// The sections of this module (on `study`, one run per point) and of [`super::flowrule`] (on
+/// `raw`, every replica a layer of its own) that apply to the study.
+pub fn sections(study: &StudyResults, raw: &StudyResults) -> Vec<Section> {
     let mut out = Vec::new();
     let analysis = analyse(study);
     if analysis.is_none() {
@@ -521,14 +522,15 @@ pub fn sections(study: &StudyResults) -> Vec<Section> {
             tables,
         });
     }
-    out.extend(super::flowrule::section(study));
+    out.extend(super::flowrule::section(raw));
     out
 }
 
-/// The figures of this module and of [`super::flowrule`].
-pub fn extra_figures(study: &StudyResults) -> Result<Vec<Figure>, ReportError> {
+/// The figures of this module (one run per point) and of [`super::flowrule`] (every replica:
+/// a point's replicas are independent layers, and the merged run hid 36 of bistability's 48).
+pub fn extra_figures(study: &StudyResults, raw: &StudyResults) -> Result<Vec<Figure>, ReportError> {
     let mut f = figures(study)?;
-    f.extend(super::flowrule::figures(study)?);
+    f.extend(super::flowrule::figures(raw)?);
     Ok(f)
 }
 

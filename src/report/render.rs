@@ -162,7 +162,7 @@ fn blocks(rep: &Report) -> Vec<Block> {
     }
     // The threshold counts every replica as a trial: it reads the study as run, not the merged one.
     let threshold = super::threshold::section(rep.study);
-    for s in super::models::sections(&rep.fitted)
+    for s in super::models::sections(&rep.fitted, rep.study)
         .into_iter()
         .chain(threshold)
     {
