@@ -237,6 +237,8 @@ pub fn cpu_rate(x: f64, threads: usize, fmt: impl Fn(f64) -> String) -> String {
         fmt(x)
     } else if threads > 1 {
         format!("n/a (not measured with {threads} threads: only one thread's CPU time is read)")
+    } else if thread_cpu_ns().is_none() {
+        "n/a (no per-thread CPU clock here: /proc/thread-self/schedstat is not readable)".into()
     } else {
         "n/a (the thread's CPU clock did not advance: raise --particle-steps)".into()
     }

@@ -171,6 +171,40 @@ fn paper_grid_gets_the_models_section_and_no_flow_rule() {
     }
 }
 
+/// Without a models analysis the section says why (probe of session 17: it vanished): one θ,
+/// or runs at different restitutions (the constants are fitted at one e_p).
+#[test]
+fn a_study_without_the_models_analysis_says_why() {
+    let one = synthetic_study(&SynthOptions {
+        thetas: vec![22.0],
+        ..SynthOptions::paper_like()
+    });
+    assert!(analyse(&one).is_none());
+    let s = sections(&one, &one);
+    let m = s
+        .iter()
+        .find(|s| s.title == "Corrected kinetic theories")
+        .expect("the section, saying why");
+    assert!(
+        m.paragraphs[0].contains("at ≥ 2 θ; this study has them at 1"),
+        "{:?}",
+        m.paragraphs
+    );
+    let mut mixed = synthetic_study(&SynthOptions::paper_like());
+    mixed.runs[0].restitution = 0.8;
+    assert!(analyse(&mixed).is_none());
+    let s = sections(&mixed, &mixed);
+    let m = s
+        .iter()
+        .find(|s| s.title == "Corrected kinetic theories")
+        .unwrap();
+    assert!(
+        m.paragraphs[0].contains("the runs have e_p = 0.8, 0.92"),
+        "{:?}",
+        m.paragraphs
+    );
+}
+
 #[test]
 fn the_swapped_split_trains_on_the_other_theta() {
     let thetas: Vec<f64> = (0..=32).map(|i| 14.0 + 0.5 * i as f64).collect();

@@ -130,11 +130,24 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
     let stop = stop_flag();
     let t0 = std::time::Instant::now();
     let out = pipeline::run_study(&plan, &opts, &stop).map_err(run_err)?;
-    // A point the engine stopped is neither simulated (no result) nor reused: count it apart so
-    // the counts add up to the points.
-    let stopped = match out.run.failed.len() {
+    // A stopped point (by the engine, in its measurement, or a continuation of a stopped or
+    // refused parent) is named with its reason on the FAILED line, not again as "not computed".
+    let mut failed: Vec<String> = out
+        .missing
+        .iter()
+        .filter(|m| m.stopped())
+        .map(ToString::to_string)
+        .collect();
+    for f in &out.run.failed {
+        if !failed.iter().any(|m| m.starts_with(&format!("{f}: "))) {
+            failed.push(f.clone());
+        }
+    }
+    // The stopped points (the FAILED line below names each) have no result: counted apart from
+    // the simulated and reused ones.
+    let stopped = match failed.len() {
         0 => String::new(),
-        n => format!(", {n} stopped by the engine (no result; named below)"),
+        n => format!(", {n} stopped (no result; named below)"),
     };
     println!(
         "study {}: {} point(s): {} simulated, {} profiled, {} reused from the cache{stopped} ({:.1} s)",
@@ -148,19 +161,6 @@ pub(super) fn run(cli: &Globals, cache: &Cache, a: RunArgs) -> Result<(), Failur
     if let Some(d) = &out.report_dir {
         println!("wrote {}", d.display());
         print_claims(d);
-    }
-    // A stopped point (by the engine, in its measurement, or a continuation of a stopped or
-    // refused parent) is named with its reason on the FAILED line, not again as "not computed".
-    let mut failed: Vec<String> = out
-        .missing
-        .iter()
-        .filter(|m| m.stopped())
-        .map(ToString::to_string)
-        .collect();
-    for f in &out.run.failed {
-        if !failed.iter().any(|m| m.starts_with(&format!("{f}: "))) {
-            failed.push(f.clone());
-        }
     }
     if !failed.is_empty() {
         println!(

@@ -455,13 +455,13 @@ fn pct(r: f64) -> String {
     format!("{:.0} %", 100.0 * r)
 }
 
-/// A ratio above 1 as a factor, with a third digit near 1 where one decimal would read "1.0×"
-/// for a value beyond its bound.
+/// A ratio above 1 as a factor, rounded up (a value beyond its bound never reads "1.0×" or
+/// "1.00×"), with a second decimal near 1.
 fn times(r: f64) -> String {
     if r < 1.095 {
-        format!("{r:.2}×")
+        format!("{:.2}×", (r * 100.0).ceil() / 100.0)
     } else {
-        format!("{r:.1}×")
+        format!("{:.1}×", (r * 10.0).ceil() / 10.0)
     }
 }
 
@@ -738,7 +738,7 @@ mod tests {
         let mut near = fluid(false, vec![]);
         near.value = 0.753;
         near.uncertainty = 0.1;
-        assert!(margin(&near, true, Judge::Bound).starts_with("fails: |x| is 1.00× the allowed"));
+        assert!(margin(&near, true, Judge::Bound).starts_with("fails: |x| is 1.01× the allowed"));
         // A check at 2σ says so: |x| + 2σ is what meets the bound.
         let mut q = fluid(true, vec![]);
         q.value = 0.0401;

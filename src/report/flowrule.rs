@@ -413,6 +413,7 @@ pub fn section(study: &StudyResults) -> Option<Section> {
             } else {
                 ""
             },
+            // FlowRuleFit keeps χ²/dof only: the fit is weighted (effective variance).
             if f.n <= 2 { "none".to_string() } else { g(f.chi2_dof) },
             f.regimes
                 .iter()

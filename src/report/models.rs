@@ -432,8 +432,8 @@ fn why_no_models(study: &StudyResults) -> Option<String> {
     let tp = super::theory_params::TheoryParams::of(study);
     if tp.common.is_none() {
         return Some(format!(
-            "Not evaluated: the runs differ in {}, and a model's constant is fitted to, and ν(θ) predicted at, one restitution.",
-            tp.describe()
+            "Not evaluated: the runs have e_p = {}, and a model's constant is fitted to, and ν(θ) predicted at, one restitution.",
+            tp.e_ps.iter().map(|e| fmt_num(*e)).collect::<Vec<_>>().join(", ")
         ));
     }
     let n = distinct_thetas(&bulk_points(study)).len();

@@ -16,12 +16,19 @@ pub struct LineFit {
 }
 
 impl LineFit {
-    /// χ²/dof as printed: "none (2 points)" where the line passes through every point.
+    /// The fit's goodness as printed: "χ²/dof 1.23"; "χ²/dof none (2 points, …)" where the line
+    /// passes through every point; for an unweighted fit (some point without an error) the
+    /// residual variance, which is no χ².
     pub fn chi2_text(&self) -> String {
         if self.n <= 2 {
-            format!("none ({} points, no degree of freedom)", self.n)
+            format!("χ²/dof none ({} points, no degree of freedom)", self.n)
+        } else if self.weighted {
+            format!("χ²/dof {}", super::format::g(self.chi2_dof))
         } else {
-            super::format::g(self.chi2_dof)
+            format!(
+                "unweighted (a point lacks an error): residual variance {}",
+                super::format::g(self.chi2_dof)
+            )
         }
     }
 

@@ -202,7 +202,7 @@ pub(super) fn check_f3_divergence(runs: &[RunView], tp: &TheoryParams) -> Invari
             0.0,
             f.b + 2.0 * f.sb < 0.0,
             format!(
-                "slope d ln(Sγ̇T^{{-3/2}}/f3)/d ln g0 = {} ± {} over the bulk means of {} runs (ln g0 span {}, χ²/dof {}{}): data ∝ g0^{}, theory ∝ g0^1; the paper's claim (weaker divergence) needs slope < 0 at 2σ",
+                "slope d ln(Sγ̇T^{{-3/2}}/f3)/d ln g0 = {} ± {} over the bulk means of {} runs (ln g0 span {}, {}{}): data ∝ g0^{}, theory ∝ g0^1; the paper's claim (weaker divergence) needs slope < 0 at 2σ",
                 g(f.b),
                 g(f.sb),
                 f.n,
@@ -300,7 +300,15 @@ pub(super) fn check_mu_i(runs: &[RunView], an: &mut Analysis) -> Invariant {
             |f: &dyn Fn(usize) -> f64| ok.iter().map(|&k| f(k)).sum::<f64>() / ok.len() as f64;
         x.push(mean(&|k| i[k]));
         y.push(mean(&|k| mu[k]));
-        s.push(mue.as_ref().map_or(f64::NAN, |e| mean(&|k| e[k])));
+        // The bins' mean error over the bins that have one (a NaN would unweight the whole fit).
+        s.push(mue.as_ref().map_or(f64::NAN, |e| {
+            let f: Vec<f64> = ok.iter().map(|&k| e[k]).filter(|x| x.is_finite()).collect();
+            if f.is_empty() {
+                f64::NAN
+            } else {
+                f.iter().sum::<f64>() / f.len() as f64
+            }
+        }));
     }
     let span = x
         .iter()
@@ -325,7 +333,7 @@ pub(super) fn check_mu_i(runs: &[RunView], an: &mut Analysis) -> Invariant {
                 0.0,
                 f.b - 2.0 * f.sb > 0.0,
                 format!(
-                    "μ = S/N against I = γ̇ d/√(N/ρ_s), the bulk means of {} runs ({n_bins} bulk bins; I from {} to {}): μ ≈ {} + {} I (slope ± {}, χ²/dof {}{}); μ(I) rheology (GDR MiDi 2004) expects μ rising with I (slope > 0 at 2σ). In steady flow S/N = tan θ at every depth (momentum balance), so the fit says how I grows with θ: the μ(I) law read as I(θ)",
+                    "μ = S/N against I = γ̇ d/√(N/ρ_s), the bulk means of {} runs ({n_bins} bulk bins; I from {} to {}): μ ≈ {} + {} I (slope ± {}, {}{}); μ(I) rheology (GDR MiDi 2004) expects μ rising with I (slope > 0 at 2σ). In steady flow S/N = tan θ at every depth (momentum balance), so the fit says how I grows with θ: the μ(I) law read as I(θ)",
                     f.n,
                     g(x.iter().copied().fold(f64::INFINITY, f64::min)),
                     g(x.iter().copied().fold(f64::NEG_INFINITY, f64::max)),

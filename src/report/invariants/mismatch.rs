@@ -41,7 +41,7 @@ pub(super) fn check_dnu_dtheta_sim(runs: &[RunView], excl: &str, an: &mut Analys
         0.0,
         f.b + 2.0 * f.sb < 0.0,
         format!(
-            "linear fit of bulk ν against θ over {} runs: dν/dθ = {} ± {} per degree (χ²/dof {}{}); the paper: ν falls as θ rises (negative at 2σ).{excl}",
+            "linear fit of bulk ν against θ over {} runs: dν/dθ = {} ± {} per degree ({}{}); the paper: ν falls as θ rises (negative at 2σ).{excl}",
             f.n,
             g(f.b),
             g(f.sb),
@@ -118,12 +118,17 @@ pub(super) fn check_dnu_dtheta_theory(
         0.0,
         val - 2.0 * spread > 0.0,
         format!(
-            "dν/dθ of the kinetic-theory relation tan θ = √(f2 f3)/f1 at the runs' centroid (plain means over the runs) ν = {} ± {}, θ = {}°: {} per degree at t = {} (the runs' mean bulk T̃/T), {} at t = 1; the paper: theory gives ν rising with θ (positive)",
+            "dν/dθ of the kinetic-theory relation tan θ = √(f2 f3)/f1 at the runs' centroid (plain means over the runs) ν = {} ± {}, θ = {}°: {} per degree at t = {} ({}), {} at t = 1; the paper: theory gives ν rising with θ (positive)",
             g(nu),
             g(nu_e),
             g(th),
             g(val),
             g(t_used),
+            if sm.is_some() {
+                "the runs' mean bulk T̃/T"
+            } else {
+                "the theory is undefined at the measured T̃/T: t = 1 instead"
+            },
             s1.map_or("n/a".into(), g)
         ),
     )
