@@ -71,8 +71,15 @@ fn blocks(rep: &Report) -> Vec<Block> {
     let an = &rep.an;
     let mut b = Vec::new();
     b.push(Block::H(1, format!("granstudy report: {}", study.name)));
+    // The paper's citation once: a description that already names the paper does not get it
+    // again (review of session 17: the paper study's first line cited it twice).
+    let cite = if study.description.contains("Mitarai & Nakanishi") {
+        ""
+    } else {
+        "Mitarai & Nakanishi, PRL 94, 128001 (2005): 2D soft-disk flow down a rough incline against the Jenkins–Richman kinetic theory. "
+    };
     b.push(Block::P(format!(
-        "{}Mitarai & Nakanishi, PRL 94, 128001 (2005): 2D soft-disk flow down a rough incline against the Jenkins–Richman kinetic theory. {} finished runs{}; units σ = m = g = 1, τ = √(σ/g); granstudy {}.",
+        "{}{cite}{} finished runs{}; units σ = m = g = 1, τ = √(σ/g); granstudy {}.",
         if study.description.is_empty() {
             String::new()
         } else {
