@@ -79,12 +79,17 @@ pub fn has_replicas(runs: &[RunResult]) -> bool {
 /// How many points of `runs` get errors calibrated by their replicas (≥ 2 usable replicas,
 /// [`aggregate`]), out of the points whose errors the claims use (≥ 1 usable run).
 pub fn calibrated_points(runs: &[RunResult]) -> (usize, usize) {
-    let used: Vec<usize> = groups(runs)
+    let used = usable_counts(runs);
+    (used.iter().filter(|&&n| n >= 2).count(), used.len())
+}
+
+/// Usable replicas per point, for the points with at least one.
+fn usable_counts(runs: &[RunResult]) -> Vec<usize> {
+    groups(runs)
         .iter()
         .map(|g| g.iter().filter(|r| usable(r)).count())
         .filter(|&n| n > 0)
-        .collect();
-    (used.iter().filter(|&&n| n >= 2).count(), used.len())
+        .collect()
 }
 
 /// Which errors the claims show: calibrated by replicas (the larger of the between- and
@@ -95,9 +100,8 @@ pub fn error_kind(study: &StudyResults) -> Option<String> {
     }
     // How many usable replicas calibrate a point: with 2, the between-replica error of one
     // point is itself uncertain by ~70 %, which the reader must know (review of session 17).
-    let counts: Vec<usize> = groups(&study.runs)
-        .iter()
-        .map(|g| g.iter().filter(|r| usable(r)).count())
+    let counts: Vec<usize> = usable_counts(&study.runs)
+        .into_iter()
         .filter(|&n| n >= 2)
         .collect();
     let by = match (counts.iter().min(), counts.iter().max()) {
