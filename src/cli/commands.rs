@@ -5,7 +5,7 @@ use crate::cache::{self, Cache};
 use crate::pipeline;
 use crate::report::{Missing, MissingPoint};
 use crate::study::cost::{self, todo_cost, TodoCost};
-use crate::study::runner::{self, RunOptions};
+use crate::study::runner::{self, RunError, RunOptions};
 use crate::study::{gc, Plan, Status};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -302,8 +302,22 @@ pub(super) fn plan(cache: &Cache, a: PlanArgs) -> Result<(), Failure> {
 pub(super) fn report(cli: &Globals, cache: &Cache, a: ReportArgs) -> Result<(), Failure> {
     let ReportArgs { manifest, strict } = a;
     let plan = Plan::load(&manifest)?;
+    // A signal while the report is written: the new set is discarded, the old one kept, and the
+    // user told so (a SIGTERM'd report used to exit silently; probe of session 17).
+    let stop = stop_flag();
     let (dir, missing) =
-        pipeline::report_study(&plan, cache, &cli.reports_dir, strict, true).map_err(run_err)?;
+        pipeline::report_study_until(&plan, cache, &cli.reports_dir, strict, true, &stop)
+            .map_err(|e| match e {
+                RunError::Interrupted { .. } => Failure {
+                    code: 130,
+                    msg: format!(
+                        "interrupted: the report of study {} was not written; its previous outputs in {} are unchanged",
+                        plan.manifest.study.name,
+                        cli.reports_dir.join(&plan.manifest.study.name).display()
+                    ),
+                },
+                e => run_err(e),
+            })?;
     println!("wrote {}", dir.display());
     print_claims(&dir);
     if let Some(e) = pipeline::all_stopped_error(&plan, &dir, &missing) {

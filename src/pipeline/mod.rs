@@ -57,6 +57,7 @@ pub fn run_study(
     let interrupted = || RunError::Interrupted {
         done: outcome.done,
         total: outcome.points,
+        unreached: 0,
     };
     if stop.load(Ordering::SeqCst) {
         return Err(interrupted());

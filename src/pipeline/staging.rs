@@ -86,7 +86,13 @@ pub fn replace_dir<T>(
     };
     let out = match write(&staging) {
         Ok(x) if !stop.load(Ordering::SeqCst) => x,
-        Ok(_) => return discard(RunError::Interrupted { done: 0, total: 0 }),
+        Ok(_) => {
+            return discard(RunError::Interrupted {
+                done: 0,
+                total: 0,
+                unreached: 0,
+            })
+        }
         Err(e) => return discard(e),
     };
     // Copied, not moved: until the swap the old set stays complete, so a crash loses nothing.

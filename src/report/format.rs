@@ -63,6 +63,15 @@ pub fn pm(x: f64, e: f64) -> String {
     }
     // Decimals so that the error shows two significant digits (at most 6).
     let d = (1.0 - e.log10().floor()).clamp(0.0, 6.0) as usize;
+    if e < 1e-12 * x.abs().max(1.0) {
+        // Round-off, not a statistical error (the |ψ6| of a perfect crystal: ± 2.2e-16).
+        return format!("{} (error < 1e-12)", g(x));
+    }
+    if e < 5e-7 {
+        // An error that rounds to 0 at 6 decimals ("1.000000 ± 0.000000" for the |ψ6| of a
+        // perfect crystal) keeps its digits in scientific notation.
+        return format!("{} ± {}", g(x), fmt_sci_digits(e, 2));
+    }
     format!("{x:.d$} ± {e:.d$}")
 }
 
@@ -209,5 +218,10 @@ mod tests {
         assert_eq!(pm(0.5, 0.12), "0.50 ± 0.12");
         assert_eq!(pm(1.234e-5, 4.1e-7), "1.23e-5 ± 4.1e-7");
         assert_eq!(pm(0.5, f64::NAN), "0.5000");
+        // An error below the sixth decimal keeps its digits (was "1.000000 ± 0.000000").
+        assert_eq!(pm(0.9999999, 3.2e-9), "1.0000 ± 3.2e-9");
+        assert_eq!(pm(0.5, 4.9e-7), "0.5000 ± 4.9e-7");
+        assert_eq!(pm(0.5, 5.1e-7), "0.500000 ± 0.000001");
+        assert_eq!(pm(1.0, 2.2e-16), "1.0000 (error < 1e-12)");
     }
 }

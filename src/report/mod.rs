@@ -20,6 +20,7 @@ pub mod conv_figures;
 pub mod convergence;
 pub mod data;
 pub mod figures;
+pub mod findings;
 pub mod flowrule;
 pub mod format;
 pub mod invariants;

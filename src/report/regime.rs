@@ -230,13 +230,24 @@ pub fn classify_parts(
             }
         }
     }
-    let mut detail = format!(
-        "{}: averaging-window drift {:+.2} % ± {:.2} %, RMS speed at the end {:.3e} √(gσ)",
-        regime.as_str(),
-        100.0 * d,
-        100.0 * e,
-        v_end
-    );
+    // A layer at rest has a kinetic energy of rounding noise: its relative drift is noise over
+    // noise ("-4771 % ± 2053 %" in flowrule), so the speed alone says it stopped.
+    let mut detail = if regime == Regime::Stopped {
+        format!(
+            "{}: at rest (RMS speed at the end {:.3e} √(gσ), below {} √(gσ))",
+            regime.as_str(),
+            v_end,
+            V_STOP
+        )
+    } else {
+        format!(
+            "{}: averaging-window drift {:+.2} % ± {:.2} %, RMS speed at the end {:.3e} √(gσ)",
+            regime.as_str(),
+            100.0 * d,
+            100.0 * e,
+            v_end
+        )
+    };
     if !bounds.is_empty() {
         let b: Vec<String> = bounds
             .iter()

@@ -103,16 +103,10 @@ fn blocks(rep: &Report) -> Vec<Block> {
     if study.no_result() {
         b.push(Block::P(no_result_note(study)));
     }
-    // A convergence study asks which numerical settings are adequate: its answer comes first,
-    // before the claims, which here pool runs that differ in those settings (review of session
-    // 17: the answer sat below the claims and the invariants).
-    if let Some(c) = rep.conv.as_ref().filter(|c| !c.families.is_empty()) {
-        b.push(Block::H(2, "What this study found".into()));
-        for f in &c.families {
-            b.push(Block::P(format!("{}: {}", f.name, f.statement)));
-        }
-        b.push(Block::P("The tables per sweep are under \"Speed against error\" below. The paper's claims that follow pool runs of different numerical settings: read them as a check of the set-up, not of the paper.".into()));
-    }
+    // A study with its own question (a convergence sweep, a threshold, runs that end in
+    // different regimes) answers it first, before the claims (reviews of session 17: the answer
+    // sat below the claims and the invariants, or only in an example's output).
+    b.extend(super::findings::blocks(rep));
     b.push(Block::H(2, "The paper's claims".into()));
     b.push(claims_table(rep));
     if study.no_result() {
@@ -149,14 +143,21 @@ fn blocks(rep: &Report) -> Vec<Block> {
         b.push(Block::P(UNCALIBRATED_NOTE.into()));
     }
     if !an.excluded.is_empty() {
-        b.push(Block::P(format!(
-            "Runs kept out of the fits: {}.",
-            an.excluded
-                .iter()
-                .map(|(n, w)| format!("{n} — {w}"))
-                .collect::<Vec<_>>()
-                .join("; ")
-        )));
+        // A table, not a sentence: 57 reasons in one paragraph were unreadable (flowrule).
+        b.push(Block::Details(
+            format!(
+                "Runs kept out of the fits: {} (not steady, stopped, crystallised or without bulk bins; each with its reason)",
+                an.excluded.len()
+            ),
+            String::new(),
+            vec![Block::Table(
+                vec!["run".into(), "why it is kept out".into()],
+                an.excluded
+                    .iter()
+                    .map(|(n, w)| vec![n.clone(), w.clone()])
+                    .collect(),
+            )],
+        ));
     }
     if !study.missing.is_empty() {
         b.push(Block::P(format!(

@@ -146,7 +146,13 @@ impl Ctx<'_> {
                     ));
                     match self.cache.lock_or_stop(stage, key, self.stop)? {
                         Some(l) => l,
-                        None => return Err(RunError::Interrupted { done: 0, total: 0 }),
+                        None => {
+                            return Err(RunError::Interrupted {
+                                done: 0,
+                                total: 0,
+                                unreached: 0,
+                            })
+                        }
                     }
                 }
             }
@@ -169,7 +175,11 @@ impl Ctx<'_> {
             Lookup::Missing => {}
         }
         if self.stop.load(Ordering::SeqCst) {
-            return Err(RunError::Interrupted { done: 0, total: 0 });
+            return Err(RunError::Interrupted {
+                done: 0,
+                total: 0,
+                unreached: 0,
+            });
         }
         let tmp = self.cache.begin(&lock)?;
         let (wall, info, fp) = compute(tmp.path())?;

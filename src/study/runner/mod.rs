@@ -50,8 +50,14 @@ pub enum RunError {
     },
     #[error("{0}")]
     Data(String),
-    #[error("interrupted: {done} of {total} points finished; no partial cache entry was kept")]
-    Interrupted { done: usize, total: usize },
+    /// `unreached`: points the workers had not come to (cached ones among them stay cached;
+    /// counting them as unfinished read "7 of 30 finished" of a study with 13 cached).
+    #[error("interrupted: {done} of {total} points finished in this run, {unreached} not reached (those already cached stay cached: `granstudy plan` shows every point); a running simulation keeps its checkpoint; no partial cache entry was kept")]
+    Interrupted {
+        done: usize,
+        total: usize,
+        unreached: usize,
+    },
     #[error("{n} point(s) failed; first: {first}")]
     Failed { n: usize, first: String },
     #[error("report: {0}")]

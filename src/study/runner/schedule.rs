@@ -183,6 +183,8 @@ struct Tally {
     /// Points stopped by the engine, or recorded as such earlier.
     stopped: Mutex<Vec<String>>,
     interrupted: AtomicBool,
+    /// Points not started because the run was interrupted first.
+    unreached: AtomicUsize,
     /// Points of which this run computed an entry (the others were reused).
     touched: Vec<AtomicBool>,
 }
@@ -197,6 +199,7 @@ impl Tally {
             failures: Mutex::new(Vec::new()),
             stopped: Mutex::new(Vec::new()),
             interrupted: AtomicBool::new(false),
+            unreached: AtomicUsize::new(0),
             touched: (0..n_points).map(|_| AtomicBool::new(false)).collect(),
         }
     }
@@ -206,6 +209,7 @@ impl Tally {
     fn handle(&self, i: usize, blocking: bool, plan: &Plan, ctx: &Ctx<'_>) -> bool {
         if ctx.stop.load(Ordering::SeqCst) {
             self.interrupted.store(true, Ordering::SeqCst);
+            self.unreached.fetch_add(1, Ordering::SeqCst);
             return true;
         }
         let (rep, touched) = (ctx.rep, &self.touched);
@@ -378,6 +382,7 @@ fn compute(plan: &Plan, opts: &RunOptions, stop: &AtomicBool) -> Result<RunOutco
         return Err(RunError::Interrupted {
             done,
             total: selected.len(),
+            unreached: tally.unreached.load(Ordering::SeqCst),
         });
     }
     if let Some(first) = failures.first() {

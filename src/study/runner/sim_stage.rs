@@ -288,7 +288,11 @@ fn sim_failure(
     match e {
         SimError::Interrupted => {
             pp.finish(&format!("{label}: interrupted"));
-            RunError::Interrupted { done: 0, total: 0 }
+            RunError::Interrupted {
+                done: 0,
+                total: 0,
+                unreached: 0,
+            }
         }
         SimError::Stopped {
             outcome,
@@ -343,7 +347,11 @@ fn sim_failure(
 /// checkpoint stays for the next run).
 fn stop_requested(stop: &AtomicBool) -> Result<(), RunError> {
     if stop.load(Ordering::SeqCst) {
-        Err(RunError::Interrupted { done: 0, total: 0 })
+        Err(RunError::Interrupted {
+            done: 0,
+            total: 0,
+            unreached: 0,
+        })
     } else {
         Ok(())
     }

@@ -1,0 +1,388 @@
+//! "What this study found": the answer of a study whose question is not the paper's, before the
+//! paper's claims. A convergence sweep names its adequate settings; a study whose runs end in
+//! different regimes counts them; a depth scan gives h_stop(θ), the angle at which half its layers
+//! flow, and how many (θ, H) cells ended both ways. A study of thick steady flows (the paper's
+//! grid) has no such box: its answer is the claims table itself.
+use super::flowrule::{self, LayerState};
+use super::format::pm;
+use super::regime::{classify_run, Regime};
+use super::render::Block;
+use super::threshold::{self, Counting, Threshold};
+use super::{Report, StudyResults};
+
+/// The paper's thinnest layer [σ]: below it the claims table tests another flow than the paper's.
+const PAPER_MIN_H: f64 = 50.0;
+
+/// The box's blocks (heading first), or nothing when the study has no answer of its own.
+pub fn blocks(rep: &Report) -> Vec<Block> {
+    let study = rep.study;
+    let mut lines = Vec::new();
+    if let Some(c) = rep.conv.as_ref().filter(|c| !c.families.is_empty()) {
+        for f in &c.families {
+            lines.push(format!("{}: {}", f.name, f.statement));
+        }
+        lines.push("The tables per sweep are under \"Speed against error\" below. The paper's claims that follow pool runs of different numerical settings: read them as a check of the set-up, not of the paper.".into());
+    }
+    let counts = regime_counts(study);
+    let mixed = counts.len() > 1 || counts.iter().any(|(r, _)| !r.usable());
+    let depth_scan = flowrule::applies(study);
+    if mixed || depth_scan {
+        lines.push(format!(
+            "How the {} runs ended: {}.",
+            study.runs.len(),
+            ended_text(&counts)
+        ));
+        if let Some(l) = by_axis_line(study) {
+            lines.push(l);
+        }
+    }
+    if depth_scan {
+        lines.extend(threshold_lines(study));
+    }
+    if let Some(note) = thin_note(study) {
+        lines.push(note);
+    }
+    if lines.is_empty() {
+        return Vec::new();
+    }
+    let mut b = vec![Block::H(2, "What this study found".into())];
+    b.extend(lines.into_iter().map(Block::P));
+    b
+}
+
+/// Runs per regime, in the order of [`Regime::ALL`], classes without a run left out.
+pub fn regime_counts(study: &StudyResults) -> Vec<(Regime, usize)> {
+    let regimes: Vec<Regime> = study.runs.iter().map(|r| classify_run(r).regime).collect();
+    Regime::ALL
+        .into_iter()
+        .map(|r| (r, regimes.iter().filter(|&&x| x == r).count()))
+        .filter(|(_, n)| *n > 0)
+        .collect()
+}
+
+/// "28 flowing (5 steady, 12 decelerating, …), 6 crystallised, 13 stopped": the moving fluid
+/// classes grouped as the layer state they imply ([`LayerState::of`]).
+fn ended_text(counts: &[(Regime, usize)]) -> String {
+    let flowing: Vec<&(Regime, usize)> = counts
+        .iter()
+        .filter(|(r, _)| LayerState::of(*r) == LayerState::Flowing)
+        .collect();
+    let n_flow: usize = flowing.iter().map(|(_, n)| n).sum();
+    let mut parts = Vec::new();
+    if n_flow > 0 {
+        let inner: Vec<String> = flowing
+            .iter()
+            .map(|(r, n)| format!("{n} {}", r.as_str()))
+            .collect();
+        parts.push(if inner.len() == 1 {
+            inner[0].clone()
+        } else {
+            format!("{n_flow} flowing ({})", inner.join(", "))
+        });
+    }
+    for (r, n) in counts {
+        if LayerState::of(*r) != LayerState::Flowing {
+            parts.push(format!("{n} {}", r.as_str()));
+        }
+    }
+    parts.join(", ")
+}
+
+/// The same count per value of the study's one scene axis beyond θ, H and BC (the start in the
+/// transient study): which setting ended how. None for no such axis or several.
+fn by_axis_line(study: &StudyResults) -> Option<String> {
+    let axes: Vec<String> = super::sections::extra_axes(study)
+        .into_iter()
+        .filter(|a| a.starts_with("scene."))
+        .collect();
+    let [axis] = axes.as_slice() else {
+        return None;
+    };
+    let mut by: Vec<(String, Vec<Regime>)> = Vec::new();
+    for r in &study.runs {
+        let v = r
+            .coords
+            .iter()
+            .find(|(p, _)| p == axis)
+            .map_or("(unset)".to_string(), |(_, v)| v.clone());
+        let g = classify_run(r).regime;
+        match by.iter_mut().find(|(k, _)| *k == v) {
+            Some((_, rs)) => rs.push(g),
+            None => by.push((v, vec![g])),
+        }
+    }
+    if by.len() < 2 || by.len() > 6 {
+        return None;
+    }
+    let parts: Vec<String> = by
+        .iter()
+        .map(|(v, rs)| {
+            let c: Vec<(Regime, usize)> = Regime::ALL
+                .into_iter()
+                .map(|r| (r, rs.iter().filter(|&&x| x == r).count()))
+                .filter(|(_, n)| *n > 0)
+                .collect();
+            format!("{v}: {}", ended_text(&c))
+        })
+        .collect();
+    Some(format!(
+        "By {}: {}.",
+        axis.trim_start_matches("scene."),
+        parts.join("; ")
+    ))
+}
+
+/// h_stop per base, the probability fit's θ_½ and width, and the cells that ended both ways.
+fn threshold_lines(study: &StudyResults) -> Vec<String> {
+    let layers = flowrule::layers(study);
+    let mut out = Vec::new();
+    let hs = flowrule::hstop(&layers);
+    let mut bases: Vec<&str> = hs.iter().map(|s| s.bc.as_str()).collect();
+    bases.dedup();
+    for bc in bases {
+        // A base on which every layer flowed has no threshold in the scanned range; its upper
+        // bounds are the Runs table's thinnest layers.
+        if !layers
+            .iter()
+            .any(|l| l.bc == bc && l.state == LayerState::Stopped)
+        {
+            out.push(format!(
+                "No layer stopped on {bc}: h_stop lies below the thinnest layer at every θ, and there is no flow threshold in the scanned range."
+            ));
+            continue;
+        }
+        let parts: Vec<String> = hs
+            .iter()
+            .filter(|s| s.bc == bc)
+            .map(|s| {
+                let v = match (s.lo.is_finite(), s.hi.is_finite()) {
+                    (true, true) => format!(
+                        "{} σ (between {:.1} and {:.1})",
+                        pm(s.value, s.err),
+                        s.lo,
+                        s.hi
+                    ),
+                    (false, true) => format!("< {:.1} σ (no layer stopped)", s.hi),
+                    (true, false) => format!("> {:.1} σ (no fluid layer above it)", s.lo),
+                    _ => "no stopped or fluid layer".into(),
+                };
+                format!("{}°: {v}", super::format::fmt_num(s.theta))
+            })
+            .collect();
+        out.push(format!(
+            "h_stop on {bc} (the thickest layer that stopped and the thinnest fluid one above it): {}.",
+            parts.join("; ")
+        ));
+    }
+    let fits = threshold::analyse_layers(&layers);
+    let mut bases: Vec<&str> = fits.iter().map(|f| f.0.as_str()).collect();
+    bases.dedup();
+    for bc in bases {
+        let get = |c: Counting| fits.iter().find(|f| f.0 == bc && f.1 == c).map(|f| &f.2);
+        let (Some(up), Some(lo)) = (
+            get(Counting::DeceleratingFlows),
+            get(Counting::DeceleratingStops),
+        ) else {
+            continue;
+        };
+        // No layer stopped (said above), or outcomes separated under both countings: no
+        // threshold to state (the section gives the fits).
+        let stopped = layers
+            .iter()
+            .any(|l| l.bc == bc && l.state == LayerState::Stopped);
+        if stopped && (up.theta_half.is_some() || lo.theta_half.is_some()) {
+            out.push(probability_line(bc, up, lo));
+        }
+    }
+    if let Some(l) = mixed_cells_line(&replica_groups(study)) {
+        out.push(l);
+    }
+    out
+}
+
+/// How each run ended, grouped by its grid point without the replica number: the independent
+/// starts of one point (runs that differ in e, μ or another setting are not pooled).
+fn replica_groups(study: &StudyResults) -> Vec<Vec<LayerState>> {
+    let mut groups: std::collections::BTreeMap<Vec<(String, String)>, Vec<LayerState>> =
+        Default::default();
+    for r in &study.runs {
+        let key: Vec<(String, String)> = r
+            .coords
+            .iter()
+            .filter(|(p, _)| p != super::replicas::REPLICA_COORD)
+            .cloned()
+            .collect();
+        groups
+            .entry(key)
+            .or_default()
+            .push(LayerState::of(classify_run(r).regime));
+    }
+    groups.into_values().collect()
+}
+
+fn est_text(e: &Option<threshold::Est>) -> String {
+    e.map_or("not defined (outcomes separated)".into(), |e| {
+        format!("{}°", pm(e.value, e.err))
+    })
+}
+
+/// One base's logistic fit under both countings of decelerating layers.
+fn probability_line(bc: &str, up: &Threshold, lo: &Threshold) -> String {
+    let depth = match up.p_depth {
+        Some(p) if p < 0.05 => format!(
+            "; the depth matters (likelihood-ratio p = {})",
+            super::format::sig(p)
+        ),
+        Some(p) => format!(
+            "; no significant depth dependence at these depths (likelihood-ratio p = {})",
+            super::format::sig(p)
+        ),
+        None => String::new(),
+    };
+    format!(
+        "Flow threshold on {bc}: {} of {} layers flowed ({} if the decelerating ones will stop). Half of the layers flow at θ_½ = {} ({}), over a transition w = {} ({}) wide{depth}. Details: \"The flow threshold as a probability\".",
+        up.flowed,
+        up.layers,
+        lo.flowed,
+        est_text(&up.theta_half),
+        est_text(&lo.theta_half),
+        est_text(&up.width),
+        est_text(&lo.width),
+    )
+}
+
+/// How many grid points with more than one replica ended in more than one state (flowing,
+/// stopped, crystallised, creeping): a bistable threshold, or one sharper than the start's spread.
+fn mixed_cells_line(groups: &[Vec<LayerState>]) -> Option<String> {
+    let multi: Vec<&Vec<LayerState>> = groups.iter().filter(|s| s.len() > 1).collect();
+    if multi.is_empty() {
+        return None;
+    }
+    let both = multi
+        .iter()
+        .filter(|s| s.iter().any(|&x| x != s[0]))
+        .count();
+    Some(format!(
+        "Grid points whose replicas (independent starts) ended in more than one state: {both} of {}. Each such point is bistable at this start spread, or its threshold is sharper than the spread.",
+        multi.len()
+    ))
+}
+
+/// Under the box of a study of thin layers or unsteady runs: what its claims table can say.
+fn thin_note(study: &StudyResults) -> Option<String> {
+    if study.runs.is_empty() {
+        return None;
+    }
+    let max_h = study.runs.iter().map(|r| r.depth).fold(f64::MIN, f64::max);
+    let min_h = study.runs.iter().map(|r| r.depth).fold(f64::MAX, f64::min);
+    let usable = study
+        .runs
+        .iter()
+        .filter(|r| classify_run(r).regime.usable())
+        .count();
+    if max_h >= PAPER_MIN_H && 2 * usable >= study.runs.len() {
+        return None;
+    }
+    Some(format!(
+        "The paper's claims below were made for thick steady layers (H = 50 and 100). This study's layers are H = {}–{} and {usable} of its {} runs are steady: read the claims table as a map of where the thick-flow picture holds, not as a test of the paper.",
+        super::format::fmt_num(min_h),
+        super::format::fmt_num(max_h),
+        study.runs.len()
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::synthetic::{synthetic_study, SynthOptions};
+
+    fn text(b: &[Block]) -> String {
+        b.iter()
+            .map(|b| match b {
+                Block::H(_, t) | Block::P(t) => t.clone(),
+                _ => String::new(),
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+
+    #[test]
+    fn thick_steady_flows_get_no_box_so_the_claims_come_first() {
+        let st = synthetic_study(&SynthOptions::paper_like());
+        let rep = Report::build(&st).unwrap();
+        assert!(
+            regime_counts(&st).iter().all(|(r, _)| r.usable()),
+            "{:?}",
+            regime_counts(&st)
+        );
+        assert!(blocks(&rep).is_empty(), "{}", text(&blocks(&rep)));
+    }
+
+    #[test]
+    fn runs_that_end_differently_are_counted_first() {
+        let st = synthetic_study(&SynthOptions {
+            crystallize: Some(1),
+            ..SynthOptions::paper_like()
+        });
+        let rep = Report::build(&st).unwrap();
+        let t = text(&blocks(&rep));
+        assert!(t.starts_with("What this study found"), "{t}");
+        let n = st.runs.len();
+        assert!(
+            t.contains(&format!("How the {n} runs ended: {} steady", n - 1))
+                && t.contains("1 crystallised"),
+            "{t}"
+        );
+        // Thick layers, most of them steady: no caveat on the claims.
+        assert!(!t.contains("thick steady layers"), "{t}");
+    }
+
+    #[test]
+    fn a_thin_depth_scan_gives_h_stop_and_the_caveat() {
+        let st = synthetic_study(&SynthOptions {
+            depths: vec![35.0, 40.0, 45.0],
+            ..SynthOptions::default()
+        });
+        assert!(flowrule::applies(&st));
+        let rep = Report::build(&st).unwrap();
+        let t = text(&blocks(&rep));
+        // Every layer flows: no threshold in range, and no fit line of separated outcomes.
+        assert!(t.contains("No layer stopped on BC1"), "{t}");
+        assert!(
+            !t.contains("h_stop on BC1") && !t.contains("Flow threshold"),
+            "{t}"
+        );
+        assert!(t.contains("This study's layers are H = 35–45"), "{t}");
+    }
+
+    #[test]
+    fn points_that_ended_both_ways_are_counted_among_those_with_replicas() {
+        use LayerState::*;
+        let groups = vec![
+            vec![Flowing, Stopped],
+            vec![Flowing, Flowing, Flowing],
+            vec![Crystallised, Flowing],
+            // One run alone cannot end two ways: not counted.
+            vec![Stopped],
+        ];
+        let t = mixed_cells_line(&groups).unwrap();
+        assert!(t.contains(": 2 of 3."), "{t}");
+        assert!(mixed_cells_line(&groups[3..]).is_none());
+    }
+
+    #[test]
+    fn flowing_classes_are_grouped_as_flowing() {
+        let c = [
+            (Regime::Steady, 5),
+            (Regime::Decelerating, 12),
+            (Regime::Crystallised, 6),
+            (Regime::Stopped, 13),
+        ];
+        assert_eq!(
+            ended_text(&c),
+            "17 flowing (5 steady, 12 decelerating), 6 crystallised, 13 stopped"
+        );
+        assert_eq!(ended_text(&c[2..]), "6 crystallised, 13 stopped");
+        assert_eq!(ended_text(&c[..1]), "5 steady");
+    }
+}
