@@ -34,7 +34,7 @@ pub fn figures(c: &Convergence) -> Result<Vec<Figure>, ReportError> {
             ..Default::default()
         };
         let caption = format!(
-            "Each mark is one setting of a one-dimensional sweep (colour, marker and solid line per sweep, the line joining its settings in order of cost), its error relative to the most precise (most expensive) setting of the same sweep, which is not drawn (its error is 0). Dashed, same colour: {NOISE_K}σ of the combined statistical uncertainty of the difference — a mark below its sweep's dashed line agrees with the reference within the noise. Filled marks: the sweep's Pareto front (no cheaper setting has a smaller error); open marks: dominated. A setting whose error is exactly 0 (it shares the reference's trajectory, e.g. bulk ν of a bin-width sweep) cannot be drawn on the log axis; the tables list it. Averaging-time and bin-width sweeps share data with their reference, so their noise lines are conservative."
+            "Each mark is one setting of a one-dimensional sweep (colour, marker and solid line per sweep, the line joining its settings in order of cost), its error relative to the most precise (most expensive) setting of the same sweep, which is not drawn (its error is 0). Dashed, same colour: {NOISE_K}σ of the combined statistical uncertainty of the difference — a mark below its sweep's dashed line agrees with the reference within the noise. Each mark is labelled with its setting's value (k_n, dt, averaging time [τ], L [σ] or Δy [σ]). Filled marks: the sweep's Pareto front (no cheaper setting has a smaller error); open marks: dominated. A setting whose error is exactly 0 (it shares the reference's trajectory, e.g. bulk ν of a bin-width sweep) cannot be drawn on the log axis; the tables list it. Averaging-time and bin-width sweeps share data with their reference, so their noise lines are conservative."
         );
         out.push(make_figure(name, title, &caption, spec)?);
     }
@@ -125,6 +125,14 @@ fn panel(c: &Convergence, q: usize, ql: &str, xlabel: &str, cost: fn(&Setting) -
                 .map(|&(x, y)| (x, y, f64::NAN, f64::NAN))
                 .collect(),
         });
+        // Each mark names its setting's value (which k_n, dt, … a point is).
+        for st in f.settings.iter().filter(|s| !s.reference && cost(s) > 0.0) {
+            let e = &st.errors[q];
+            if e.error > 0.0 && e.error.is_finite() {
+                p.point_labels
+                    .push((cost(st), e.error, value_text(st.value), color));
+            }
+        }
         let mut first_marks = true;
         for filled in [true, false] {
             let m: Vec<(f64, f64, f64, f64)> = pts
@@ -153,4 +161,14 @@ fn panel(c: &Convergence, q: usize, ql: &str, xlabel: &str, cost: fn(&Setting) -
         p.yrange = Some((ylo / 3.0, yhi * 10f64.powf(0.35 * n_leg + 0.3)));
     }
     p
+}
+
+/// A setting's value as a mark label: 2e5, 1e-4, 500, 0.5.
+fn value_text(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && !(1e-2..1e4).contains(&a) {
+        super::format::fmt_sci(v)
+    } else {
+        super::format::fmt_num(v)
+    }
 }

@@ -10,6 +10,7 @@ use crate::theory::kinetic::{self, NU_C};
 use plotters::style::RGBColor;
 
 mod style;
+pub mod timeseries;
 
 use style::Styler;
 pub use style::STRIP_MIN_RUNS;
@@ -70,7 +71,7 @@ pub fn draw_all(
         ""
     };
     let specs = vec![
-        ("fig1_profiles", "Fig. 1 — depth profiles", fig1(&views, an, &st), "(a) packing fraction ν(y); (b) T(y) (lines) and T̃(y)/f (marks), f the per-run least-squares factor T̃ ≈ f T in the bulk (printed in the legend); (c) ∂_y q/(S γ̇): measured (solid) and the paper's estimate from q = −f4 T^½ ∂_y T (dashed); (d) T/γ̇² (the paper's inset). Bulk region shaded by the bulk bins only. Runs that crystallised or are unsteady are drawn in (a) only, marked \"(excluded)\"; (b)–(d) show the runs used in the fits."),
+        ("fig1_profiles", "Fig. 1 — depth profiles", fig1(&views, an, &st), "(a) packing fraction ν(y); (b) T(y) (lines) and T̃(y)/f (marks) on a log axis down to 10⁻³ of the largest T, f the per-run least-squares factor T̃ ≈ f T in the bulk (printed in the legend); (c) ∂_y q/(S γ̇): measured (solid) and the paper's estimate from q = −f4 T^½ ∂_y T (dashed); (d) T/γ̇² (the paper's inset). Bulk region shaded by the bulk bins only. Runs that crystallised or are unsteady are drawn in (a) only, marked \"(excluded)\"; (b)–(d) show the runs used in the fits."),
         ("fig2_f1_f2", "Fig. 2 — N/T and S/(√T γ̇) against ν", fig2(&views, an, &st, tp), "Runs used in the fits (steady, not crystallised). Open marks: bins outside the bottom layer (ν ≥ 0.5); filled marks: bottom layer. Lines: f1 and f2 of Table I (t = T̃/T = 1 solid, 0.5 dashed)."),
         ("fig3_f3_tan", "Fig. 3 — dissipation and the tan θ(ν) relation", fig3(&views, an, &st, tp), "(a) S γ̇/T^(3/2) in the bulk bins of the runs used in the fits (steady, not crystallised) against f3 for several t = T̃/T; (b) tan θ against the bulk ν of each run (error bars: 1σ), with √(f2 f3)/f1 for several t. The simulation's and theory's slopes dν/dθ are in the invariants."),
         ("fig4_velocity", "Velocity profiles and Bagnold fits", fig_velocity(&views, an, &st), "v_x(y) with the fit u0 + A[H_s^(3/2) − (H_s − y)^(3/2)] between the bottom and surface layers (dashed), H_s the measured surface height. Runs the fits leave out (crystallised, unsteady) are marked \"(excluded)\" and have no fit."),
@@ -114,6 +115,9 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         title: "(b) T (lines), T̃/f (marks)".into(),
         xlabel: "y [σ]".into(),
         ylabel: "T, T̃/f [m g σ]".into(),
+        // T falls by 1–2 decades from the base to the surface: a linear axis pressed the bulk's
+        // profiles against 0 under the base layer's peak (review of session 17).
+        logy: true,
         ..Default::default()
     };
     let mut c = Panel {
@@ -225,6 +229,17 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
     }
     c.series
         .push(line("±0.1 (paper's bound)", GREY, true, vec![]));
+    // The log axis of (b) spans 3 decades below the largest T: the empty bins above the surface
+    // hold a disk at rest now and then (T ≈ 1e-17), which would stretch it over 18.
+    let t_max = b
+        .series
+        .iter()
+        .flat_map(|s| s.pts.iter().map(|q| q.1))
+        .filter(|t| t.is_finite() && *t > 0.0)
+        .fold(0.0f64, f64::max);
+    if t_max > 0.0 {
+        b.yrange = Some((T_DECADES_BELOW * t_max, 2.0 * t_max));
+    }
     let off = clip_far_above(&mut d, OFF_SCALE);
     if off > 0 {
         d.title = format!(
@@ -240,6 +255,8 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
     }
 }
 
+/// Lower end of fig. 1 (b)'s log axis, relative to the largest T drawn.
+const T_DECADES_BELOW: f64 = 1e-3;
 /// Panel (d)'s scale ends at this multiple of the median T/γ̇²: in a bin where dv/dy ≈ 0 (a
 /// layer that has nearly stopped, the bistability study's 18.75° layers) T/γ̇² reaches 1e7 and
 /// would flatten every flowing run's profile (≈ 1.4–3.5) onto the axis.

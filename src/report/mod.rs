@@ -344,7 +344,14 @@ pub type FigureHook = fn(&Report) -> Result<Vec<plot::Figure>, ReportError>;
 /// Sections added by other report modules, rendered after the built-in detail sections; a
 /// section may show figures of a [`FigureHook`] by name (`render::Block::Fig`).
 pub type SectionHook = fn(&Report) -> Vec<render::Block>;
-pub const EXTRA_FIGURES: &[FigureHook] = &[models_figures];
+pub const EXTRA_FIGURES: &[FigureHook] = &[models_figures, timeseries_figure];
+
+/// The time series of every run (every replica: each has its own record).
+fn timeseries_figure(rep: &Report) -> Result<Vec<plot::Figure>, ReportError> {
+    Ok(figures::timeseries::figure(rep.study)?
+        .into_iter()
+        .collect())
+}
 
 /// The corrected-theory figures (one run per point) and the flow-rule ones (every replica).
 fn models_figures(rep: &Report) -> Result<Vec<plot::Figure>, ReportError> {

@@ -125,6 +125,8 @@ pub struct Panel {
     pub empty_note: String,
     /// Put the legend at the lower right (where it hides no data).
     pub legend_lower_right: bool,
+    /// Short texts beside data points, (x, y, text, colour): which setting a mark is.
+    pub point_labels: Vec<(f64, f64, String, RGBColor)>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -632,6 +634,7 @@ where
             Kind::Marker { shape, filled } => draw_markers(chart, s, shape, filled, yr)?,
         };
     }
+    draw_point_labels(chart, p, yr)?;
     if !any_data {
         let note = if p.empty_note.is_empty() {
             "no data"
@@ -869,6 +872,33 @@ where
         }))
         .map_err(err)?;
     Ok(true)
+}
+
+/// [`Panel::point_labels`] up and to the right of their points, in their colours (inside the
+/// ranges only).
+fn draw_point_labels<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    p: &Panel,
+    (y0, y1): (f64, f64),
+) -> Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let (xa, xb) = (chart.x_range().start, chart.x_range().end);
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    for (x, y, t, color) in &p.point_labels {
+        if !(*x >= xa && *x <= xb && *y >= y0 && *y <= y1) {
+            continue;
+        }
+        chart
+            .draw_series(std::iter::once(
+                EmptyElement::at((*x, *y)) + Text::new(t.clone(), (6, -16), font(12).color(color)),
+            ))
+            .map_err(err)?;
+    }
+    Ok(())
 }
 
 /// A mark's outline in pixels around its point: circle (as a 12-gon), triangle, square, diamond,
