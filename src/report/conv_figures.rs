@@ -34,7 +34,7 @@ pub fn figures(c: &Convergence) -> Result<Vec<Figure>, ReportError> {
             ..Default::default()
         };
         let caption = format!(
-            "Each mark is one setting of a one-dimensional sweep (colour, marker and solid line per sweep, the line joining its settings in order of cost), its error relative to the most precise (most expensive) setting of the same sweep, which is not drawn (its error is 0). Dashed, same colour: {NOISE_K}σ of the combined statistical uncertainty of the difference — a mark below its sweep's dashed line agrees with the reference within the noise. Each mark is labelled with its setting's value (k_n, dt, averaging time [τ], L [σ] or Δy [σ]). Filled marks: the sweep's Pareto front (no cheaper setting has a smaller error); open marks: dominated. A setting whose error is exactly 0 (it shares the reference's trajectory, e.g. bulk ν of a bin-width sweep) cannot be drawn on the log axis; the tables list it. Averaging-time and bin-width sweeps share data with their reference, so their noise lines are conservative."
+            "Each mark is one setting of a one-dimensional sweep (colour, marker and solid line per sweep, the line joining its settings in order of cost), its error relative to the most precise (most expensive) setting of the same sweep, which is not drawn (its error is 0). Dashed, same colour: {NOISE_K}σ of the combined statistical uncertainty of the difference — a mark below its sweep's dashed line agrees with the reference within the noise. Each mark is labelled with its setting (k_n, dt, averaging time T_avg [τ], L [σ] or Δy [σ]). Filled marks: the sweep's Pareto front (no cheaper setting has a smaller error); open marks: dominated. A setting whose error is exactly 0 (it shares the reference's trajectory, e.g. bulk ν of a bin-width sweep) cannot be drawn on the log axis; the tables list it. Averaging-time and bin-width sweeps share data with their reference, so their noise lines are conservative."
         );
         out.push(make_figure(name, title, &caption, spec)?);
     }
@@ -129,8 +129,12 @@ fn panel(c: &Convergence, q: usize, ql: &str, xlabel: &str, cost: fn(&Setting) -
         for st in f.settings.iter().filter(|s| !s.reference && cost(s) > 0.0) {
             let e = &st.errors[q];
             if e.error > 0.0 && e.error.is_finite() {
-                p.point_labels
-                    .push((cost(st), e.error, value_text(st.value), color));
+                p.point_labels.push((
+                    cost(st),
+                    e.error,
+                    format!("{}={}", short_name(&f.name), value_text(st.value)),
+                    color,
+                ));
             }
         }
         let mut first_marks = true;
@@ -170,5 +174,42 @@ fn value_text(v: f64) -> String {
         super::format::fmt_sci(v)
     } else {
         super::format::fmt_num(v)
+    }
+}
+
+/// The swept setting's symbol for a mark label, from the sweep's name ("stiffness k_n (dt scaled
+/// with k_n)" → "k_n"): bare values such as 2e4 (k_n) and 2e-4 (dt) read alike (review of
+/// session 18).
+fn short_name(family: &str) -> &'static str {
+    let f = family.to_lowercase();
+    // "time step dt (fixed k_n)" names k_n too: the time step first.
+    if f.contains("time step") {
+        "dt"
+    } else if f.contains("stiffness") || f.contains("k_n") {
+        "k_n"
+    } else if f.contains("averag") {
+        "T_avg"
+    } else if f.contains("length") {
+        "L"
+    } else if f.contains("bin") {
+        "Δy"
+    } else {
+        "x"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn each_sweep_names_its_setting() {
+        for (name, want) in [
+            ("stiffness k_n (dt scaled with k_n)", "k_n"),
+            ("time step dt (fixed k_n)", "dt"),
+            ("averaging time", "T_avg"),
+            ("slope length L", "L"),
+            ("bin width Δy", "Δy"),
+        ] {
+            assert_eq!(super::short_name(name), want, "{name}");
+        }
     }
 }

@@ -9,9 +9,13 @@ use super::regime::{classify_run, Regime};
 use super::render::Block;
 use super::threshold::{self, Counting, Threshold};
 use super::{Report, StudyResults};
+use crate::study::simulate::watchdog::MAX_RECOVERIES;
 
 /// The paper's thinnest layer [σ]: below it the claims table tests another flow than the paper's.
 const PAPER_MIN_H: f64 = 50.0;
+/// Mean speed above which a crystallised layer is said to slide as a plug [√(gσ)] (the regime's
+/// creeping limit).
+const SLIDING_U: f64 = 0.1;
 
 /// The box's blocks (heading first), or nothing when the study has no answer of its own.
 pub fn blocks(rep: &Report) -> Vec<Block> {
@@ -35,6 +39,9 @@ pub fn blocks(rep: &Report) -> Vec<Block> {
         if let Some(l) = by_axis_line(study) {
             lines.push(l);
         }
+    }
+    if let Some(l) = watchdog_line(study) {
+        lines.push(l);
     }
     if depth_scan {
         lines.extend(threshold_lines(study));
@@ -155,22 +162,41 @@ fn threshold_lines(study: &StudyResults) -> Vec<String> {
             .iter()
             .filter(|s| s.bc == bc)
             .map(|s| {
-                let v = match (s.lo.is_finite(), s.hi.is_finite()) {
-                    (true, true) => format!(
-                        "{} σ (between {:.1} and {:.1})",
-                        pm(s.value, s.err),
-                        s.lo,
-                        s.hi
-                    ),
+                let at: Vec<&flowrule::Layer> = layers
+                    .iter()
+                    .filter(|l| l.bc == bc && (l.theta - s.theta).abs() < 1e-9)
+                    .collect();
+                // A bracket, not a value ± an error: its midpoint moves with the depths run.
+                let mut v = match (s.lo.is_finite(), s.hi.is_finite()) {
+                    (true, true) => format!("between {:.1} and {:.1} σ", s.lo, s.hi),
                     (false, true) => format!("< {:.1} σ (no layer stopped)", s.hi),
                     (true, false) => format!("> {:.1} σ (no fluid layer above it)", s.lo),
                     _ => "no stopped or fluid layer".into(),
                 };
+                let below = at
+                    .iter()
+                    .filter(|l| l.state == LayerState::Flowing && s.lo.is_finite() && l.h < s.lo)
+                    .count();
+                if below > 0 {
+                    v += &format!(", yet {below} thinner layer(s) flowed: not monotonic in h");
+                }
+                let sliding: Vec<f64> = at
+                    .iter()
+                    .filter(|l| l.state == LayerState::Crystallised && l.u_mean > SLIDING_U)
+                    .map(|l| l.u_mean)
+                    .collect();
+                if !sliding.is_empty() {
+                    v += &format!(
+                        ", {} crystallised layer(s) sliding as plugs (ū up to {:.1} √(gσ))",
+                        sliding.len(),
+                        sliding.iter().cloned().fold(0.0, f64::max)
+                    );
+                }
                 format!("{}°: {v}", super::format::fmt_num(s.theta))
             })
             .collect();
         out.push(format!(
-            "h_stop on {bc} (the thickest layer that stopped and the thinnest fluid one above it): {}.",
+            "h_stop on {bc} (from the thickest layer that stopped to the thinnest fluid one above it): {}.",
             parts.join("; ")
         ));
     }
@@ -191,7 +217,18 @@ fn threshold_lines(study: &StudyResults) -> Vec<String> {
             .iter()
             .any(|l| l.bc == bc && l.state == LayerState::Stopped);
         if stopped && (up.theta_half.is_some() || lo.theta_half.is_some()) {
-            out.push(probability_line(bc, up, lo));
+            let mut th: Vec<f64> = layers
+                .iter()
+                .filter(|l| l.bc == bc)
+                .map(|l| l.theta)
+                .collect();
+            th.sort_by(f64::total_cmp);
+            th.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+            let step = th
+                .windows(2)
+                .map(|w| w[1] - w[0])
+                .fold(f64::INFINITY, f64::min);
+            out.push(probability_line(bc, up, lo, step));
         }
     }
     if let Some(l) = mixed_cells_line(&replica_groups(study)) {
@@ -200,10 +237,57 @@ fn threshold_lines(study: &StudyResults) -> Vec<String> {
     out
 }
 
-/// How each run ended, grouped by its grid point without the replica number: the independent
-/// starts of one point (runs that differ in e, μ or another setting are not pooled).
-fn replica_groups(study: &StudyResults) -> Vec<Vec<LayerState>> {
-    let mut groups: std::collections::BTreeMap<Vec<(String, String)>, Vec<LayerState>> =
+fn est_text(e: &Option<threshold::Est>) -> String {
+    e.map_or("not defined (outcomes separated)".into(), |e| {
+        format!("{}°", pm(e.value, e.err))
+    })
+}
+
+/// One base's logistic fit under both countings of decelerating layers (`step`: the smallest
+/// spacing of the angles run, which a width below it is not resolved by).
+fn probability_line(bc: &str, up: &Threshold, lo: &Threshold, step: f64) -> String {
+    let depth = |t: &Threshold| {
+        match (t.p_depth, t.a) {
+        (Some(p), Some(a)) if p < 0.05 && a.value < 0.0 => format!(
+            "significant and reversed (p = {}, A = {} σ·°: thicker layers flow less, unlike Pouliquen's θ_stop(h))",
+            super::format::sig(p),
+            pm(a.value, a.err)
+        ),
+        (Some(p), _) if p < 0.05 => format!("significant (p = {})", super::format::sig(p)),
+        (Some(p), _) => format!("not significant (p = {})", super::format::sig(p)),
+        _ => "not fitted".into(),
+    }
+    };
+    let width = |t: &Threshold| match t.width {
+        Some(w) if step.is_finite() && w.value < step => format!(
+            "{}° (below the {}° spacing of the angles run: not resolved)",
+            pm(w.value, w.err),
+            super::format::fmt_num(step)
+        ),
+        _ => est_text(&t.width),
+    };
+    format!(
+        "Flow threshold on {bc} (logistic fit, every layer a trial): {} of {} layers flowed, or {} if the decelerating ones will stop. With decelerating layers counted as flowing, half of the layers flow at θ_½ = {}, over a width w = {}, and the depth term is {}. Counted as stopping: θ_½ = {}, w = {}, depth term {}. Details: \"The flow threshold as a probability\".",
+        up.flowed,
+        up.layers,
+        lo.flowed,
+        est_text(&up.theta_half),
+        width(up),
+        depth(up),
+        est_text(&lo.theta_half),
+        width(lo),
+        depth(lo),
+    )
+}
+
+/// A run's grid coordinates (path, value).
+type Coords = Vec<(String, String)>;
+
+/// How each run ended (state and regime), grouped by its grid point without the replica number:
+/// the independent starts of one point (runs that differ in e, μ or another setting are not
+/// pooled).
+fn replica_groups(study: &StudyResults) -> Vec<Vec<(LayerState, Regime)>> {
+    let mut groups: std::collections::BTreeMap<Coords, Vec<(LayerState, Regime)>> =
         Default::default();
     for r in &study.runs {
         let key: Vec<(String, String)> = r
@@ -212,60 +296,92 @@ fn replica_groups(study: &StudyResults) -> Vec<Vec<LayerState>> {
             .filter(|(p, _)| p != super::replicas::REPLICA_COORD)
             .cloned()
             .collect();
-        groups
-            .entry(key)
-            .or_default()
-            .push(LayerState::of(classify_run(r).regime));
+        let g = classify_run(r).regime;
+        groups.entry(key).or_default().push((LayerState::of(g), g));
     }
     groups.into_values().collect()
 }
 
-fn est_text(e: &Option<threshold::Est>) -> String {
-    e.map_or("not defined (outcomes separated)".into(), |e| {
-        format!("{}°", pm(e.value, e.err))
-    })
-}
-
-/// One base's logistic fit under both countings of decelerating layers.
-fn probability_line(bc: &str, up: &Threshold, lo: &Threshold) -> String {
-    let depth = match up.p_depth {
-        Some(p) if p < 0.05 => format!(
-            "; the depth matters (likelihood-ratio p = {})",
-            super::format::sig(p)
-        ),
-        Some(p) => format!(
-            "; no significant depth dependence at these depths (likelihood-ratio p = {})",
-            super::format::sig(p)
-        ),
-        None => String::new(),
-    };
-    format!(
-        "Flow threshold on {bc}: {} of {} layers flowed ({} if the decelerating ones will stop). Half of the layers flow at θ_½ = {} ({}), over a transition w = {} ({}) wide{depth}. Details: \"The flow threshold as a probability\".",
-        up.flowed,
-        up.layers,
-        lo.flowed,
-        est_text(&up.theta_half),
-        est_text(&lo.theta_half),
-        est_text(&up.width),
-        est_text(&lo.width),
-    )
-}
-
-/// How many grid points with more than one replica ended in more than one state (flowing,
-/// stopped, crystallised, creeping): a bistable threshold, or one sharper than the start's spread.
-fn mixed_cells_line(groups: &[Vec<LayerState>]) -> Option<String> {
-    let multi: Vec<&Vec<LayerState>> = groups.iter().filter(|s| s.len() > 1).collect();
+/// How many grid points with more than one replica had layers that flowed and layers that did
+/// not, on the logistic fit's binary outcome under both countings of decelerating layers.
+fn mixed_cells_line(groups: &[Vec<(LayerState, Regime)>]) -> Option<String> {
+    let multi: Vec<&Vec<(LayerState, Regime)>> = groups.iter().filter(|s| s.len() > 1).collect();
     if multi.is_empty() {
         return None;
     }
-    let both = multi
+    let both = |c: Counting| {
+        multi
+            .iter()
+            .filter(|g| {
+                let f: Vec<bool> = g
+                    .iter()
+                    .map(|(s, r)| threshold::flowed(*s, r.as_str(), c))
+                    .collect();
+                f.iter().any(|&x| x) && f.iter().any(|&x| !x)
+            })
+            .count()
+    };
+    let decel = multi
         .iter()
-        .filter(|s| s.iter().any(|&x| x != s[0]))
+        .flat_map(|g| g.iter())
+        .filter(|(_, r)| *r == Regime::Decelerating)
         .count();
+    let tail = if decel > 0 {
+        format!(" ({decel} flowing layers were still decelerating at the end: some arrests may not have happened yet)")
+    } else {
+        String::new()
+    };
     Some(format!(
-        "Grid points whose replicas (independent starts) ended in more than one state: {both} of {}. Each such point is bistable at this start spread, or its threshold is sharper than the spread.",
-        multi.len()
+        "Grid points whose replicas (independent starts) ended both flowing and not flowing: {} of {}, or {} if the decelerating layers will stop. There the outcome depends on the start: coexisting states, or an arrest slower than some runs{tail}.",
+        both(Counting::DeceleratingFlows),
+        multi.len(),
+        both(Counting::DeceleratingStops),
     ))
+}
+
+/// Layers that used every restart of the start watchdog, per final state: where they are many
+/// among the stopped ones, the flow probability is that of the `auto` start with at most
+/// [`MAX_RECOVERIES`] restarts, and arrest came by ordering (review of session 18).
+fn watchdog_line(study: &StudyResults) -> Option<String> {
+    let mut by: Vec<(LayerState, usize, usize)> = Vec::new();
+    for r in &study.runs {
+        let st = LayerState::of(classify_run(r).regime);
+        let capped = r
+            .watchdog
+            .as_ref()
+            .and_then(|w| w.get("attempt"))
+            .and_then(|a| a.as_u64())
+            .is_some_and(|a| a >= MAX_RECOVERIES);
+        match by.iter_mut().find(|(s, _, _)| *s == st) {
+            Some(e) => {
+                e.1 += 1;
+                e.2 += capped as usize;
+            }
+            None => by.push((st, 1, capped as usize)),
+        }
+    }
+    if by.iter().all(|e| e.2 == 0) {
+        return None;
+    }
+    by.sort_by_key(|e| e.0 as u8);
+    let parts: Vec<String> = by
+        .iter()
+        .map(|(s, n, c)| format!("{c} of {n} {}", state_name(*s)))
+        .collect();
+    Some(format!(
+        "Start watchdog: {} used all {MAX_RECOVERIES} restarts (each of their {} starts ordered). The flow/rest outcomes are those of the default start with at most {MAX_RECOVERIES} restarts, not an intrinsic property of the layer.",
+        parts.join(", "),
+        MAX_RECOVERIES + 1
+    ))
+}
+
+fn state_name(s: LayerState) -> &'static str {
+    match s {
+        LayerState::Stopped => "stopped",
+        LayerState::Crystallised => "crystallised",
+        LayerState::Creeping => "creeping",
+        LayerState::Flowing => "flowing",
+    }
 }
 
 /// Under the box of a study of thin layers or unsteady runs: what its claims table can say.
@@ -284,7 +400,7 @@ fn thin_note(study: &StudyResults) -> Option<String> {
         return None;
     }
     Some(format!(
-        "The paper's claims below were made for thick steady layers (H = 50 and 100). This study's layers are H = {}–{} and {usable} of its {} runs are steady: read the claims table as a map of where the thick-flow picture holds, not as a test of the paper.",
+        "The paper's claims below were made for thick steady layers (H = 50 and 100). This study's layers are H = {}–{} and {usable} of its {} runs are steady or slowly drifting (usable in the fits): read the claims table as a map of where the thick-flow picture holds, not as a test of the paper.",
         super::format::fmt_num(min_h),
         super::format::fmt_num(max_h),
         study.runs.len()
@@ -356,18 +472,30 @@ mod tests {
     }
 
     #[test]
-    fn points_that_ended_both_ways_are_counted_among_those_with_replicas() {
+    fn points_that_ended_both_ways_are_counted_on_flow_or_not() {
         use LayerState::*;
+        let f = (Flowing, Regime::Steady);
+        let d = (Flowing, Regime::Decelerating);
+        let s = (Stopped, Regime::Stopped);
+        let c = (Crystallised, Regime::Crystallised);
         let groups = vec![
-            vec![Flowing, Stopped],
-            vec![Flowing, Flowing, Flowing],
-            vec![Crystallised, Flowing],
+            vec![f, s],
+            vec![f, f, f],
+            vec![c, f],
+            // Stopped and crystallised: both not flowing, not mixed.
+            vec![s, c],
+            // Mixed only if the decelerating layer will stop.
+            vec![f, d],
             // One run alone cannot end two ways: not counted.
-            vec![Stopped],
+            vec![s],
         ];
         let t = mixed_cells_line(&groups).unwrap();
-        assert!(t.contains(": 2 of 3."), "{t}");
-        assert!(mixed_cells_line(&groups[3..]).is_none());
+        assert!(t.contains(": 2 of 5, or 3 if"), "{t}");
+        assert!(
+            t.contains("1 flowing layers were still decelerating"),
+            "{t}"
+        );
+        assert!(mixed_cells_line(&groups[5..]).is_none());
     }
 
     #[test]

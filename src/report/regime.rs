@@ -20,6 +20,11 @@
 //!   below the accepted floor); the half-to-half drift of each bulk quantity is its bound;
 //! - **steady**: otherwise.
 //!
+//! A run whose transient ran to its cap without a steady verdict and that the window calls
+//! steady or slowly drifting is judged again over the window and as long a stretch before it
+//! (`extended_trend`): accelerating or decelerating when that drift is significant and not
+//! steady.
+//!
 //! Only steady and slowly drifting runs enter the fits.
 use super::RunResult;
 use crate::measure::profile::SteadyVerdictSummary;
@@ -281,16 +286,147 @@ pub fn classify_run(run: &RunResult) -> RegimeVerdict {
             .collect(),
         None => ke.to_vec(),
     };
-    classify_parts(
+    let v = classify_parts(
         &run.summary.steady,
         run.summary.crystallized,
         &window,
         &run.summary.bulk_drift,
-    )
+    );
+    if v.regime.usable()
+        && super::data::RunView::new(run)
+            .transient()
+            .is_some_and(|t| t.at_max)
+    {
+        if let Some(w) = extended_trend(run) {
+            return w;
+        }
+    }
+    v
+}
+
+/// A run whose transient ended at its cap without a steady verdict has only its averaging
+/// window for evidence of steadiness, and a slow trend (a thin layer speeding up from 12 to 43
+/// √(gσ) over 1000 τ) can pass a short window's half-to-half test at 2.96σ (review of session
+/// 18). Such a run is judged again over the window and as long a stretch before it: its
+/// accelerating or decelerating verdict when that drift is significant and not steady, else
+/// `None` (the window's verdict stands).
+fn extended_trend(run: &RunResult) -> Option<RegimeVerdict> {
+    let t = run.series.f64("t")?;
+    let ke = run.series.f64("ke")?;
+    let ph = run.series.str("phase")?;
+    let avg: Vec<f64> = t
+        .iter()
+        .zip(ph)
+        .filter(|(_, p)| p.as_str() == "average")
+        .map(|(t, _)| *t)
+        .collect();
+    let (t0, t1) = (*avg.first()?, *avg.last()?);
+    let w = t1 - t0;
+    let vx = run.series.f64("vx_mean")?;
+    let from = t0 - w;
+    // The record must reach back a whole window before the averaging began.
+    if t.first().is_none_or(|&a| a > from + 0.05 * w) {
+        return None;
+    }
+    let window: Vec<crate::dem::SeriesSample> = (0..t.len())
+        .filter(|&i| t[i] >= from && t[i].is_finite() && ke[i].is_finite() && vx[i].is_finite())
+        .map(|i| crate::dem::SeriesSample {
+            t: t[i],
+            ke: ke[i],
+            ke_rot: 0.0,
+            vx_mean: vx[i],
+            surface: 0.0,
+            max_overlap: 0.0,
+        })
+        .collect();
+    if window.len() < 20 {
+        return None;
+    }
+    let kk: Vec<f64> = window.iter().map(|s| s.ke).collect();
+    let ev = crate::measure::profile::averaging_verdict(&window);
+    let significant = ev.drift.is_finite()
+        && ev.drift_err.is_finite()
+        && ev.drift.abs() > DRIFT_SIGMAS * ev.drift_err;
+    if ev.steady || !significant {
+        return None;
+    }
+    let regime = if ev.drift > 0.0 {
+        Regime::Accelerating
+    } else {
+        Regime::Decelerating
+    };
+    let v_end = {
+        let tail = &kk[kk.len() - (kk.len() / 20).max(1)..];
+        tail.iter().map(|k| (2.0 * k.max(0.0)).sqrt()).sum::<f64>() / tail.len() as f64
+    };
+    Some(RegimeVerdict {
+        regime,
+        v_end,
+        drift: ev.drift,
+        drift_err: ev.drift_err,
+        bounds: BTreeMap::new(),
+        detail: format!(
+            "{}: the transient ran to its cap without a steady verdict, and over the averaging window with as long a stretch before it ({}–{} τ) the half-to-half drift is {:+.2} % ± {:.2} % (kinetic energy or mean v_x, the more significant); RMS speed at the end {:.3e} √(gσ)",
+            regime.as_str(),
+            super::format::fmt_num(t0 - w),
+            super::format::fmt_num(t1),
+            100.0 * ev.drift,
+            100.0 * ev.drift_err,
+            v_end
+        ),
+    })
 }
 
 #[cfg(test)]
 mod tests {
+
+    /// A synthetic run whose record is 2000 τ, sampled every 0.5 τ, averaged over its last 200 τ
+    /// after a transient of `transient_max` (capped: no steady verdict), with ke(t) and v_x(t)
+    /// from `f`; its summary says steady, as a short window can.
+    fn capped_run(f: &dyn Fn(f64) -> f64) -> RunResult {
+        use crate::report::synthetic::{synthetic_study, SynthOptions};
+        use crate::table::{Column, Table};
+        let mut r = synthetic_study(&SynthOptions::paper_like()).runs.remove(0);
+        let t: Vec<f64> = (0..4000).map(|i| 0.5 * i as f64).collect();
+        let mut tb = Table::new();
+        tb.push("t", Column::F64(t.clone())).unwrap();
+        tb.push("ke", Column::F64(t.iter().map(|&x| f(x)).collect()))
+            .unwrap();
+        tb.push(
+            "vx_mean",
+            Column::F64(t.iter().map(|&x| f(x).sqrt()).collect()),
+        )
+        .unwrap();
+        tb.push(
+            "phase",
+            Column::Str(
+                t.iter()
+                    .map(|&x| if x < 1800.0 { "transient" } else { "average" }.to_string())
+                    .collect(),
+            ),
+        )
+        .unwrap();
+        r.series = tb;
+        r.spec_json = r#"{"run":{"transient":"auto","transient_max":1800.0}}"#.to_string();
+        r.summary.steady = verdict(true, 0.001, 0.01);
+        r
+    }
+
+    #[test]
+    fn a_capped_transient_with_a_trend_is_not_steady_on_its_window_alone() {
+        // ke rising 3 % per 100 τ: over the 400 τ judged (1600–2000 τ), half to half ≈ 3.9 %
+        // (ke) and 1.9 % (v_x ∝ √ke), beyond the 2 % drift floor the averaging accepts and
+        // far beyond 3σ of a noiseless series.
+        let rising = capped_run(&|t| 10.0 * (1.0 + 3e-4 * t));
+        let v = classify_run(&rising);
+        assert_eq!(v.regime, Regime::Accelerating, "{}", v.detail);
+        assert!(v.detail.contains("ran to its cap"), "{}", v.detail);
+        let falling = capped_run(&|t| 10.0 * (1.0 - 3e-4 * t));
+        assert_eq!(classify_run(&falling).regime, Regime::Decelerating);
+        // A flat record keeps the window's verdict.
+        let flat = capped_run(&|_| 10.0);
+        assert_eq!(classify_run(&flat).regime, Regime::Steady);
+    }
     use super::*;
 
     #[test]

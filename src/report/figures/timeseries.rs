@@ -3,7 +3,7 @@
 //! settled (the transient study's question: a plug that orders, a layer that stops) and whether
 //! its window still drifts, which the profiles cannot show.
 use super::style::Styler;
-use super::{line, make_figure, FigSpec, Figure, Panel};
+use super::{line, make_figure, FigSpec, Figure, Kind, Panel};
 use crate::report::data::RunView;
 use crate::report::plot::PALETTE;
 use crate::report::{ReportError, StudyResults};
@@ -73,14 +73,17 @@ pub fn figure(study: &StudyResults) -> Result<Option<Figure>, ReportError> {
             } else {
                 String::new()
             };
-            ke.series.push(line(
-                label.clone(),
-                col,
-                !averaging,
-                block_means(&rows, t, k),
-            ));
-            vx.series
-                .push(line(label, col, !averaging, block_means(&rows, t, u)));
+            // The transient thin and dashed, the averaging window thick: at this scale short
+            // dashes alone looked solid (review of session 18).
+            let width = if averaging { 3 } else { 1 };
+            for (panel, y) in [(&mut ke, k), (&mut vx, u)] {
+                let mut sr = line(label.clone(), col, !averaging, block_means(&rows, t, y));
+                sr.kind = Kind::Line {
+                    dashed: !averaging,
+                    width,
+                };
+                panel.series.push(sr);
+            }
         }
     }
     if !any {
@@ -92,8 +95,16 @@ pub fn figure(study: &StudyResults) -> Result<Option<Figure>, ReportError> {
         .flat_map(|s| s.pts.iter().map(|q| q.1))
         .filter(|x| x.is_finite() && *x > 0.0)
         .fold(0.0f64, f64::max);
+    // Down to 10⁻⁶ of the largest value only when a run comes to rest; else the data's own range
+    // (a study where every run flows showed 4–5 empty decades).
+    let ke_min = ke
+        .series
+        .iter()
+        .flat_map(|s| s.pts.iter().map(|q| q.1))
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .fold(f64::INFINITY, f64::min);
     if ke_max > 0.0 {
-        ke.yrange = Some((KE_DECADES * ke_max, 2.0 * ke_max));
+        ke.yrange = Some(((0.5 * ke_min).max(KE_DECADES * ke_max), 2.0 * ke_max));
     }
     let spec = FigSpec {
         rows: 1,
@@ -105,7 +116,7 @@ pub fn figure(study: &StudyResults) -> Result<Option<Figure>, ReportError> {
     make_figure(
         "timeseries",
         "Time series: kinetic energy and mean velocity",
-        &format!("Every run (every replica) from its start: (a) kinetic energy per disk, log axis down to 10⁻⁶ of the largest value (a layer at rest falls below it); (b) mean v_x. Dashed: the transient, discarded; solid: the averaging window. Block means of at most {MAX_POINTS} points per phase. A run that a start watchdog restarted shows the record it kept."),
+        &format!("Every run (every replica) from its start: (a) kinetic energy per disk, log axis over the data, at most 6 decades (a layer at rest falls below it); (b) mean v_x. Thin dashed: the transient, discarded; thick solid: the averaging window. Block means of at most {MAX_POINTS} points per phase. A run that a start watchdog restarted shows the record it kept."),
         st.to_strip(spec),
     )
     .map(Some)
