@@ -231,13 +231,7 @@ fn fig1(views: &[RunView], an: &Analysis, st: &Styler) -> FigSpec {
         .push(line("±0.1 (paper's bound)", GREY, true, vec![]));
     // The log axis of (b) spans 3 decades below the largest T: the empty bins above the surface
     // hold a disk at rest now and then (T ≈ 1e-17), which would stretch it over 18.
-    let t_max = b
-        .series
-        .iter()
-        .flat_map(|s| s.pts.iter().map(|q| q.1))
-        .filter(|t| t.is_finite() && *t > 0.0)
-        .fold(0.0f64, f64::max);
-    if t_max > 0.0 {
+    if let Some((_, t_max)) = b.positive_y_extent() {
         b.yrange = Some((T_DECADES_BELOW * t_max, 2.0 * t_max));
     }
     let off = clip_far_above(&mut d, OFF_SCALE);

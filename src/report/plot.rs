@@ -135,6 +135,22 @@ pub struct Panel {
     pub point_labels: Vec<(f64, f64, String, RGBColor)>,
 }
 
+impl Panel {
+    /// The smallest and largest finite positive y of the panel's series (what a log axis can
+    /// show), `None` without any.
+    pub fn positive_y_extent(&self) -> Option<(f64, f64)> {
+        let ys = self
+            .series
+            .iter()
+            .flat_map(|s| s.pts.iter().map(|q| q.1))
+            .filter(|y| y.is_finite() && *y > 0.0);
+        ys.fold(None, |acc, y| match acc {
+            None => Some((y, y)),
+            Some((lo, hi)) => Some((f64::min(lo, y), f64::max(hi, y))),
+        })
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shape {
     Circle,

@@ -89,21 +89,9 @@ pub fn figure(study: &StudyResults) -> Result<Option<Figure>, ReportError> {
     if !any {
         return Ok(None);
     }
-    let ke_max = ke
-        .series
-        .iter()
-        .flat_map(|s| s.pts.iter().map(|q| q.1))
-        .filter(|x| x.is_finite() && *x > 0.0)
-        .fold(0.0f64, f64::max);
     // Down to 10⁻⁶ of the largest value only when a run comes to rest; else the data's own range
     // (a study where every run flows showed 4–5 empty decades).
-    let ke_min = ke
-        .series
-        .iter()
-        .flat_map(|s| s.pts.iter().map(|q| q.1))
-        .filter(|x| x.is_finite() && *x > 0.0)
-        .fold(f64::INFINITY, f64::min);
-    if ke_max > 0.0 {
+    if let Some((ke_min, ke_max)) = ke.positive_y_extent() {
         ke.yrange = Some(((0.5 * ke_min).max(KE_DECADES * ke_max), 2.0 * ke_max));
     }
     let spec = FigSpec {
