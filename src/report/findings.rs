@@ -28,8 +28,11 @@ pub fn blocks(rep: &Report) -> Vec<Block> {
         lines.push("The tables per sweep are under \"Speed against error\" below. The paper's claims that follow pool runs of different numerical settings: read them as a check of the set-up, not of the paper.".into());
     }
     let counts = regime_counts(study);
-    let mixed = counts.len() > 1 || counts.iter().any(|(r, _)| !r.usable());
-    let depth_scan = flowrule::applies(study);
+    // Steady and slowly drifting runs both enter the fits: a study of only those has nothing
+    // to count (convergence printed "14 flowing (12 steady, 2 slowly drifting)").
+    let mixed = counts.iter().any(|(r, _)| !r.usable());
+    let materials = materials(study);
+    let depth_scan = flowrule::applies(study) && materials.is_none();
     if mixed || depth_scan {
         lines.push(format!(
             "How the {} runs ended: {}.",
@@ -43,10 +46,24 @@ pub fn blocks(rep: &Report) -> Vec<Block> {
     if let Some(l) = watchdog_line(study) {
         lines.push(l);
     }
+    if let Some(l) = steady_times_line(study) {
+        lines.push(l);
+    }
+    // One grid point averaged to error targets (replicas of it): whether they were met is the
+    // study's answer (targets).
+    if replica_groups(study).len() == 1 {
+        if let Some(t) = super::targets_note(study) {
+            lines.push(t);
+        }
+    }
     if depth_scan {
         lines.extend(threshold_lines(study));
     }
-    if let Some(note) = thin_note(study) {
+    if let Some(m) = &materials {
+        lines.push(format!(
+            "This study's runs differ in {m}: the paper's claims below pool materials, a check of the default start across them, not a test of the paper; no h_stop or flow threshold is stated for pooled materials."
+        ));
+    } else if let Some(note) = thin_note(study) {
         lines.push(note);
     }
     if lines.is_empty() {
@@ -55,6 +72,62 @@ pub fn blocks(rep: &Report) -> Vec<Block> {
     let mut b = vec![Block::H(2, "What this study found".into())];
     b.extend(lines.into_iter().map(Block::P));
     b
+}
+
+/// "e_p (0.8–0.95) and μ (0.3–0.7)" when the runs differ in restitution or friction, else None.
+fn materials(study: &StudyResults) -> Option<String> {
+    let range = |f: &dyn Fn(&super::RunResult) -> f64| {
+        let v: Vec<f64> = study.runs.iter().map(f).filter(|x| x.is_finite()).collect();
+        let lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
+        let hi = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        (hi > lo).then(|| {
+            format!(
+                "{}–{}",
+                super::format::fmt_num(lo),
+                super::format::fmt_num(hi)
+            )
+        })
+    };
+    let parts: Vec<String> = [
+        range(&|r| r.restitution).map(|r| format!("e_p ({r})")),
+        range(&|r| r.mu).map(|r| format!("μ ({r})")),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    (!parts.is_empty()).then(|| parts.join(" and "))
+}
+
+/// When each run's steadiness rule first accepted its window (the start of its averaging), for
+/// a study of a few runs with automatic transients: the transient study's question.
+fn steady_times_line(study: &StudyResults) -> Option<String> {
+    if study.runs.len() > 8 {
+        return None;
+    }
+    let parts: Vec<String> = study
+        .runs
+        .iter()
+        .filter_map(|r| {
+            let v = super::data::RunView::new(r);
+            let t = v.transient().filter(|t| t.auto)?;
+            Some(format!(
+                "{}: {} τ{}",
+                v.label(),
+                super::format::fmt_num(t.length),
+                if t.at_max {
+                    " (cap reached, no steady verdict)"
+                } else {
+                    ""
+                }
+            ))
+        })
+        .collect();
+    (!parts.is_empty()).then(|| {
+        format!(
+            "Averaging began (the steadiness rule's verdict on its window, not a fitted relaxation time: the time series show whether the flow still relaxes after it): {}.",
+            parts.join("; ")
+        )
+    })
 }
 
 /// Runs per regime, in the order of [`Regime::ALL`], classes without a run left out.

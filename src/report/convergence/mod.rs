@@ -458,9 +458,24 @@ fn statement(axis: &str, st: &[Setting], ri: usize, rec: Option<usize>) -> Strin
         _ => "Cheapest setting inside the noise",
     };
     let next = (k > 0).then(|| failing(&st[k - 1]));
+    // Cheaper settings than the failing one that agree in every quantity: the miss does not
+    // grow as the setting coarsens (dt = 2e-4 agreed where 5e-5 missed; review of session 18).
+    let agree: Vec<&str> = st[..k.saturating_sub(1)]
+        .iter()
+        .filter(|s| s.inside && !s.reference)
+        .map(|s| s.label.as_str())
+        .collect();
+    let non_monotonic = if agree.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " Cheaper settings agree nonetheless: {}. A miss that does not grow as the setting coarsens is more likely noise (within-run errors, not checked by replicas, underestimate by up to 1.5–2×) than an effect of the setting.",
+            agree.join(", ")
+        )
+    };
     if k == ri {
         return format!(
-            "{what}: not reached below the reference — no cheaper setting agrees with {} within the noise ({}).",
+            "{what}: not reached below the reference — the next cheaper setting does not agree with {} within the noise ({}).{non_monotonic}",
             r.label,
             next.unwrap_or_default()
         );
@@ -483,8 +498,8 @@ fn statement(axis: &str, st: &[Setting], ri: usize, rec: Option<usize>) -> Strin
         "{what}: {}{bound} — it and every more precise setting agree with the reference {} within {NOISE_K}σ in every measured quantity{saving}.{}",
         s.label,
         r.label,
-        next.map_or(String::new(), |n| format!(" The next cheaper setting does not: {n}."))
-    )
+        next.map_or(String::new(), |n| format!(" The next cheaper setting does not: {n}.")),
+    ) + &non_monotonic
 }
 
 /// The analysis as JSON for summary.json (non-finite numbers as null).
