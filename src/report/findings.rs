@@ -433,7 +433,10 @@ fn watchdog_line(study: &StudyResults) -> Option<String> {
             None => by.push((st, 1, capped as usize)),
         }
     }
-    if by.iter().all(|e| e.2 == 0) {
+    // Only where outcomes differ: in a study where every layer flows (the paper's grid) the
+    // restarts are part of the start (the transients paragraph counts them), not a caveat on
+    // a flow/rest outcome.
+    if by.iter().all(|e| e.2 == 0) || by.iter().all(|e| e.0 == LayerState::Flowing) {
         return None;
     }
     by.sort_by_key(|e| e.0 as u8);
