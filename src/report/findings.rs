@@ -353,26 +353,20 @@ fn probability_line(bc: &str, up: &Threshold, lo: &Threshold, step: f64) -> Stri
     )
 }
 
-/// A run's grid coordinates (path, value).
-type Coords = Vec<(String, String)>;
-
-/// How each run ended (state and regime), grouped by its grid point without the replica number:
-/// the independent starts of one point (runs that differ in e, μ or another setting are not
-/// pooled).
+/// How each run ended (state and regime), per grid point ([`super::replicas::groups`]: the
+/// independent starts of one point; runs that differ in e, μ or another setting are not pooled).
 fn replica_groups(study: &StudyResults) -> Vec<Vec<(LayerState, Regime)>> {
-    let mut groups: std::collections::BTreeMap<Coords, Vec<(LayerState, Regime)>> =
-        Default::default();
-    for r in &study.runs {
-        let key: Vec<(String, String)> = r
-            .coords
-            .iter()
-            .filter(|(p, _)| p != super::replicas::REPLICA_COORD)
-            .cloned()
-            .collect();
-        let g = classify_run(r).regime;
-        groups.entry(key).or_default().push((LayerState::of(g), g));
-    }
-    groups.into_values().collect()
+    super::replicas::groups(&study.runs)
+        .into_iter()
+        .map(|g| {
+            g.into_iter()
+                .map(|r| {
+                    let regime = classify_run(r).regime;
+                    (LayerState::of(regime), regime)
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// How many grid points with more than one replica had layers that flowed and layers that did
