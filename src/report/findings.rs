@@ -42,6 +42,11 @@ pub fn blocks(rep: &Report) -> Vec<Block> {
         if let Some(l) = by_axis_line(study) {
             lines.push(l);
         }
+        if !depth_scan {
+            if let Some(l) = unusable_runs_line(study) {
+                lines.push(l);
+            }
+        }
     }
     if let Some(l) = watchdog_line(study) {
         lines.push(l);
@@ -210,6 +215,62 @@ fn by_axis_line(study: &StudyResults) -> Option<String> {
         axis.trim_start_matches("scene."),
         parts.join("; ")
     ))
+}
+
+/// At most this many runs out of the fits are named in the box (more: the table of excluded runs
+/// below names them).
+const NAMED_UNUSABLE_MAX: usize = 6;
+
+/// The few runs kept out of the fits, each with how it ended and how the other replicas of its
+/// point ended: in the paper's grid a crystallised replica beside a flowing one means the state
+/// at that point depends on the start, and the point's values are its usable replicas' only.
+fn unusable_runs_line(study: &StudyResults) -> Option<String> {
+    let out: Vec<&super::RunResult> = study
+        .runs
+        .iter()
+        .filter(|r| !classify_run(r).regime.usable())
+        .collect();
+    if out.is_empty() || out.len() > NAMED_UNUSABLE_MAX {
+        return None;
+    }
+    let mut mixed = false;
+    let parts: Vec<String> = out
+        .iter()
+        .map(|r| {
+            let id = super::replicas::point_id(r);
+            let others: Vec<(Regime, usize)> = {
+                let rs: Vec<Regime> = study
+                    .runs
+                    .iter()
+                    .filter(|o| o.key != r.key && super::replicas::point_id(o) == id)
+                    .map(|o| classify_run(o).regime)
+                    .collect();
+                Regime::ALL
+                    .into_iter()
+                    .map(|g| (g, rs.iter().filter(|&&x| x == g).count()))
+                    .filter(|(_, n)| *n > 0)
+                    .collect()
+            };
+            let own = classify_run(r).regime;
+            let mut t = format!("{}: {}", super::data::RunView::new(r).label(), own.as_str());
+            if !others.is_empty() {
+                mixed |= others.iter().any(|(g, _)| g.usable());
+                let n: usize = others.iter().map(|(_, n)| n).sum();
+                t += &format!(
+                    " (its point's other {}: {})",
+                    if n == 1 { "replica" } else { "replicas" },
+                    ended_text(&others)
+                );
+            }
+            t
+        })
+        .collect();
+    let tail = if mixed {
+        " Where replicas of one point end differently, the state there depends on the start, and the point's values are those of its usable replicas."
+    } else {
+        ""
+    };
+    Some(format!("Kept out of the fits: {}.{tail}", parts.join("; ")))
 }
 
 /// h_stop per base, the probability fit's θ_½ and width, and the cells that ended both ways.
@@ -521,6 +582,35 @@ mod tests {
         );
         // Thick layers, most of them steady: no caveat on the claims.
         assert!(!t.contains("thick steady layers"), "{t}");
+    }
+
+    #[test]
+    fn a_crystallised_replica_beside_a_flowing_one_is_named() {
+        use crate::report::replicas::REPLICA_COORD;
+        let mut st = synthetic_study(&SynthOptions {
+            crystallize: Some(1),
+            ..SynthOptions::paper_like()
+        });
+        // A second, steady replica of the crystallised run's point (run 0's data).
+        let mut other = st.runs[0].clone();
+        other.coords = st.runs[1].coords.clone();
+        other.coords.push((REPLICA_COORD.into(), "1".into()));
+        other.key = "another-seed".into();
+        st.runs[1].coords.push((REPLICA_COORD.into(), "0".into()));
+        st.runs.push(other);
+        let t = unusable_runs_line(&st).unwrap();
+        assert!(
+            t.contains("crystallised (its point's other replica: 1 steady)")
+                && t.contains("depends on the start"),
+            "{t}"
+        );
+        // Alone at its point, it is named without the caveat on the start.
+        st.runs.pop();
+        let t = unusable_runs_line(&st).unwrap();
+        assert!(
+            t.contains(": crystallised.") && !t.contains("depends on the start"),
+            "{t}"
+        );
     }
 
     #[test]
