@@ -61,9 +61,12 @@ pub fn blocks(rep: &Report) -> Vec<Block> {
             lines.push(t);
         }
     }
+    let mut grid = Vec::new();
     if depth_scan {
         lines.extend(threshold_lines(study));
+        grid = flow_grid(study);
     }
+    let grid_at = lines.len();
     if let Some(m) = &materials {
         lines.push(format!(
             "This study's runs differ in {m}: the paper's claims below pool materials, a check of the default start across them, not a test of the paper; no h_stop or flow threshold is stated for pooled materials."
@@ -75,8 +78,81 @@ pub fn blocks(rep: &Report) -> Vec<Block> {
         return Vec::new();
     }
     let mut b = vec![Block::H(2, "What this study found".into())];
-    b.extend(lines.into_iter().map(Block::P));
+    let mut rest = lines.into_iter().map(Block::P);
+    b.extend(rest.by_ref().take(grid_at));
+    b.extend(grid);
+    b.extend(rest);
     b
+}
+
+/// Per base, a table of how many layers flowed at each (H, θ) out of those run, for a depth scan
+/// with replicas: where the outcome is a probability, the grid shows where it is neither 0 nor 1.
+fn flow_grid(study: &StudyResults) -> Vec<Block> {
+    let layers = flowrule::layers(study);
+    let key = |x: f64| (x * 1e6).round() as i64;
+    let mut out = Vec::new();
+    let mut bases: Vec<&str> = layers.iter().map(|l| l.bc.as_str()).collect();
+    bases.sort_unstable();
+    bases.dedup();
+    for bc in bases {
+        let at: Vec<&flowrule::Layer> = layers.iter().filter(|l| l.bc == bc).collect();
+        let mut thetas: Vec<f64> = at.iter().map(|l| l.theta).collect();
+        let mut depths: Vec<f64> = at.iter().map(|l| l.depth).collect();
+        for v in [&mut thetas, &mut depths] {
+            v.sort_by(f64::total_cmp);
+            v.dedup_by(|a, b| key(*a) == key(*b));
+        }
+        let cell = |th: f64, h: f64| -> Vec<&&flowrule::Layer> {
+            at.iter()
+                .filter(|l| key(l.theta) == key(th) && key(l.depth) == key(h))
+                .collect()
+        };
+        let replicated = thetas
+            .iter()
+            .any(|&th| depths.iter().any(|&h| cell(th, h).len() > 1));
+        if !replicated || thetas.len() > 12 {
+            continue;
+        }
+        let mut head = vec!["H [σ]".to_string()];
+        head.extend(
+            thetas
+                .iter()
+                .map(|t| format!("θ = {}°", super::format::fmt_num(*t))),
+        );
+        let rows: Vec<Vec<String>> = depths
+            .iter()
+            .map(|&h| {
+                let mut row = vec![super::format::fmt_num(h)];
+                row.extend(thetas.iter().map(|&th| {
+                    let c = cell(th, h);
+                    if c.is_empty() {
+                        return "—".into();
+                    }
+                    let flowed = c
+                        .iter()
+                        .filter(|l| {
+                            threshold::flowed(l.state, &l.regime, Counting::DeceleratingFlows)
+                        })
+                        .count();
+                    let decel = c
+                        .iter()
+                        .filter(|l| l.regime == Regime::Decelerating.as_str())
+                        .count();
+                    let mut t = format!("{flowed}/{}", c.len());
+                    if decel > 0 {
+                        t += &format!(" ({decel} decelerating)");
+                    }
+                    t
+                }));
+                row
+            })
+            .collect();
+        out.push(Block::P(format!(
+            "Layers that flowed on {bc}, of the replicas run at each nominal depth H and angle θ (decelerating layers counted as flowing; in brackets how many of them were still decelerating at the end):"
+        )));
+        out.push(Block::Table(head, rows));
+    }
+    out
 }
 
 /// "e_p (0.8–0.95) and μ (0.3–0.7)" when the runs differ in restitution or friction, else None.
@@ -611,6 +687,47 @@ mod tests {
             t.contains(": crystallised.") && !t.contains("depends on the start"),
             "{t}"
         );
+    }
+
+    #[test]
+    fn a_depth_scan_with_replicas_gets_a_flow_grid() {
+        use crate::report::replicas::REPLICA_COORD;
+        let mut st = synthetic_study(&SynthOptions {
+            depths: vec![35.0, 40.0, 45.0],
+            thetas: vec![20.0, 21.0],
+            crystallize: Some(0),
+            ..SynthOptions::default()
+        });
+        assert!(flowrule::applies(&st));
+        // No replicas: no grid (every cell is 0 or 1 of 1).
+        assert!(flow_grid(&st).is_empty());
+        // A flowing replica (run 1's data) of the crystallised run's point.
+        let mut other = st.runs[1].clone();
+        other.theta_deg = st.runs[0].theta_deg;
+        other.depth = st.runs[0].depth;
+        other.coords = st.runs[0].coords.clone();
+        other.coords.push((REPLICA_COORD.into(), "1".into()));
+        other.key = "another-seed".into();
+        st.runs[0].coords.push((REPLICA_COORD.into(), "0".into()));
+        let (th0, h0) = (st.runs[0].theta_deg, st.runs[0].depth);
+        st.runs.push(other);
+        let g = flow_grid(&st);
+        let Some(Block::Table(head, rows)) = g.get(1) else {
+            panic!("no table: {}", text(&g));
+        };
+        assert_eq!(head, &["H [σ]", "θ = 20°", "θ = 21°"]);
+        let col = 1 + usize::from(th0 > 20.5);
+        let row = rows
+            .iter()
+            .find(|r| r[0] == crate::report::format::fmt_num(h0))
+            .unwrap();
+        assert_eq!(row[col], "1/2", "{rows:?}");
+        let ones = rows
+            .iter()
+            .flat_map(|r| &r[1..])
+            .filter(|c| *c == "1/1")
+            .count();
+        assert_eq!(ones, 3, "{rows:?}");
     }
 
     #[test]
