@@ -54,6 +54,9 @@ pub fn blocks(rep: &Report) -> Vec<Block> {
     if let Some(l) = steady_times_line(study) {
         lines.push(l);
     }
+    if let Some(l) = super::relaxation::biased_line(study) {
+        lines.push(l);
+    }
     // One grid point averaged to error targets (replicas of it): whether they were met is the
     // study's answer (targets).
     if replica_groups(study).len() == 1 {
@@ -191,8 +194,17 @@ fn steady_times_line(study: &StudyResults) -> Option<String> {
         .filter_map(|r| {
             let v = super::data::RunView::new(r);
             let t = v.transient().filter(|t| t.auto)?;
+            let relax = super::relaxation::of_run(r)
+                .filter(|x| matches!(x.fit, super::relaxation::Relaxation::Fitted { .. }))
+                .map_or(String::new(), |x| {
+                    format!(
+                        ", ⟨v_x⟩ relaxing with τ_r = {}, {}",
+                        super::relaxation::tau_text(&x.fit),
+                        super::relaxation::gap_text(&x)
+                    )
+                });
             Some(format!(
-                "{}: {} τ{}",
+                "{}: {} τ{}{relax}",
                 v.label(),
                 super::format::fmt_num(t.length),
                 if t.at_max {
@@ -205,7 +217,7 @@ fn steady_times_line(study: &StudyResults) -> Option<String> {
         .collect();
     (!parts.is_empty()).then(|| {
         format!(
-            "Averaging began (the steadiness rule's verdict on its window, not a fitted relaxation time: the time series show whether the flow still relaxes after it): {}.",
+            "Averaging began (the steadiness rule's verdict on its window; τ_r is the fitted e-folding time of ⟨v_x⟩(t), under \"Runs\"): {}.",
             parts.join("; ")
         )
     })

@@ -143,7 +143,7 @@ pub fn applies(study: &StudyResults) -> bool {
 }
 
 /// The series column over the averaging window (the whole series when it has no `phase`).
-fn average_window(v: &RunView, name: &str) -> Vec<f64> {
+pub(crate) fn average_window(v: &RunView, name: &str) -> Vec<f64> {
     let Some(x) = v.run.series.f64(name) else {
         return Vec::new();
     };
@@ -158,7 +158,7 @@ fn average_window(v: &RunView, name: &str) -> Vec<f64> {
 }
 
 /// Mean and standard error from 10 consecutive blocks (series samples are correlated).
-fn block_mean(x: &[f64]) -> (f64, f64) {
+pub(crate) fn block_mean(x: &[f64]) -> (f64, f64) {
     if x.is_empty() {
         return (f64::NAN, f64::NAN);
     }

@@ -28,6 +28,7 @@ pub mod labels;
 pub mod models;
 pub mod plot;
 pub mod regime;
+pub mod relaxation;
 pub mod render;
 pub mod replicas;
 pub mod sections;

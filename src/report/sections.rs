@@ -354,6 +354,9 @@ pub fn runs_blocks(b: &mut Vec<Block>, rep: &Report) {
     if let Some(p) = transients_note(study) {
         b.push(Block::P(p));
     }
+    if let Some(p) = super::relaxation::note(study) {
+        b.push(Block::P(p));
+    }
     let lower: Vec<String> = study
         .runs
         .iter()
