@@ -198,7 +198,7 @@ fn steady_times_line(study: &StudyResults) -> Option<String> {
                 .filter(|x| matches!(x.fit, super::relaxation::Relaxation::Fitted { .. }))
                 .map_or(String::new(), |x| {
                     format!(
-                        ", ⟨v_x⟩ relaxing with τ_r = {}, {}",
+                        ", ⟨v_x⟩ relaxing with τ_r = {} over the whole record; near the window {}",
                         super::relaxation::tau_text(&x.fit),
                         super::relaxation::gap_text(&x)
                     )

@@ -185,10 +185,14 @@ pub fn fit(t: &[f64], v: &[f64]) -> Relaxation {
 
 /// A run's relaxation of mean v_x, and what it left when averaging began.
 pub struct RunRelaxation {
+    /// Over the whole record: how long the flow took to settle.
     pub fit: Relaxation,
+    /// Over the window and as long a stretch before it: what is left near the window, from
+    /// which the gap and the bias below are computed.
+    pub local: Relaxation,
     /// Start of the averaging after the record's start [τ].
     pub start: f64,
-    /// The fitted gap at the start relative to |v∞|.
+    /// The locally fitted gap at the start relative to |v∞|.
     pub rel_gap: Option<f64>,
     /// The same gap in standard errors of the window's mean v_x (10 blocks).
     pub sigma_gap: Option<f64>,
@@ -203,13 +207,25 @@ pub struct RunRelaxation {
 pub fn of_run(run: &RunResult) -> Option<RunRelaxation> {
     let v = RunView::new(run);
     let (t, u) = (run.series.f64("t")?, run.series.f64("vx_mean")?);
-    let tr = v.transient()?;
+    let ta = v.transient()?.length;
     let t0 = t.iter().copied().find(|x| x.is_finite())?;
-    let fit = fit(t, u);
-    let start = tr.length - t0;
-    let gap = fit.gap_at(start);
-    let end = t.iter().copied().rfind(|x| x.is_finite())? - t0;
-    let (v_inf, bias) = match fit {
+    let te = t.iter().copied().rfind(|x| x.is_finite())?;
+    let whole = fit(t, u);
+    // The bias near the window from the window and as long a stretch before it: a single
+    // exponential over the whole record is set by the transient's large early part and can
+    // miss a tail that settles faster (paper 20° H = 100 BC2: 86 → 57 √(gσ), flat in its window).
+    let from = ta - (te - ta);
+    let (tl, ul): (Vec<f64>, Vec<f64>) = t
+        .iter()
+        .zip(u)
+        .filter(|(x, _)| **x >= from)
+        .map(|(x, y)| (*x, *y))
+        .unzip();
+    let local = fit(&tl, &ul);
+    let tl0 = tl.first().copied().unwrap_or(t0);
+    let (start, end) = (ta - tl0, te - tl0);
+    let gap = local.gap_at(start);
+    let (v_inf, bias) = match local {
         Relaxation::Fitted {
             v_inf, delta, tau, ..
         } if end > start => (
@@ -221,8 +237,9 @@ pub fn of_run(run: &RunResult) -> Option<RunRelaxation> {
     let (_, se) = super::flowrule::block_mean(&super::flowrule::average_window(&v, "vx_mean"));
     let finite = |x: f64| Some(x).filter(|x| x.is_finite());
     Some(RunRelaxation {
-        fit,
-        start,
+        fit: whole,
+        local,
+        start: ta - t0,
         rel_gap: gap.and_then(|g| finite(g / v_inf.abs())),
         sigma_gap: gap.and_then(|g| finite(g / se)),
         sigma_bias: finite(bias / se),
@@ -266,117 +283,116 @@ pub fn gap_text(r: &RunRelaxation) -> String {
 /// mean, biases it beyond its error bar.
 pub const BIASED_SIGMA: f64 = 2.0;
 
-/// The relaxation of each run the fits use (steady or slowly drifting) with a series: the fitted
-/// ones with their labels, and how many had none resolved.
-fn usable_fits(study: &StudyResults) -> (Vec<(String, RunRelaxation)>, usize) {
-    let mut fitted = Vec::new();
-    let mut unresolved = 0usize;
-    for r in &study.runs {
-        if !super::regime::classify_run(r).regime.usable() {
-            continue;
-        }
-        let Some(x) = of_run(r) else { continue };
-        match x.fit {
-            Relaxation::Fitted { .. } => fitted.push((RunView::new(r).label(), x)),
-            Relaxation::Unresolved => unresolved += 1,
-        }
-    }
-    (fitted, unresolved)
+/// The relaxation of each run the fits use (steady or slowly drifting) that stored a series,
+/// with its label.
+fn usable(study: &StudyResults) -> Vec<(String, RunRelaxation)> {
+    study
+        .runs
+        .iter()
+        .filter(|r| super::regime::classify_run(r).regime.usable())
+        .filter_map(|r| Some((RunView::new(r).label(), of_run(r)?)))
+        .collect()
 }
 
-fn tau_of(x: &RunRelaxation) -> f64 {
-    match x.fit {
+fn tau_of(x: &Relaxation) -> f64 {
+    match *x {
         Relaxation::Fitted { tau, .. } => tau,
         Relaxation::Unresolved => f64::NAN,
     }
 }
 
-/// For the findings box: the usable runs whose window mean v_x the fitted relaxation biases by
+fn is_biased(x: &RunRelaxation) -> bool {
+    x.sigma_bias.is_some_and(|g| g > BIASED_SIGMA)
+}
+
+/// "0.36–2.1", or one value when both ends print alike.
+fn range_text(v: impl Iterator<Item = f64>) -> String {
+    let v: Vec<f64> = v.filter(|x| x.is_finite()).collect();
+    let lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hi = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    if sig(lo) == sig(hi) {
+        sig(lo)
+    } else {
+        format!("{}–{}", sig(lo), sig(hi))
+    }
+}
+
+/// For the findings box: the usable runs whose window mean v_x the local fit finds biased by
 /// more than [`BIASED_SIGMA`], with the range of that bias. None when there are none.
 pub fn biased_line(study: &StudyResults) -> Option<String> {
-    let (fitted, unresolved) = usable_fits(study);
-    let biased: Vec<&(String, RunRelaxation)> = fitted
-        .iter()
-        .filter(|(_, x)| x.sigma_bias.is_some_and(|g| g > BIASED_SIGMA))
-        .collect();
+    let all = usable(study);
+    let biased: Vec<&(String, RunRelaxation)> = all.iter().filter(|(_, x)| is_biased(x)).collect();
     let worst = biased.iter().max_by(|a, b| {
         a.1.rel_bias
             .unwrap_or(0.0)
             .total_cmp(&b.1.rel_bias.unwrap_or(0.0))
     })?;
-    let range = |f: &dyn Fn(&RunRelaxation) -> f64| {
-        let v: Vec<f64> = biased.iter().map(|(_, x)| f(x)).collect();
-        let lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
-        let hi = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        if sig(lo) == sig(hi) {
-            sig(lo)
-        } else {
-            format!("{}–{}", sig(lo), sig(hi))
-        }
-    };
     Some(format!(
-        "⟨v_x⟩ was still relaxing when averaging began in {} of {} usable runs: the fitted relaxation (τ_r {} τ, averaging from {} τ_r) adds {} % of v∞ to their window means, {}σ of those means' within-run errors (most: {}). Their mean velocities, and the profiles averaged over the same windows, carry that bias; the paragraph on relaxation under \"Runs\" has every run.",
+        "⟨v_x⟩ was still relaxing when averaging began in {} of {} usable runs: fitted near the window (the window and as long a stretch before it), the relaxation adds {} % of v∞ to their window means, {}σ of those means' within-run errors (most: {}). Their mean velocities, and the profiles averaged over the same windows, carry that bias; the paragraph on relaxation under \"Runs\" has every run.",
         biased.len(),
-        fitted.len() + unresolved,
-        range(&tau_of),
-        range(&|x| x.start / tau_of(x)),
-        range(&|x| 100.0 * x.rel_bias.unwrap_or(f64::NAN)),
-        range(&|x| x.sigma_bias.unwrap_or(f64::NAN)),
+        all.len(),
+        range_text(biased.iter().map(|(_, x)| 100.0 * x.rel_bias.unwrap_or(f64::NAN))),
+        range_text(biased.iter().map(|(_, x)| x.sigma_bias.unwrap_or(f64::NAN))),
         worst.0
     ))
 }
 
 /// One paragraph on the relaxation of the runs the fits use (steady or slowly drifting): the
-/// median and largest τ_r, after how many τ_r averaging began, and the runs whose fitted gap
-/// left at that start exceeds [`BIASED_SIGMA`]. None when no usable run has a series.
+/// median and largest τ_r of the whole record, after how many τ_r averaging began, and the runs
+/// whose local fit leaves more than [`BIASED_SIGMA`] in the window's mean. None when no usable
+/// run has a series.
 pub fn note(study: &StudyResults) -> Option<String> {
-    let (fitted, unresolved) = usable_fits(study);
-    if fitted.is_empty() && unresolved == 0 {
+    let all = usable(study);
+    if all.is_empty() {
         return None;
     }
-    let tau = tau_of;
-    let mut s = "Relaxation of ⟨v_x⟩(t), fitted by v∞ + Δ e^{−t/τ_r} over each usable run's whole record (block means; 1σ from Δχ² = 1, widened for correlated residuals; docs/report.md)".to_string();
+    let fitted: Vec<&(String, RunRelaxation)> = all
+        .iter()
+        .filter(|(_, x)| matches!(x.fit, Relaxation::Fitted { .. }))
+        .collect();
+    let unresolved = all.len() - fitted.len();
+    let mut s = "Relaxation of ⟨v_x⟩(t), fitted by v∞ + Δ e^{−t/τ_r} (block means; 1σ from Δχ² = 1, widened for correlated residuals; docs/report.md)".to_string();
     if fitted.is_empty() {
-        s += &format!(": no run shows a resolved relaxation ({unresolved} flat within the noise, or faster than a block).");
-        return Some(s);
+        s += &format!(": over the whole record no run shows a resolved relaxation ({unresolved} flat within the noise, or faster than a block).");
+    } else {
+        let mut taus: Vec<f64> = fitted.iter().map(|(_, x)| tau_of(&x.fit)).collect();
+        taus.sort_by(f64::total_cmp);
+        let (slow_l, slow) = fitted
+            .iter()
+            .max_by(|a, b| tau_of(&a.1.fit).total_cmp(&tau_of(&b.1.fit)))
+            .expect("non-empty");
+        let ratio = |x: &RunRelaxation| x.start / tau_of(&x.fit);
+        let mut ratios: Vec<f64> = fitted.iter().map(|(_, x)| ratio(x)).collect();
+        ratios.sort_by(f64::total_cmp);
+        let (early_l, early) = fitted
+            .iter()
+            .min_by(|a, b| ratio(&a.1).total_cmp(&ratio(&b.1)))
+            .expect("non-empty");
+        s += &format!(
+            ". Over the whole record: τ_r median {} τ over {} run(s), largest {} ({slow_l}); averaging began after a median {} τ_r, the fewest {} τ_r ({early_l})",
+            sig(super::replicas::median_sorted(&taus)),
+            fitted.len(),
+            tau_text(&slow.fit),
+            sig(super::replicas::median_sorted(&ratios)),
+            sig(ratio(early)),
+        );
+        if unresolved > 0 {
+            s += &format!("; {unresolved} run(s) without a resolved relaxation (flat within the noise, or faster than a block)");
+        }
+        s += ".";
     }
-    let mut taus: Vec<f64> = fitted.iter().map(|(_, x)| tau(x)).collect();
-    taus.sort_by(f64::total_cmp);
-    let (slow_l, slow) = fitted
+    let biased: Vec<String> = all
         .iter()
-        .max_by(|a, b| tau(&a.1).total_cmp(&tau(&b.1)))
-        .expect("non-empty");
-    let mut ratios: Vec<f64> = fitted.iter().map(|(_, x)| x.start / tau(x)).collect();
-    ratios.sort_by(f64::total_cmp);
-    let (early_l, early) = fitted
-        .iter()
-        .min_by(|a, b| (a.1.start / tau(&a.1)).total_cmp(&(b.1.start / tau(&b.1))))
-        .expect("non-empty");
-    s += &format!(
-        ": τ_r median {} τ over {} run(s), largest {} ({slow_l}). Averaging began after a median {} τ_r, the fewest {} τ_r ({early_l}: {})",
-        sig(super::replicas::median_sorted(&taus)),
-        fitted.len(),
-        tau_text(&slow.fit),
-        sig(super::replicas::median_sorted(&ratios)),
-        sig(early.start / tau(early)),
-        gap_text(early),
-    );
-    if unresolved > 0 {
-        s += &format!("; {unresolved} run(s) without a resolved relaxation (flat within the noise, or faster than a block)");
-    }
-    s += ".";
-    let biased: Vec<String> = fitted
-        .iter()
-        .filter(|(_, x)| x.sigma_bias.is_some_and(|g| g > BIASED_SIGMA))
+        .filter(|(_, x)| is_biased(x))
         .map(|(l, x)| format!("{l} ({})", gap_text(x)))
         .collect();
     if biased.is_empty() {
-        s += &format!(" In every run what the fitted relaxation adds to the window's mean v_x is within {}σ of that mean's error.", fmt_num(BIASED_SIGMA));
+        s += &format!(" Fitted near each window (the window and as long a stretch before it), what the relaxation adds to the window's mean v_x is within {}σ of that mean's error in every run.", fmt_num(BIASED_SIGMA));
     } else {
         s += &format!(
-            " In {} run(s) the fitted relaxation adds more than {}σ of its error to the window's mean v_x (the window starts too early for that error bar): {}.",
-            biased.len(),
+            " Fitted near each window (the window and as long a stretch before it), the relaxation adds more than {}σ of its error to the window's mean v_x in {} run(s), whose windows start too early for that error bar: {}.",
             fmt_num(BIASED_SIGMA),
+            biased.len(),
             biased.join("; ")
         );
     }
