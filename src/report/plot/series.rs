@@ -139,7 +139,8 @@ where
 }
 
 /// [`Panel::point_labels`] up and to the right of their points, in their colours (inside the
-/// ranges only).
+/// ranges only), moved up or down by a line where they would overlap a label already placed
+/// ([`place_labels`]: the convergence base point carries one label per sweep).
 pub(super) fn draw_point_labels<'a, DB, X, Y>(
     chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
     p: &Panel,
@@ -152,17 +153,58 @@ where
 {
     let (xa, xb) = (chart.x_range().start, chart.x_range().end);
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-    for (x, y, t, color) in &p.point_labels {
-        if !(*x >= xa && *x <= xb && *y >= y0 && *y <= y1) {
-            continue;
-        }
+    let shown: Vec<&(f64, f64, String, RGBColor)> = p
+        .point_labels
+        .iter()
+        .filter(|(x, y, _, _)| *x >= xa && *x <= xb && *y >= y0 && *y <= y1)
+        .collect();
+    let anchors: Vec<((i32, i32), usize)> = shown
+        .iter()
+        .map(|(x, y, t, _)| (chart.backend_coord(&(*x, *y)), t.chars().count()))
+        .collect();
+    for ((x, y, t, color), off) in shown.iter().zip(place_labels(&anchors)) {
         chart
             .draw_series(std::iter::once(
-                EmptyElement::at((*x, *y)) + Text::new(t.clone(), (6, -16), font(12).color(color)),
+                EmptyElement::at((*x, *y)) + Text::new(t.clone(), off, font(12).color(color)),
             ))
             .map_err(err)?;
     }
     Ok(())
+}
+
+/// Width of a character and height of a line of the 12 px label font [px] (a conservative
+/// average: labels are short ASCII names and numbers).
+const LABEL_CHAR_W: i32 = 7;
+const LABEL_LINE_H: i32 = 14;
+
+/// Offsets of labels from their anchors (pixel points, label lengths in characters), in order:
+/// the first free of (6, −16), one line lower, one higher, two lower, … (at most 6 lines away),
+/// free meaning its box overlaps no box placed before; a label with no free place keeps the
+/// first offset.
+pub(crate) fn place_labels(anchors: &[((i32, i32), usize)]) -> Vec<(i32, i32)> {
+    let mut boxes: Vec<(i32, i32, i32, i32)> = Vec::new();
+    let mut out = Vec::new();
+    let tries: Vec<i32> = std::iter::once(0)
+        .chain((1..=6).flat_map(|k| [k, -k]))
+        .map(|k| -16 + k * LABEL_LINE_H)
+        .collect();
+    for &((px, py), n) in anchors {
+        let w = LABEL_CHAR_W * n as i32;
+        let boxed = |dy: i32| (px + 6, py + dy, px + 6 + w, py + dy + LABEL_LINE_H);
+        let free = |b: &(i32, i32, i32, i32)| {
+            boxes
+                .iter()
+                .all(|o| b.2 <= o.0 || o.2 <= b.0 || b.3 <= o.1 || o.3 <= b.1)
+        };
+        let dy = tries
+            .iter()
+            .copied()
+            .find(|&dy| free(&boxed(dy)))
+            .unwrap_or(-16);
+        boxes.push(boxed(dy));
+        out.push((6, dy));
+    }
+    out
 }
 
 /// A mark's outline in pixels around its point: circle (as a 12-gon), triangle, square, diamond,
@@ -239,4 +281,40 @@ where
             .map_err(err)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn overlap(a: (i32, i32, i32, i32), b: (i32, i32, i32, i32)) -> bool {
+        !(a.2 <= b.0 || b.2 <= a.0 || a.3 <= b.1 || b.3 <= a.1)
+    }
+
+    #[test]
+    fn labels_at_one_point_are_stacked_without_overlap() {
+        // Five sweeps share the convergence base point, a sixth label sits far away.
+        let mut anchors = vec![((100, 200), 8); 5];
+        anchors.push(((400, 50), 6));
+        let off = place_labels(&anchors);
+        assert_eq!(off[0], (6, -16), "the first keeps the usual place");
+        assert_eq!(off[5], (6, -16), "a label far from the others keeps it too");
+        let boxes: Vec<_> = anchors
+            .iter()
+            .zip(&off)
+            .map(|(((x, y), n), (dx, dy))| {
+                (
+                    x + dx,
+                    y + dy,
+                    x + dx + LABEL_CHAR_W * *n as i32,
+                    y + dy + LABEL_LINE_H,
+                )
+            })
+            .collect();
+        for i in 0..boxes.len() {
+            for j in 0..i {
+                assert!(!overlap(boxes[i], boxes[j]), "{i} and {j}: {off:?}");
+            }
+        }
+    }
 }
