@@ -19,6 +19,7 @@ pub mod claims;
 pub mod conv_figures;
 pub mod convergence;
 pub mod data;
+pub mod excluded;
 pub mod figures;
 pub mod findings;
 pub mod flowrule;

@@ -39,24 +39,6 @@ pub enum Block {
 /// shorter than ~20 τ_int of the slow kinetic-energy swings (330–690 τ at H = 50).
 pub const UNCALIBRATED_NOTE: &str = "These errors are within-run (jackknife) errors, not checked against independent replicas: a run shorter than ~20 integrated autocorrelation times of its slowest mode (the kinetic-energy swings: τ_int ≈ 330–690 τ at H = 50, measured on long runs) underestimates them, by up to ~1.5–2× in this project's replica calibration (docs/manifest.md, \"The floor average_min\"). Read margins in σ as upper bounds, and the same point in two such studies may differ by more than its errors say.";
 
-/// "23 not steady, 13 stopped, 6 crystallised": the excluded runs per reason (the text before
-/// the reason's first colon), most frequent first.
-fn excluded_counts(excluded: &[(String, String)]) -> String {
-    let mut by: Vec<(String, usize)> = Vec::new();
-    for (_, why) in excluded {
-        let head = why.split(':').next().unwrap_or(why).trim().to_string();
-        match by.iter_mut().find(|(h, _)| *h == head) {
-            Some(e) => e.1 += 1,
-            None => by.push((head, 1)),
-        }
-    }
-    by.sort_by_key(|e| std::cmp::Reverse(e.1));
-    by.iter()
-        .map(|(h, n)| format!("{n} {h}"))
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
 /// The claims summary: claim | granstudy ± 1σ | paper | verdict and margin.
 fn claims_table(rep: &Report) -> Block {
     Block::Claims(
@@ -160,24 +142,8 @@ fn blocks(rep: &Report) -> Vec<Block> {
     if super::replicas::calibrated_points(&study.runs).0 == 0 && !study.no_result() {
         b.push(Block::P(UNCALIBRATED_NOTE.into()));
     }
-    if !an.excluded.is_empty() {
-        // A table, not a sentence: 57 reasons in one paragraph were unreadable (flowrule).
-        b.push(Block::Details(
-            format!(
-                "Runs kept out of the fits: {} ({}; each with its reason)",
-                an.excluded.len(),
-                excluded_counts(&an.excluded)
-            ),
-            String::new(),
-            vec![Block::Table(
-                vec!["run".into(), "why it is kept out".into()],
-                an.excluded
-                    .iter()
-                    .map(|(n, w)| vec![n.clone(), w.clone()])
-                    .collect(),
-            )],
-        ));
-    }
+    // A table, not a sentence: 57 reasons in one paragraph were unreadable (flowrule).
+    b.extend(super::excluded::block(&an.excluded));
     if !study.missing.is_empty() {
         b.push(Block::P(format!(
             "Plan points without a result: {}.",
