@@ -247,6 +247,42 @@ pub fn of_run(run: &RunResult) -> Option<RunRelaxation> {
     })
 }
 
+/// A fit as JSON: `{"tau", "lo", "hi", "v_inf", "delta"}` [τ, √(gσ)] (`hi` null: unbounded), or
+/// null when not resolved.
+fn fit_json(r: &Relaxation) -> serde_json::Value {
+    use super::format::num;
+    match *r {
+        Relaxation::Fitted {
+            tau,
+            lo,
+            hi,
+            v_inf,
+            delta,
+        } => {
+            serde_json::json!({"tau": num(tau), "lo": num(lo), "hi": num(hi), "v_inf": num(v_inf), "delta": num(delta)})
+        }
+        Relaxation::Unresolved => serde_json::Value::Null,
+    }
+}
+
+/// summary.json `runs[].relaxation`: both fits, the start of averaging after the record's start,
+/// and the local fit's gap at that start and bias of the window's mean (relative to |v∞|, and in
+/// standard errors of the window's mean).
+pub fn to_json(x: &RunRelaxation) -> serde_json::Value {
+    use super::format::num;
+    let opt = |v: Option<f64>| v.map_or(serde_json::Value::Null, num);
+    serde_json::json!({
+        "whole_record": fit_json(&x.fit),
+        "near_window": fit_json(&x.local),
+        "average_start": num(x.start),
+        "gap_rel": opt(x.rel_gap),
+        "gap_sigma": opt(x.sigma_gap),
+        "bias_rel": opt(x.rel_bias),
+        "bias_sigma": opt(x.sigma_bias),
+        "biased": is_biased(x),
+    })
+}
+
 /// τ_r as text: "420 τ (370–480 τ)", the interval's open end as "> …" or "< …".
 pub fn tau_text(r: &Relaxation) -> String {
     match *r {
@@ -528,6 +564,14 @@ mod tests {
             gap_text(&x).starts_with("gap at the start 2.7 % of v∞"),
             "{}",
             gap_text(&x)
+        );
+        // summary.json carries the same numbers.
+        let j = to_json(&x);
+        assert_eq!(j["biased"], serde_json::json!(true));
+        assert!((j["bias_rel"].as_f64().unwrap() - rel).abs() < 1e-12);
+        assert!(
+            (j["whole_record"]["tau"].as_f64().unwrap() - 300.0).abs() < 30.0,
+            "{j}"
         );
     }
 

@@ -90,6 +90,7 @@ pub fn summary_json(rep: &Report) -> Value {
                 "averaging": r.averaging,
                 "watchdog": r.watchdog,
                 "transient": v.transient().map(|t| json!({"length": num(t.length), "at_max": t.at_max})),
+                "relaxation": super::relaxation::of_run(r).map(|x| super::relaxation::to_json(&x)),
                 "T_rot_factor": an.run_trot_factor.get(&r.key).map(|(f, e)| json!({"value": num(*f), "err": num(*e)})),
                 "bulk": bulk,
                 "spec": spec,
