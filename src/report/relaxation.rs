@@ -280,6 +280,7 @@ pub fn to_json(x: &RunRelaxation) -> serde_json::Value {
         "bias_rel": opt(x.rel_bias),
         "bias_sigma": opt(x.sigma_bias),
         "biased": is_biased(x),
+        "unchecked": is_unchecked(x),
     })
 }
 
@@ -341,6 +342,18 @@ fn is_biased(x: &RunRelaxation) -> bool {
     x.sigma_bias.is_some_and(|g| g > BIASED_SIGMA)
 }
 
+/// Averaging that began within this many whole-record τ_r leaves e^{−2} ≈ 14 % of the initial
+/// gap, which a near-window stretch too short to resolve it would not show.
+const EARLY_TAUS: f64 = 2.0;
+
+/// Averaging began within [`EARLY_TAUS`] of the whole-record relaxation, and the stretch near the
+/// window is too short (or too noisy) to resolve what is left: the bias is unknown, not zero
+/// (flowrule 24° H = 5 BC2: τ_r = 1000 τ, a 200 τ window from 800 τ).
+fn is_unchecked(x: &RunRelaxation) -> bool {
+    matches!(x.local, Relaxation::Unresolved)
+        && matches!(x.fit, Relaxation::Fitted { tau, .. } if x.start < EARLY_TAUS * tau)
+}
+
 /// "0.36–2.1", or one value when both ends print alike.
 fn range_text(v: impl Iterator<Item = f64>) -> String {
     let v: Vec<f64> = v.filter(|x| x.is_finite()).collect();
@@ -358,19 +371,32 @@ fn range_text(v: impl Iterator<Item = f64>) -> String {
 pub fn biased_line(study: &StudyResults) -> Option<String> {
     let all = usable(study);
     let biased: Vec<&(String, RunRelaxation)> = all.iter().filter(|(_, x)| is_biased(x)).collect();
-    let worst = biased.iter().max_by(|a, b| {
+    let unchecked = all.iter().filter(|(_, x)| is_unchecked(x)).count();
+    let mut s = String::new();
+    if let Some(worst) = biased.iter().max_by(|a, b| {
         a.1.rel_bias
             .unwrap_or(0.0)
             .total_cmp(&b.1.rel_bias.unwrap_or(0.0))
-    })?;
-    Some(format!(
-        "⟨v_x⟩ was still relaxing when averaging began in {} of {} usable runs: fitted near the window (the window and as long a stretch before it), the relaxation adds {} % of v∞ to their window means, {}σ of those means' within-run errors (most: {}). Their mean velocities, and the profiles averaged over the same windows, carry that bias; the paragraph on relaxation under \"Runs\" has every run.",
-        biased.len(),
-        all.len(),
-        range_text(biased.iter().map(|(_, x)| 100.0 * x.rel_bias.unwrap_or(f64::NAN))),
-        range_text(biased.iter().map(|(_, x)| x.sigma_bias.unwrap_or(f64::NAN))),
-        worst.0
-    ))
+    }) {
+        s += &format!(
+            "⟨v_x⟩ was still relaxing when averaging began in {} of {} usable runs: fitted near the window (the window and as long a stretch before it), the relaxation adds {} % of v∞ to their window means, {}σ of those means' within-run errors (most: {}). Their mean velocities, and the profiles averaged over the same windows, carry that bias.",
+            biased.len(),
+            all.len(),
+            range_text(biased.iter().map(|(_, x)| 100.0 * x.rel_bias.unwrap_or(f64::NAN))),
+            range_text(biased.iter().map(|(_, x)| x.sigma_bias.unwrap_or(f64::NAN))),
+            worst.0
+        );
+    }
+    if unchecked > 0 {
+        if !s.is_empty() {
+            s += " ";
+        }
+        s += &format!(
+            "{unchecked} usable run(s) began averaging within {} τ_r of their relaxation, with too short a stretch near the window to say what is left: their bias is not known.",
+            fmt_num(EARLY_TAUS)
+        );
+    }
+    (!s.is_empty()).then(|| s + " The paragraph on relaxation under \"Runs\" has every run.")
 }
 
 /// One paragraph on the relaxation of the runs the fits use (steady or slowly drifting): the
@@ -422,6 +448,25 @@ pub fn note(study: &StudyResults) -> Option<String> {
         .filter(|(_, x)| is_biased(x))
         .map(|(l, x)| format!("{l} ({})", gap_text(x)))
         .collect();
+    let unchecked: Vec<String> = all
+        .iter()
+        .filter(|(_, x)| is_unchecked(x))
+        .map(|(l, x)| {
+            format!(
+                "{l} (τ_r = {}, averaging from {} τ_r)",
+                tau_text(&x.fit),
+                sig(x.start / tau_of(&x.fit))
+            )
+        })
+        .collect();
+    if !unchecked.is_empty() {
+        s += &format!(
+            " {} run(s) began averaging within {} τ_r of their whole-record relaxation, and the stretch near the window is too short to resolve what is left: their bias is not known, rather than zero: {}.",
+            unchecked.len(),
+            fmt_num(EARLY_TAUS),
+            unchecked.join("; ")
+        );
+    }
     if biased.is_empty() {
         s += &format!(" Fitted near each window (the window and as long a stretch before it), what the relaxation adds to the window's mean v_x is within {}σ of that mean's error in every run.", fmt_num(BIASED_SIGMA));
     } else {
@@ -573,6 +618,32 @@ mod tests {
             (j["whole_record"]["tau"].as_f64().unwrap() - 300.0).abs() < 30.0,
             "{j}"
         );
+    }
+
+    #[test]
+    fn an_early_start_on_a_short_window_is_unchecked_not_unbiased() {
+        // Whole record resolved (τ_r = 1000 τ, averaging from 0.8 τ_r); near the window the
+        // fit is not resolved: the run must be named as unchecked.
+        let x = RunRelaxation {
+            fit: Relaxation::Fitted {
+                tau: 1000.0,
+                lo: 900.0,
+                hi: 1100.0,
+                v_inf: 44.0,
+                delta: -37.0,
+            },
+            local: Relaxation::Unresolved,
+            start: 800.0,
+            rel_gap: None,
+            sigma_gap: None,
+            sigma_bias: None,
+            rel_bias: None,
+        };
+        assert!(is_unchecked(&x) && !is_biased(&x));
+        // Averaging from 3 τ_r: the unresolved local fit is then read as nothing left.
+        let late = RunRelaxation { start: 3000.0, ..x };
+        assert!(!is_unchecked(&late));
+        assert_eq!(to_json(&x)["unchecked"], serde_json::json!(true));
     }
 
     #[test]
